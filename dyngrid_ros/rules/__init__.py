@@ -1,0 +1,52 @@
+"""
+The cell update rules, registered by name.
+
+Every module of this package that defines a :class:`Rule` subclass with a
+``name`` is found here: adding a rule means adding one module.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from typing import Any, Mapping
+
+from dyngrid_ros.params import ParamError, ParamSet
+from dyngrid_ros.rules.base import Rule
+
+__all__ = ['ParamError', 'Rule', 'RULES', 'make_rule', 'rule_class']
+
+
+def _discover() -> dict[str, type[Rule]]:
+    found: dict[str, type[Rule]] = {}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name == 'base':
+            continue
+        module = importlib.import_module(f'{__name__}.{info.name}')
+        for value in vars(module).values():
+            if (isinstance(value, type) and issubclass(value, Rule) and value is not Rule
+                    and getattr(value, 'name', None)):
+                found[value.name] = value
+    # The paper's order: the classic four, then the two dynamic ones.
+    order = ['probabilistic', 'evidence', 'fuzzy', 'histogramic', 'differential', 'majority']
+    return {name: found[name] for name in sorted(
+        found, key=lambda n: (order.index(n) if n in order else len(order), n))}
+
+
+#: Rule classes by name, in the paper's order.
+RULES: dict[str, type[Rule]] = _discover()
+
+
+def rule_class(name: str) -> type[Rule]:
+    """Find a rule by name, or raise :class:`ParamError` listing the known ones."""
+    try:
+        return RULES[name]
+    except KeyError:
+        raise ParamError(
+            f'rule={name!r} is not allowed: expected one of {", ".join(RULES)}') from None
+
+
+def make_rule(name: str, n_cells: int,
+              params: ParamSet | Mapping[str, Any] | None = None) -> Rule:
+    """Build rule ``name`` over ``n_cells`` cells with ``params`` (defaults if None)."""
+    return rule_class(name)(n_cells, params)

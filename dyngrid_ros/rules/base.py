@@ -1,0 +1,142 @@
+"""
+The interface every cell update rule implements (SPEC §2–§3).
+
+A rule owns per-cell state in flat numpy arrays whose last axis is the cell
+index, so that one reading's observations are applied to an array of distinct
+cells with fancy indexing, and the scrolling grid can move every state array
+the same way without knowing what it holds.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Mapping
+
+from dyngrid_ros.params import ParamSet
+import numpy as np
+
+__all__ = ['Observations', 'Rule', 'UNKNOWN_TOLERANCE']
+
+#: A cell whose state is this close to the initial state after forgetting is
+#: unknown again (SPEC §3).
+UNKNOWN_TOLERANCE = 1e-3
+
+#: One reading's evidence: a float for every cell alike, or one per cell.
+Observations = 'float | np.ndarray'
+
+
+class Rule(ABC):
+    """
+    A vectorised occupancy update rule over ``n_cells`` cells.
+
+    Subclasses set :attr:`name` and :attr:`Params`, create their state in
+    :meth:`_allocate` through :meth:`_state`, and implement :meth:`_update`,
+    :meth:`belief`, and where they forget, :meth:`_forget` and
+    :meth:`_at_initial`.
+
+    :ivar params: The validated parameters.
+    :ivar n_cells: Number of cells.
+    :ivar known: Bool per cell: touched by a reading and not forgotten since.
+
+    """
+
+    name: ClassVar[str]
+    Params: ClassVar[type[ParamSet]]
+
+    def __init__(self, n_cells: int,
+                 params: ParamSet | Mapping[str, Any] | None = None) -> None:
+        if params is None:
+            params = self.Params()
+        elif not isinstance(params, ParamSet):
+            params = self.Params.from_mapping(params)
+        if not isinstance(params, self.Params):
+            raise TypeError(f'{self.name} needs {self.Params.__name__}, got {type(params).__name__}')
+        self.params = params
+        self.n_cells = int(n_cells)
+        self._arrays: dict[str, tuple[np.ndarray, Any]] = {}
+        self.known = self._state('known', (), bool, False)
+        self._allocate()
+
+    # -- state ------------------------------------------------------------
+
+    def _state(self, name: str, lead: tuple[int, ...], dtype: Any, initial: Any) -> np.ndarray:
+        """Create a state array of shape ``lead + (n_cells,)`` filled with ``initial``."""
+        array = np.full(lead + (self.n_cells,), initial, dtype=dtype)
+        self._arrays[name] = (array, initial)
+        return array
+
+    def state_arrays(self) -> list[tuple[np.ndarray, Any]]:
+        """Every per-cell array with its initial value; the cell is the last axis."""
+        return list(self._arrays.values())
+
+    def reset(self, cells: np.ndarray | slice | None = None) -> None:
+        """Return ``cells`` (all when None) to the initial, unknown state."""
+        where = slice(None) if cells is None else cells
+        for array, initial in self._arrays.values():
+            array[..., where] = initial
+
+    @abstractmethod
+    def _allocate(self) -> None:
+        """Create the rule's state arrays with :meth:`_state`."""
+
+    # -- update -----------------------------------------------------------
+
+    def update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        """
+        Apply one reading's observations.
+
+        :param cells: Distinct flat cell indices (integer array).
+        :param obs: Observation in [-1, 1] without 0, either one value for all
+            ``cells`` or one per cell; > 0 is surface evidence, < 0 emptiness
+            evidence.
+
+        """
+        if len(cells) == 0:
+            return
+        self._update(cells, obs)
+        self.known[cells] = True
+
+    @abstractmethod
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        """Change the state of ``cells`` for the observations ``obs``."""
+
+    # -- forgetting -------------------------------------------------------
+
+    @property
+    def forgets(self) -> bool:
+        """Whether the forgetting step changes anything with these parameters."""
+        return False
+
+    def forget(self) -> None:
+        """
+        Run one forgetting step over all cells (SPEC §3).
+
+        Cells whose state is then back at the initial state are unknown again.
+        """
+        if not self.forgets:
+            return
+        self._forget()
+        back = self._at_initial()
+        back &= self.known
+        if back.any():
+            self.reset(np.flatnonzero(back))
+
+    def _forget(self) -> None:
+        """Apply the forgetting step to the whole state."""
+
+    def _at_initial(self) -> np.ndarray:
+        """Bool per cell: state within :data:`UNKNOWN_TOLERANCE` of the initial state."""
+        return np.zeros(self.n_cells, bool)
+
+    # -- belief -----------------------------------------------------------
+
+    @abstractmethod
+    def belief(self) -> np.ndarray:
+        """Belief per cell in [-1, 1] (float64): +1 occupied, -1 empty."""
+
+
+def sign_of(obs: float | np.ndarray) -> float | np.ndarray:
+    """+1 for surface evidence, -1 for emptiness evidence."""
+    if np.ndim(obs) == 0:
+        return 1.0 if obs > 0 else -1.0
+    return np.where(obs > 0, 1.0, -1.0)

@@ -1,0 +1,56 @@
+"""Borenstein's histogramic grid: paper §3.4, eq. 11."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dyngrid_ros.params import param, ParamSet
+from dyngrid_ros.rules.base import Rule
+import numpy as np
+
+__all__ = ['Histogramic', 'HistogramicParams']
+
+
+@dataclass(frozen=True)
+class HistogramicParams(ParamSet):
+    """Certainty-value range and the increments of Borenstein & Koren (1991)."""
+
+    prefix = 'histogramic'
+
+    cv_max: int = param(15, 'largest certainty value CV', low=1, high=10000)
+    increment: int = param(3, 'CV increase for a surface reading', low=1, high=10000)
+    decrement: int = param(1, 'CV decrease for an emptiness reading', low=1, high=10000)
+    decay: float = param(1.0, 'forgetting step: CV = floor(CV * decay) (1 = no forgetting)',
+                         low=0.0, high=1.0, low_open=True)
+
+
+class Histogramic(Rule):
+    """Integer certainty value CV in [0, cv_max]; belief 2 CV / cv_max - 1."""
+
+    name = 'histogramic'
+    Params = HistogramicParams
+
+    def _allocate(self) -> None:
+        self.cv = self._state('cv', (), np.int32, 0)
+
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        p = self.params
+        if np.ndim(obs) == 0:
+            delta = p.increment if obs > 0 else -p.decrement
+        else:
+            delta = np.where(obs > 0, p.increment, -p.decrement)
+        self.cv[cells] = np.clip(self.cv[cells] + delta, 0, p.cv_max)     # eq. 11
+
+    @property
+    def forgets(self) -> bool:
+        return self.params.decay < 1.0
+
+    def _forget(self) -> None:
+        # Integer state: floor, so that any decay < 1 makes progress.
+        self.cv[...] = np.floor(self.cv * self.params.decay)
+
+    def _at_initial(self) -> np.ndarray:
+        return self.cv == 0
+
+    def belief(self) -> np.ndarray:
+        return self.cv * (2.0 / self.params.cv_max) - 1.0

@@ -1,0 +1,83 @@
+"""Majority voting over a limited memory per cell: paper §2.3."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dyngrid_ros.params import param, ParamSet
+from dyngrid_ros.rules.base import Rule
+import numpy as np
+
+__all__ = ['Majority', 'MajorityParams']
+
+
+@dataclass(frozen=True)
+class MajorityParams(ParamSet):
+    """Memory length N and the two thresholds of the shaping function (fig. 4)."""
+
+    prefix = 'majority'
+
+    memory: int = param(10, 'number N of last observations each cell remembers',
+                        low=1, high=1000)
+    noise_th: int = param(2, 'accumulated evidence |S| up to which belief is 0',
+                          low=0, high=1000)
+    saturation_th: int = param(8, 'accumulated evidence |S| from which belief is ±1',
+                               low=1, high=1000)
+
+    def _check_together(self) -> None:
+        if not self.noise_th < self.saturation_th <= self.memory:
+            self._refuse(
+                f'majority.noise_th={self.noise_th}, majority.saturation_th='
+                f'{self.saturation_th} and majority.memory={self.memory} are not allowed: '
+                'expected noise_th < saturation_th <= memory')
+
+
+class Majority(Rule):
+    """Ring buffer of the last N signs per cell, with its running sum S."""
+
+    name = 'majority'
+    Params = MajorityParams
+
+    def _allocate(self) -> None:
+        n = self.params.memory
+        self.votes = self._state('votes', (n,), np.int8, 0)
+        # Next slot to overwrite, sum S of the memory, and how many votes are not 0.
+        self.head = self._state('head', (), np.int16, 0)
+        self.total = self._state('total', (), np.int16, 0)
+        self.nonzero = self._state('nonzero', (), np.int16, 0)
+        self._all = np.arange(self.n_cells)
+
+    def _push(self, cells: np.ndarray, vote: int | np.ndarray) -> None:
+        head = self.head[cells]
+        oldest = self.votes[head, cells]
+        self.votes[head, cells] = vote
+        self.total[cells] += vote - oldest
+        self.nonzero[cells] += np.not_equal(vote, 0).astype(np.int16) - (oldest != 0)
+        head += 1
+        head[head == self.params.memory] = 0
+        self.head[cells] = head
+
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        if np.ndim(obs) == 0:
+            vote = 1 if obs > 0 else -1
+        else:
+            vote = np.where(obs > 0, 1, -1).astype(np.int8)
+        self._push(cells, vote)
+
+    @property
+    def forgets(self) -> bool:
+        return True
+
+    def _forget(self) -> None:
+        # A neutral observation pushed into every cell's memory.
+        self._push(self._all, 0)
+
+    def _at_initial(self) -> np.ndarray:
+        return self.nonzero == 0
+
+    def belief(self) -> np.ndarray:
+        p = self.params
+        s = self.total.astype(np.float64)
+        magnitude = (np.abs(s) - p.noise_th) * (1.0 / (p.saturation_th - p.noise_th))
+        np.clip(magnitude, 0.0, 1.0, out=magnitude)
+        return np.sign(s) * magnitude

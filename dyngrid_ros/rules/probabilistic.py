@@ -1,0 +1,79 @@
+"""Probabilistic (Bayes) rule in log-odds form: paper §3.1, eq. 3–5."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dyngrid_ros.params import param, ParamSet
+from dyngrid_ros.rules.base import Rule, UNKNOWN_TOLERANCE
+import numpy as np
+
+__all__ = ['Probabilistic', 'ProbabilisticParams']
+
+
+def logit(p: float | np.ndarray) -> float | np.ndarray:
+    """Log of the probability ratio rho = p / (1 - p), eq. 4."""
+    return np.log(p / (1.0 - p))
+
+
+@dataclass(frozen=True)
+class ProbabilisticParams(ParamSet):
+    """Sensor model p(occ | obs) and the practical clamp of §3.1.2."""
+
+    prefix = 'probabilistic'
+
+    p_occ: float = param(0.7, 'p(occ | surface reading)', low=0.0, high=1.0,
+                         low_open=True, high_open=True)
+    p_free: float = param(0.3, 'p(occ | emptiness reading)', low=0.0, high=1.0,
+                          low_open=True, high_open=True)
+    delta: float = param(1e-7, 'probabilities are clamped to [delta, 1 - delta]',
+                         low=0.0, high=0.5, low_open=True, high_open=True)
+    decay: float = param(1.0, 'forgetting step: log-odds *= decay (1 = no forgetting)',
+                         low=0.0, high=1.0, low_open=True)
+
+    def _check_together(self) -> None:
+        if not self.p_occ > 0.5 > self.p_free:
+            self._refuse(f'probabilistic.p_occ={self.p_occ} and probabilistic.p_free='
+                         f'{self.p_free} are not allowed: expected p_occ > 0.5 > p_free')
+
+
+class Probabilistic(Rule):
+    """Incremental Bayes rule on the log-odds L = logit(p); belief 2p - 1."""
+
+    name = 'probabilistic'
+    Params = ProbabilisticParams
+
+    def _allocate(self) -> None:
+        p = self.params
+        self.log_odds = self._state('log_odds', (), np.float64, 0.0)
+        # rho_obs / rho_prior of eq. 5 in log form; rho_prior = 1 for p = 0.5.
+        self._l_occ = float(logit(p.p_occ))
+        self._l_free = float(logit(p.p_free))
+        self._l_max = float(logit(1.0 - p.delta))
+
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        p = self.params
+        if np.ndim(obs) == 0 and abs(obs) == 1.0:
+            step = self._l_occ if obs > 0 else self._l_free
+        else:
+            strength = np.abs(obs)
+            step = np.where(obs > 0, logit(0.5 + strength * (p.p_occ - 0.5)),
+                            logit(0.5 + strength * (p.p_free - 0.5)))
+        value = self.log_odds[cells]
+        value += step                                         # eq. 5
+        np.clip(value, -self._l_max, self._l_max, out=value)  # p in [delta, 1 - delta]
+        self.log_odds[cells] = value
+
+    @property
+    def forgets(self) -> bool:
+        return self.params.decay < 1.0
+
+    def _forget(self) -> None:
+        self.log_odds *= self.params.decay
+
+    def _at_initial(self) -> np.ndarray:
+        return np.abs(self.log_odds) < UNKNOWN_TOLERANCE
+
+    def belief(self) -> np.ndarray:
+        # 2 p - 1 with p = 1 / (1 + exp(-L)) is tanh(L / 2).
+        return np.tanh(self.log_odds * 0.5)

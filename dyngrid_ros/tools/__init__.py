@@ -1,0 +1,1 @@
+"""Subcommands of the ``dyngrid`` command, one module each."""

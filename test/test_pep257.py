@@ -1,0 +1,13 @@
+# Copyright 2026 dyngrid_ros developers
+# Licensed under the Apache License, Version 2.0
+"""The ament_pep257 check, as ROS packages have it."""
+
+from ament_pep257.main import main
+import pytest
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257():
+    rc = main(argv=['.', 'test'])
+    assert rc == 0, 'Found code style errors / warnings'
