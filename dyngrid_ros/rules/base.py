@@ -50,7 +50,8 @@ class Rule(ABC):
         elif not isinstance(params, ParamSet):
             params = self.Params.from_mapping(params)
         if not isinstance(params, self.Params):
-            raise TypeError(f'{self.name} needs {self.Params.__name__}, got {type(params).__name__}')
+            raise TypeError(
+                f'{self.name} needs {self.Params.__name__}, got {type(params).__name__}')
         self.params = params
         self.n_cells = int(n_cells)
         self._arrays: dict[str, tuple[np.ndarray, Any]] = {}
