@@ -33,24 +33,35 @@ class Differential(Rule):
 
     def _allocate(self) -> None:
         self.e = self._state('e', (), np.float64, 0.0)
-        # Run length, capped at seq_length, and sign of the last observation.
+        # The sequence term's memory: the signed length of the current run of
+        # same-sign observations, capped at +-seq_length (0 before the first).
         self.run = self._state('run', (), np.int16, 0)
-        self.last = self._state('last', (), np.int8, 0)
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
-        positive = obs > 0
-        sign = np.where(positive, 1, -1).astype(np.int8)
-        run = np.where(self.last[cells] == sign, self.run[cells] + 1, 1)
-        np.minimum(run, p.seq_length, out=run)
+        n = p.seq_length
+        run = self.run[cells]
         e = self.e[cells]
-        sat = np.where(positive, np.abs(1.0 - e), np.abs(-1.0 - e))     # eq. 2
-        seq = run * (1.0 / p.seq_length)
-        e += obs * sat * seq * p.speed                                   # eq. 1
+        if np.ndim(obs) == 0:
+            if obs > 0:
+                run = np.where(run > 0, np.minimum(run + 1, n), 1)
+                sat = 1.0 - e                                   # eq. 2, |E_max - e|
+            else:
+                run = np.where(run < 0, np.maximum(run - 1, -n), -1)
+                sat = 1.0 + e                                   # |E_min - e|
+            sat *= np.abs(run)
+            e += sat * (obs * p.speed / n)                      # eq. 1, seq = |run| / n
+        else:
+            obs = np.asarray(obs, dtype=np.float64)
+            positive = obs > 0
+            same = np.where(positive, run > 0, run < 0)
+            length = np.where(same, np.minimum(np.abs(run) + 1, n), 1)
+            run = np.where(positive, length, -length).astype(np.int16)
+            sat = np.where(positive, 1.0 - e, 1.0 + e)          # eq. 2
+            e += obs * sat * length * (p.speed / n)             # eq. 1
         np.clip(e, -1.0, 1.0, out=e)
         self.e[cells] = e
         self.run[cells] = run
-        self.last[cells] = sign
 
     @property
     def forgets(self) -> bool:
@@ -63,4 +74,4 @@ class Differential(Rule):
         return np.abs(self.e) < UNKNOWN_TOLERANCE
 
     def belief(self) -> np.ndarray:
-        return self.e
+        return self.e.copy()

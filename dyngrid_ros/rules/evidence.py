@@ -39,19 +39,52 @@ class Evidence(Rule):
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
-        strength = np.abs(obs)
-        # The reading's masses (o_e, o_f) and its ignorance o_ef.
-        o_e = np.where(obs < 0, p.m_emp * strength, 0.0)
-        o_f = np.where(obs > 0, p.m_occ * strength, 0.0)
-        o_ef = 1.0 - o_e - o_f
         m_e = self.m_empty[cells]
         m_f = self.m_full[cells]
-        m_ef = 1.0 - m_e - m_f
-        k = 1.0 - m_e * o_f - m_f * o_e                         # normalisation, eq. 7
-        new_e = (m_e * o_e + m_e * o_ef + m_ef * o_e) / k       # eq. 7
-        new_f = (m_f * o_f + m_f * o_ef + m_ef * o_f) / k       # its twin for F
-        self.m_empty[cells] = np.clip(new_e, p.delta, 1.0 - p.delta)
-        self.m_full[cells] = np.clip(new_f, p.delta, 1.0 - p.delta)
+        if np.ndim(obs) == 0:
+            # One of the reading's masses is 0: eq. 7 and its twin simplify.
+            if obs > 0:
+                new_f, new_e = self._combine(m_f, m_e, p.m_occ * abs(obs))
+            else:
+                new_e, new_f = self._combine(m_e, m_f, p.m_emp * abs(obs))
+        else:
+            obs = np.asarray(obs, dtype=np.float64)
+            positive = obs > 0
+            # The reading's masses (o_e, o_f), one of them 0; o = o_e + o_f.
+            o = np.abs(obs)
+            o *= np.where(positive, p.m_occ, p.m_emp)
+            o_f = np.where(positive, o, 0.0)
+            o_e = o - o_f
+            # Eq. 7 and its twin, with m(E, F) = 1 - m(E) - m(F) substituted:
+            # numerator m_e (1 - o) + o_e (1 - m_f), denominator 1 - m_e o_f - m_f o_e.
+            k = 1.0 - m_e * o_f - m_f * o_e
+            keep = 1.0 - o
+            new_e = (m_e * keep + o_e * (1.0 - m_f)) / k
+            new_f = (m_f * keep + o_f * (1.0 - m_e)) / k
+        np.clip(new_e, p.delta, 1.0 - p.delta, out=new_e)
+        np.clip(new_f, p.delta, 1.0 - p.delta, out=new_f)
+        self.m_empty[cells] = new_e
+        self.m_full[cells] = new_f
+
+    @staticmethod
+    def _combine(m_for: np.ndarray, m_against: np.ndarray,
+                 o: float) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Dempster's rule for a reading with mass ``o`` on one label and 0 on the other.
+
+        :param m_for: Stored mass of the label the reading supports.
+        :param m_against: Stored mass of the other label.
+        :param o: The reading's mass on the supported label.
+        :returns: The new (m_for, m_against).
+
+        """
+        k = 1.0 - o * m_against                                # eq. 7's denominator
+        new_against = m_against * (1.0 - o)
+        new_against /= k
+        new_for = m_for * (1.0 - o)
+        new_for += o * (1.0 - m_against)
+        new_for /= k
+        return new_for, new_against
 
     @property
     def forgets(self) -> bool:

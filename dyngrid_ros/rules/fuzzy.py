@@ -60,6 +60,17 @@ class Fuzzy(Rule):
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
+        if np.ndim(obs) == 0:
+            if obs > 0:
+                grows, other, k = self.mu_occupied, self.mu_empty, p.k_occ * abs(obs)
+            else:
+                grows, other, k = self.mu_empty, self.mu_occupied, p.k_emp * abs(obs)
+            grows[cells] = self._union(grows[cells], k)                     # eq. 8
+            if p.union == 'weighted_average':
+                # The other set gets membership 0; only this union moves it.
+                other[cells] = self._union(other[cells], 0.0)
+            return
+        obs = np.asarray(obs, dtype=np.float64)
         strength = np.abs(obs)
         k_o = np.where(obs > 0, p.k_occ * strength, 0.0)       # o^k, the reading's sets
         k_e = np.where(obs < 0, p.k_emp * strength, 0.0)       # eps^k

@@ -53,4 +53,5 @@ class Histogramic(Rule):
         return self.cv == 0
 
     def belief(self) -> np.ndarray:
-        return self.cv * (2.0 / self.params.cv_max) - 1.0
+        # Divide last so that CV = cv_max gives exactly 1.
+        return self.cv * 2.0 / self.params.cv_max - 1.0

@@ -40,29 +40,33 @@ class Majority(Rule):
 
     def _allocate(self) -> None:
         n = self.params.memory
+        # votes[i, cell]: the memory, a ring buffer per cell; head: the next slot
+        # to overwrite (the oldest vote); total: the accumulated evidence S.
         self.votes = self._state('votes', (n,), np.int8, 0)
-        # Next slot to overwrite, sum S of the memory, and how many votes are not 0.
-        self.head = self._state('head', (), np.int16, 0)
+        self.head = self._state('head', (), np.intp, 0)
         self.total = self._state('total', (), np.int16, 0)
-        self.nonzero = self._state('nonzero', (), np.int16, 0)
+        # A flat view of the memory: slot (head, cell) is head * n_cells + cell.
+        self._flat = self.votes.reshape(-1)
         self._all = np.arange(self.n_cells)
 
-    def _push(self, cells: np.ndarray, vote: int | np.ndarray) -> None:
-        head = self.head[cells]
-        oldest = self.votes[head, cells]
-        self.votes[head, cells] = vote
+    def _push(self, cells: np.ndarray, head: np.ndarray, vote: int | np.ndarray) -> None:
+        """Replace the oldest vote of ``cells`` (whose heads are ``head``) by ``vote``."""
+        slot = head * self.n_cells
+        slot += cells
+        oldest = self._flat[slot]
+        self._flat[slot] = vote
         self.total[cells] += vote - oldest
-        self.nonzero[cells] += np.not_equal(vote, 0).astype(np.int16) - (oldest != 0)
         head += 1
         head[head == self.params.memory] = 0
-        self.head[cells] = head
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         if np.ndim(obs) == 0:
             vote = 1 if obs > 0 else -1
         else:
-            vote = np.where(obs > 0, 1, -1).astype(np.int8)
-        self._push(cells, vote)
+            vote = np.where(np.asarray(obs) > 0, 1, -1).astype(np.int8)
+        head = self.head[cells]
+        self._push(cells, head, vote)
+        self.head[cells] = head
 
     @property
     def forgets(self) -> bool:
@@ -70,14 +74,16 @@ class Majority(Rule):
 
     def _forget(self) -> None:
         # A neutral observation pushed into every cell's memory.
-        self._push(self._all, 0)
+        self._push(self._all, self.head, 0)
 
     def _at_initial(self) -> np.ndarray:
-        return self.nonzero == 0
+        return ~self.votes.any(axis=0)
 
     def belief(self) -> np.ndarray:
         p = self.params
         s = self.total.astype(np.float64)
-        magnitude = (np.abs(s) - p.noise_th) * (1.0 / (p.saturation_th - p.noise_th))
+        magnitude = np.abs(s)
+        magnitude -= p.noise_th
+        magnitude *= 1.0 / (p.saturation_th - p.noise_th)
         np.clip(magnitude, 0.0, 1.0, out=magnitude)
         return np.sign(s) * magnitude
