@@ -1,0 +1,91 @@
+# Defaults of the dyngrid_mapper node: the Pioneer 3-DX ring of SPEC section 6.
+# Use with: ros2 run dyngrid_ros mapper --ros-args --params-file config/pioneer16.yaml
+dyngrid_mapper:
+  ros__parameters:
+    # cell update rule
+    rule: 'differential'
+    # cell side (m)
+    resolution: 0.05
+    # side of the square robot-centred window (m)
+    size: 10.0
+    # rate of the local_map publication (Hz)
+    publish_rate: 10.0
+    # seconds between two forgetting steps
+    forgetting_period: 1.0
+    # how much newer than the last odometry (s) a reading may be and still be used
+    odom_tolerance: 0.2
+    # frame of the published grid (the odometry frame)
+    map_frame: 'odom'
+    # nav_msgs/Odometry topic
+    odom_topic: 'odom'
+    # x (m) of each sonar in the base frame, one per sonar topic
+    sensor_x: [0.069, 0.114, 0.148, 0.166, 0.166, 0.148, 0.114, 0.069, -0.157, -0.203, -0.237, -0.255, -0.255, -0.237, -0.203, -0.157]
+    # y (m) of each sonar in the base frame, one per sonar topic
+    sensor_y: [0.136, 0.119, 0.078, 0.027, -0.027, -0.078, -0.119, -0.136, -0.136, -0.119, -0.078, -0.027, 0.027, 0.078, 0.119, 0.136]
+    # yaw (rad) of each sonar in the base frame, one per sonar topic
+    sensor_yaw: [1.5707963267948966, 0.8726646259971648, 0.5235987755982988, 0.17453292519943295, -0.17453292519943295, -0.5235987755982988, -0.8726646259971648, -1.5707963267948966, -1.5707963267948966, -2.2689280275926285, -2.6179938779914944, -2.9670597283903604, 2.9670597283903604, 2.6179938779914944, 2.2689280275926285, 1.5707963267948966]
+    # sensor_msgs/Range topics, in the order of sensor_x/_y/_yaw
+    sonar_topics: ['sonar_0', 'sonar_1', 'sonar_2', 'sonar_3', 'sonar_4', 'sonar_5', 'sonar_6', 'sonar_7', 'sonar_8', 'sonar_9', 'sonar_10', 'sonar_11', 'sonar_12', 'sonar_13', 'sonar_14', 'sonar_15']
+    sonar:
+      # width w (m) of the band of surface evidence around the range; 0 = max(resolution, 0.05)
+      arc_width: 0.0
+      # full cone angle (rad) used instead of the message's; 0 = from the message
+      field_of_view: 0.0
+      # a reading at or beyond max_range (or +inf) clears the cone up to max_range; false drops it
+      clear_on_max_reading: true
+      # cells touched: the whole cone, or only those on the acoustic axis (Borenstein)
+      beam: 'cone'
+      # uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off with the angle from the axis and with range
+      evidence_profile: 'uniform'
+    probabilistic:
+      # p(occ | surface reading)
+      p_occ: 0.7
+      # p(occ | emptiness reading)
+      p_free: 0.3
+      # probabilities are clamped to [delta, 1 - delta]
+      delta: 1.0e-07
+      # forgetting step: log-odds *= decay (1 = no forgetting)
+      decay: 1.0
+    evidence:
+      # m(F) of a surface reading; its m(E) is 0
+      m_occ: 0.7
+      # m(E) of an emptiness reading; its m(F) is 0
+      m_emp: 0.7
+      # stored masses are clamped to [delta, 1 - delta]
+      delta: 1.0e-07
+      # forgetting step: both masses *= decay (1 = no forgetting)
+      decay: 1.0
+    fuzzy:
+      # occupied membership of a surface reading
+      k_occ: 0.7
+      # empty membership of an emptiness reading
+      k_emp: 0.7
+      # fuzzy union operator
+      union: 'algebraic_sum'
+      # weight of the new reading in weighted_average (Oriolo 1998)
+      weight: 0.3
+      # forgetting step: both memberships *= decay (1 = no forgetting)
+      decay: 1.0
+    histogramic:
+      # largest certainty value CV
+      cv_max: 15
+      # CV increase for a surface reading
+      increment: 3
+      # CV decrease for an emptiness reading
+      decrement: 1
+      # forgetting step: CV = floor(CV * decay) (1 = no forgetting)
+      decay: 1.0
+    differential:
+      # speed term: fraction of the way to certainty per reading
+      speed: 0.4
+      # run of same-sign readings after which seq(t) = 1
+      seq_length: 3
+      # forgetting step: e *= forgetting
+      forgetting: 0.98
+    majority:
+      # number N of last observations each cell remembers
+      memory: 10
+      # accumulated evidence |S| up to which belief is 0
+      noise_th: 2
+      # accumulated evidence |S| from which belief is ±1
+      saturation_th: 8

@@ -1,0 +1,268 @@
+"""
+The mapper pipeline: odometry and range readings in, the local grid out (SPEC §5–§7).
+
+The same code path serves the live node and offline bag processing: both call
+:meth:`Mapper.add_odometry` and :meth:`Mapper.add_range` with plain values in
+stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
+:meth:`Mapper.occupancy` when they publish. Every reading ends in exactly one
+outcome, counted in :attr:`Mapper.counts`.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+import logging
+import math
+from typing import Callable, NamedTuple
+
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.grid import ScrollingGrid
+from dyngrid_ros.odometry import OdometryHistory, Pose
+from dyngrid_ros.sonar import SonarModel
+import numpy as np
+
+__all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_OUTCOMES']
+
+#: Outcomes of a reading that changed the grid.
+APPLIED = ('echo', 'no_echo', 'too_close')
+#: Outcomes of a reading that was dropped, with what they mean.
+DROPPED = {
+    'bad_sensor': 'sensor index not in the ring',
+    'nan': 'range is NaN',
+    'bad_fov': 'field of view not in (0, 2 pi)',
+    'bad_limits': 'min_range / max_range not finite, or max_range <= min_range',
+    'below_min': 'finite range below min_range',
+    'clear_off': 'no echo, and sonar.clear_on_max_reading is false',
+    'no_odometry': 'no odometry received yet',
+    'too_old': 'stamp older than the odometry history',
+    'too_new': 'stamp newer than the last odometry by more than odom_tolerance',
+    'bad_stamp': 'stamp is not finite',
+}
+#: Outcomes of an odometry message, counted in the same Counter.
+ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order')
+
+_LOG = logging.getLogger('dyngrid_ros.mapper')
+
+
+class GridMessage(NamedTuple):
+    """
+    The published grid, shaped like ``nav_msgs/OccupancyGrid`` (SPEC §2).
+
+    ``data`` is int8, ``width * height`` long, row-major with row 0 at the
+    lowest y: -1 unknown, else 0..100. ``origin_x``/``origin_y`` is the
+    map-frame corner of cell (0, 0). ``stamp`` is the time the grid is for (or
+    None) and ``frame_id`` the map frame.
+    """
+
+    origin_x: float
+    origin_y: float
+    resolution: float
+    width: int
+    height: int
+    data: np.ndarray
+    stamp: float | None = None
+    frame_id: str = 'odom'
+
+
+class Mapper:
+    """
+    Readings and poses in, grid out.
+
+    :param config: The :class:`MapperConfig`.
+    :param on_warning: Called with a one-line message on an odometry jump
+        (the grid is reset); logs a warning when None.
+
+    :ivar counts: Counter of reading outcomes (:data:`APPLIED` and the keys of
+        :data:`DROPPED`) and of odometry outcomes (:data:`ODOM_OUTCOMES`).
+    :ivar resets: Number of grid resets caused by odometry jumps.
+    :ivar last_stamp: Newest stamp of accepted odometry or an applied reading.
+
+    """
+
+    def __init__(self, config: MapperConfig | None = None, *,
+                 on_warning: Callable[[str], None] | None = None) -> None:
+        self.config = config or MapperConfig()
+        c = self.config
+        self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params)
+        self.sonar = SonarModel(c.sonar, c.resolution, self.grid.n)
+        self.odometry = OdometryHistory(c.odom_tolerance, jump=0.5 * self.grid.size)
+        self.on_warning = on_warning or _LOG.warning
+        self.counts: Counter[str] = Counter()
+        self.resets = 0
+        self.last_stamp: float | None = None
+        self._placed = False
+        self._centre_stamp = -math.inf
+        self._sensors = [(s.x, s.y, s.yaw) for s in c.sensors]
+        self._clear_max = c.sonar.clear_on_max_reading
+
+    # -- summaries ----------------------------------------------------------
+
+    @property
+    def rule(self):
+        """Give the grid's rule, whose state is the map."""
+        return self.grid.rule
+
+    @property
+    def applied(self) -> int:
+        """Number of readings that changed the grid."""
+        return sum(self.counts[k] for k in APPLIED)
+
+    @property
+    def dropped(self) -> int:
+        """Number of readings dropped, whatever the reason."""
+        return sum(self.counts[k] for k in DROPPED)
+
+    def dropped_by_reason(self) -> dict[str, int]:
+        """Count dropped readings by reason (only reasons that occurred)."""
+        return {k: self.counts[k] for k in DROPPED if self.counts[k]}
+
+    @property
+    def pose(self) -> Pose | None:
+        """The latest robot pose from odometry, or None."""
+        latest = self.odometry.latest
+        return None if latest is None else latest[1]
+
+    # -- input ----------------------------------------------------------------
+
+    def add_odometry(self, stamp: float, x: float, y: float, yaw: float) -> str | None:
+        """
+        Add one robot pose (map frame) at ``stamp`` seconds.
+
+        A move of more than ``size / 2`` from the previous pose resets the grid
+        (counted in :attr:`resets`, with a warning).
+
+        :returns: None when accepted, else the reason it was dropped
+            (``'odom_not_finite'``, ``'odom_out_of_order'``).
+
+        """
+        stamp, x, y, yaw = float(stamp), float(x), float(y), float(yaw)
+        outcome = self.odometry.add(stamp, x, y, yaw)
+        if outcome == 'jump':
+            self.counts['odom_jump'] += 1
+            self.resets += 1
+            self.on_warning(
+                f'odometry jumped to ({x:.3f}, {y:.3f}) at t={stamp:.3f}: '
+                f'more than size/2 = {0.5 * self.grid.size:g} m in one message; grid reset '
+                f'({self.resets} reset(s) so far)')
+            self.grid.place(x, y)
+            self._centre_stamp = stamp
+            outcome = None
+        elif outcome is not None:
+            self.counts[outcome] += 1
+            return outcome
+        if not self._placed:
+            self.grid.place(x, y)
+            self._placed = True
+            self._centre_stamp = stamp
+        self.counts['odom'] += 1
+        self._seen(stamp)
+        return None
+
+    def add_range(self, stamp: float, sensor: int, range_: float, *, field_of_view: float,
+                  min_range: float, max_range: float) -> str:
+        """
+        Apply one range reading of sensor ``sensor`` (index into the ring).
+
+        :returns: The outcome counted: ``'echo'``, ``'no_echo'`` or
+            ``'too_close'`` for an applied reading, else a key of :data:`DROPPED`.
+
+        """
+        outcome = self._apply(stamp, sensor, range_, field_of_view, min_range, max_range)
+        self.counts[outcome] += 1
+        return outcome
+
+    def _apply(self, stamp: float, sensor: int, r: float, fov: float, min_range: float,
+               max_range: float) -> str:
+        if not (0 <= sensor < len(self._sensors)) or sensor != int(sensor):
+            return 'bad_sensor'
+        if r != r:
+            return 'nan'
+        fov = self.sonar.field_of_view(fov)
+        if not (0.0 < fov < 2.0 * math.pi):          # False for NaN too
+            return 'bad_fov'
+        if not (math.isfinite(min_range) and math.isfinite(max_range)
+                and 0.0 <= min_range < max_range):
+            return 'bad_limits'
+        if not math.isfinite(stamp):
+            return 'bad_stamp'
+        if r == -math.inf:
+            kind = 'too_close'
+        elif r >= max_range * (1.0 - 1e-6):
+            kind = 'no_echo'
+            if not self._clear_max:
+                return 'clear_off'
+        elif r < min_range:
+            return 'below_min'
+        else:
+            kind = 'echo'
+        odometry = self.odometry
+        why = odometry.check(stamp)
+        if why is not None:
+            return why
+        x, y, yaw = odometry.pose(stamp)
+        self._follow(stamp, x, y)
+        # The sensor's pose in the map frame.
+        px, py, pyaw = self._sensors[int(sensor)]
+        c, s = math.cos(yaw), math.sin(yaw)
+        grid = self.grid
+        res = grid.resolution
+        sx = x + c * px - s * py - grid.origin_col * res
+        sy = y + s * px + c * py - grid.origin_row * res
+        syaw = yaw + pyaw
+        sonar = self.sonar
+        if kind == 'echo':
+            cells = sonar.footprint(sx, sy, syaw, r, fov, max_range=max_range)
+        elif kind == 'no_echo':
+            cells = sonar.footprint(sx, sy, syaw, max_range, fov, max_range=max_range,
+                                    echo=False)
+        else:
+            cells = sonar.footprint(sx, sy, syaw, min_range, fov, max_range=max_range,
+                                    clear=False)
+        rule = grid.rule
+        rule.update(cells.empty, cells.empty_obs)
+        rule.update(cells.arc, cells.arc_obs)
+        self._seen(stamp)
+        return kind
+
+    def _follow(self, stamp: float, x: float, y: float) -> None:
+        # Shift the window for the pose at `stamp`, unless the window already
+        # follows a newer pose (a late reading must not drag it back).
+        if stamp >= self._centre_stamp:
+            self._centre_stamp = stamp
+            self.grid.centre_on(x, y)
+
+    def _seen(self, stamp: float) -> None:
+        if self.last_stamp is None or stamp > self.last_stamp:
+            self.last_stamp = stamp
+
+    # -- maintenance ------------------------------------------------------------
+
+    def forget(self) -> None:
+        """Run one forgetting step of the rule over every cell."""
+        self.grid.rule.forget()
+
+    def clear(self) -> None:
+        """Every cell back to unknown (odometry and counts are kept)."""
+        self.grid.clear()
+
+    # -- output ---------------------------------------------------------------
+
+    def occupancy(self, stamp: float | None = None) -> GridMessage:
+        """
+        Give the grid as published, after centring the window on the pose at ``stamp``.
+
+        :param stamp: Time the grid is for; None for the latest odometry.
+
+        """
+        latest = self.odometry.latest
+        if latest is not None:
+            t = latest[0] if stamp is None else float(stamp)
+            if self.odometry.check(t) is None:
+                pose = self.odometry.pose(t)
+                self._follow(t, pose.x, pose.y)
+        if stamp is None:
+            stamp = self.last_stamp
+        grid = self.grid
+        ox, oy = grid.origin
+        return GridMessage(ox, oy, grid.resolution, grid.n, grid.n, grid.occupancy_data(),
+                           stamp, self.config.map_frame)
