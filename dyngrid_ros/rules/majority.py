@@ -86,4 +86,6 @@ class Majority(Rule):
         magnitude -= p.noise_th
         magnitude *= 1.0 / (p.saturation_th - p.noise_th)
         np.clip(magnitude, 0.0, 1.0, out=magnitude)
-        return np.sign(s) * magnitude
+        belief = np.sign(s) * magnitude
+        belief += 0.0                          # no -0.0 when |S| <= noise_th
+        return belief
