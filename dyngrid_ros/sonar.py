@@ -37,8 +37,13 @@ SUBCELL = 4
 #: Smallest |o| that the tapered profile gives (observations are never 0).
 TAPER_FLOOR = 0.05
 #: Radii (metres) of the short templates; the last one covers the longest reading.
-_TIERS = (1.0, 2.5)
+_TIERS = (1.0, 2.0, 3.0, 4.0)
+#: Polar templates shared by every model, keyed by geometry, radius, fov, sub-cell.
+_TEMPLATES: dict[tuple, _Template] = {}
+_MAX_TEMPLATES = 8 * (len(_TIERS) + 1) * SUBCELL * SUBCELL
 _TWO_PI = 2.0 * math.pi
+_NO_CELLS = np.zeros(0, np.intp)
+_NO_CELLS.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -92,9 +97,11 @@ class _Template(NamedTuple):
     bearing: np.ndarray     # float64, non-decreasing, from -pi
     dist: np.ndarray        # float64, distance of the cell centre from the sensor
     flat: np.ndarray        # intp, row offset * width + column offset
-    col: np.ndarray         # int32 column offset from the sensor's cell
-    row: np.ndarray         # int32 row offset
-    reach: int              # largest |col| or |row| offset
+    col: np.ndarray         # int16 column offset from the sensor's cell
+    row: np.ndarray         # int16 row offset
+    pos: np.ndarray         # int32 [row + pos_k, col + pos_k] -> index, -1 if absent
+    pos_k: int
+    n_main: int             # cells before the repeated ones
 
 
 def _build_template(fx: float, fy: float, radius: float, resolution: float, width: int,
@@ -115,11 +122,12 @@ def _build_template(fx: float, fy: float, radius: float, resolution: float, widt
     extra = order[: np.searchsorted(bearing[order], -math.pi + wrap, 'right')]
     index = np.concatenate([order, extra])
     bearing = np.concatenate([bearing[order], bearing[extra] + _TWO_PI])
-    col = col[index].astype(np.int32)
-    row = row[index].astype(np.int32)
+    col = col[index].astype(np.int16)
+    row = row[index].astype(np.int16)
     flat = (row.astype(np.intp) * width + col).astype(np.intp)
-    reach = int(max(np.abs(col).max(initial=0), np.abs(row).max(initial=0)))
-    return _Template(bearing, dist[index], flat, col, row, reach)
+    pos = np.full((2 * k + 1, 2 * k + 1), -1, np.int32)
+    pos[row[:len(order)] + k, col[:len(order)] + k] = np.arange(len(order), dtype=np.int32)
+    return _Template(bearing, dist[index], flat, col, row, pos, k, len(order))
 
 
 class SonarModel:
@@ -142,7 +150,7 @@ class SonarModel:
         self.width = int(width)
         self.height = self.width if height is None else int(height)
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
-        self._templates: dict[tuple[float, float, int], _Template] = {}
+        self._long: dict[tuple[float, int, int], float] = {}
         self._tapered = self.params.evidence_profile == 'tapered'
         self._axis = self.params.beam == 'axis'
 
@@ -178,49 +186,93 @@ class SonarModel:
             near = far = range_
         if not clear:
             near = -1.0
-        half = 0.5 * field_of_view
-        res = self.resolution
-        gx, gy = x / res, y / res
-        base_c, base_r = math.floor(gx), math.floor(gy)
         if self._axis:
             return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
+        half = 0.5 * field_of_view
+        res = self.resolution
+        width = self.width
+        gx, gy = x / res, y / res
+        base_c, base_r = math.floor(gx), math.floor(gy)
         # The sub-cell position the template was made for.
         qx = min(int((gx - base_c) * SUBCELL), SUBCELL - 1)
         qy = min(int((gy - base_r) * SUBCELL), SUBCELL - 1)
         tpl = self._template(qx, qy, far, field_of_view)
         lo = (yaw - half + math.pi) % _TWO_PI - math.pi
-        i0 = int(tpl.bearing.searchsorted(lo, 'left'))
-        i1 = int(tpl.bearing.searchsorted(lo + 2.0 * half, 'right'))
+        hi = lo + 2.0 * half
+        bearing = tpl.bearing
+        i0 = int(bearing.searchsorted(lo, 'left'))
+        i1 = int(bearing.searchsorted(hi, 'right'))
         dist = tpl.dist[i0:i1]
         flat = tpl.flat[i0:i1]
         within = dist <= far if echo else dist < far
-        inside = self._inside(base_c, base_r, far)
-        if not inside:
-            col = tpl.col[i0:i1] + base_c
-            row = tpl.row[i0:i1] + base_r
-            within &= (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
-        base = base_r * self.width + base_c
+        if not self._inside(base_c, base_r, far):
+            if not (-far <= x <= width * res + far and -far <= y <= self.height * res + far):
+                return self._nothing()
+            self._clip(within, tpl, i0, i1, base_c, base_r, gx, gy, lo, hi, far)
+        base = base_r * width + base_c
         if echo:
             is_empty = dist < near
-            is_arc = within & ~is_empty
-            is_empty &= within
-            empty = flat[is_empty] + base
-            arc = flat[is_arc] + base
+            if not clear:
+                is_arc = within
+            else:
+                is_empty &= within
+                is_arc = within ^ is_empty
+            appended = self._axis_in_arc(tpl, i0, i1, is_empty, is_arc, x, y, yaw, range_,
+                                         base_c, base_r)
+            empty = flat[is_empty]
+            empty += base
+            arc = flat[is_arc]
+            if appended >= 0:
+                arc = np.append(arc, appended - base)
+            arc += base
         else:
-            empty = flat[within] + base
-            arc = flat[:0] + base
-        empty_obs: float | np.ndarray = -1.0
-        arc_obs: float | np.ndarray = 1.0
-        if self._tapered:
-            angle = tpl.bearing[i0:i1] - (lo + half)
-            strength = self._taper(angle, dist, half, max_range)
-            empty_obs = -strength[is_empty] if echo else -strength[within]
-            if echo:
-                arc_obs = strength[is_arc]
-        if echo:
-            empty, arc, empty_obs, arc_obs = self._with_axis_cell(
-                x, y, yaw, range_, near, empty, arc, empty_obs, arc_obs)
-        return Footprint(empty, arc, empty_obs, arc_obs)
+            empty = flat[within]
+            empty += base
+            arc = _NO_CELLS
+        if not self._tapered:
+            return Footprint(empty, arc, -1.0, 1.0)
+        angle = tpl.bearing[i0:i1] - (lo + half)
+        strength = self._taper(angle, dist, half, max_range)
+        if not echo:
+            return Footprint(empty, arc, -strength[within], 1.0)
+        arc_obs = strength[is_arc]
+        if appended >= 0:
+            arc_obs = np.append(arc_obs, 1.0)
+        return Footprint(empty, arc, -strength[is_empty], arc_obs)
+
+    def _nothing(self) -> Footprint:
+        return Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
+
+    def _axis_in_arc(self, tpl: _Template, i0: int, i1: int, is_empty: np.ndarray,
+                     is_arc: np.ndarray, x: float, y: float, yaw: float, range_: float,
+                     base_c: int, base_r: int) -> int:
+        """
+        Make sure the cell on the axis at distance r gets surface evidence.
+
+        Moves it from the empty cells to the arc when the cone has it, and
+        returns -1; returns its flat index when the cone misses it (it is then
+        appended to the arc), or -1 when it is outside the grid.
+        """
+        axis = self._axis_cell(x, y, yaw, range_)
+        if axis < 0:
+            return -1
+        dc = axis % self.width - base_c
+        dr = axis // self.width - base_r
+        k = tpl.pos_k
+        if abs(dc) <= k and abs(dr) <= k:
+            j = int(tpl.pos[dr + k, dc + k])
+            if j >= 0:
+                if not i0 <= j < i1:
+                    j += tpl.n_main
+                if i0 <= j < i1:
+                    j -= i0
+                    if is_arc[j]:
+                        return -1
+                    if is_empty[j]:
+                        is_empty[j] = False
+                        is_arc[j] = True
+                        return -1
+        return axis
 
     # -- internals ----------------------------------------------------------
 
@@ -229,20 +281,57 @@ class SonarModel:
         return (base_c - reach >= 0 and base_c + reach < self.width
                 and base_r - reach >= 0 and base_r + reach < self.height)
 
+    def _clip(self, within: np.ndarray, tpl: _Template, i0: int, i1: int, base_c: int,
+              base_r: int, gx: float, gy: float, lo: float, hi: float, far: float) -> None:
+        # Drop the cells outside the grid, testing only the sides of the grid
+        # that the cone's bounding box crosses. A touched cell's centre lies in
+        # the sector, so its column is within half a cell of the sector's box.
+        xs = [0.0, math.cos(lo), math.cos(hi)]
+        ys = [0.0, math.sin(lo), math.sin(hi)]
+        for k in range(-2, 7):
+            axis = 0.5 * math.pi * k
+            if lo < axis < hi:
+                xs.append(math.cos(axis))
+                ys.append(math.sin(axis))
+        reach = far / self.resolution
+        low_c, high_c = gx + min(xs) * reach < 1.0, gx + max(xs) * reach > self.width - 2
+        if low_c or high_c:
+            col = tpl.col[i0:i1]
+            if low_c:
+                within &= col >= -base_c
+            if high_c:
+                within &= col < self.width - base_c
+        low_r, high_r = gy + min(ys) * reach < 1.0, gy + max(ys) * reach > self.height - 2
+        if low_r or high_r:
+            row = tpl.row[i0:i1]
+            if low_r:
+                within &= row >= -base_r
+            if high_r:
+                within &= row < self.height - base_r
+
     def _template(self, qx: int, qy: int, far: float, fov: float) -> _Template:
         radius = next((t for t in _TIERS if far <= t), None)
         if radius is None:
-            # One long template, grown in steps of a metre when a longer reading comes.
-            radius = float(math.ceil(far + 1e-9))
-        key = (radius, fov, qx * SUBCELL + qy)
-        tpl = self._templates.get(key)
+            # One long template per sub-cell position, grown in steps of a
+            # quarter metre when a longer reading comes.
+            radius = self._long.get((fov, qx, qy), 0.0)
+            if far > radius:
+                old = (radius, fov, qx, qy)
+                radius = math.ceil(far * 4.0 + 1e-9) / 4.0
+                self._long[(fov, qx, qy)] = radius
+                _TEMPLATES.pop(self._key(old), None)
+        key = self._key((radius, fov, qx, qy))
+        tpl = _TEMPLATES.get(key)
         if tpl is None:
-            if len(self._templates) > 64 * SUBCELL * SUBCELL:
-                self._templates.clear()
+            if len(_TEMPLATES) > _MAX_TEMPLATES:
+                _TEMPLATES.clear()
             tpl = _build_template((qx + 0.5) / SUBCELL, (qy + 0.5) / SUBCELL, radius,
                                   self.resolution, self.width, fov)
-            self._templates[key] = tpl
+            _TEMPLATES[key] = tpl
         return tpl
+
+    def _key(self, key: tuple) -> tuple:
+        return (self.resolution, self.width) + key
 
     def sensor_cell_position(self, x: float, y: float) -> tuple[float, float]:
         """

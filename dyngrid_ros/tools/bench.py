@@ -1,0 +1,230 @@
+"""
+``dyngrid bench``: how fast the pipeline runs, per rule.
+
+The scenario is the default configuration (a 10 m window at 0.05 m, the Pioneer
+ring, 30 degree cones, 5 m maximum range) with the robot driving and turning,
+odometry at 10 Hz and the ring firing at its real rate. Ranges are a realistic
+indoor mix (walls between 0.3 and 5 m, some readings with no echo), and a
+second run uses only 5 m echoes, the worst case. The figures:
+
+- ``readings_per_s``: readings through the whole pipeline (pose, scroll,
+  cone, update) per second of wall time; ``reading_us_p50`` and
+  ``reading_us_p99``: time of one reading; ``readings_per_s_5m`` and
+  ``reading_us_p50_5m`` for the 5 m run;
+- ``scroll_us``: one-cell scroll of the window (median);
+- ``forget_us``: one forgetting step over the window (median);
+- ``publish_us``: producing the published int8 grid (median);
+- ``update_2600_us_p50``: one rule update of 2,600 distinct cells on a
+  200 x 200 grid (median); ``forget_200x200_us``: forgetting on that grid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any, Callable
+
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.mapper import Mapper
+from dyngrid_ros.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE
+from dyngrid_ros.rules import make_rule, rule_class, RULES
+import numpy as np
+
+__all__ = ['bench_rule', 'register', 'run', 'TARGETS']
+
+#: The figures to reach (SPEC/issue 3 and issue 2), checked in the text output.
+TARGETS = {
+    'readings_per_s': ('>=', 20000.0),
+    'publish_us': ('<=', 500.0),
+    'scroll_us': ('<=', 500.0),
+    'update_2600_us_p50': ('<=', 50.0),
+    'forget_200x200_us': ('<=', 1000.0),
+}
+
+_PERIOD = 0.02          # the ring fires two transducers every 40 ms: 50 readings/s
+_ODOM_PERIOD = 0.1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        'bench', help='measure the speed of the pipeline, per rule',
+        description=__doc__.split('\n\n', 1)[1] if __doc__ else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object keyed by rule name')
+    parser.add_argument('--rules', nargs='+', metavar='RULE', default=None,
+                        help=f'rules to measure (default: all of {", ".join(RULES)})')
+    parser.add_argument('--readings', type=int, default=4000, metavar='N',
+                        help='readings per rule and run (default 4000)')
+    parser.add_argument('--seed', type=int, default=1, help='random seed of the ranges')
+    parser.add_argument('--live', nargs=argparse.REMAINDER, default=None, metavar='ARGS',
+                        help='measure the live node instead (dyngrid_ros.live_bench); '
+                             'the remaining arguments go to it')
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark; print a table, or JSON with ``--json``."""
+    if args.live is not None:
+        return _live(args)
+    names = args.rules or list(RULES)
+    for name in names:
+        rule_class(name)                       # ParamError naming the rule
+    if args.readings < 100:
+        print(f'dyngrid bench: error: --readings={args.readings} is too few: expected >= 100',
+              file=sys.stderr)
+        return 2
+    results = {name: bench_rule(name, readings=args.readings, seed=args.seed)
+               for name in names}
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        _print_table(results)
+    return 0
+
+
+def _live(args: argparse.Namespace) -> int:
+    try:
+        from dyngrid_ros import live_bench
+    except ImportError as error:
+        print(f'dyngrid bench --live: not available ({error}); the live benchmark lives in '
+              'dyngrid_ros/live_bench.py', file=sys.stderr)
+        return 2
+    return int(live_bench.run(args) or 0)
+
+
+# -- the measurements -----------------------------------------------------------
+
+
+def _median_us(fn: Callable[[], Any], repeat: int) -> float:
+    times = []
+    clock = time.perf_counter_ns
+    for _ in range(repeat):
+        t0 = clock()
+        fn()
+        times.append(clock() - t0)
+    return float(np.median(times)) / 1000.0
+
+
+def _scenario(n: int, seed: int, five_metres: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges and sensor indices of ``n`` readings."""
+    rng = np.random.default_rng(seed)
+    sensors = np.arange(n) % 16
+    if five_metres:
+        ranges = np.full(n, 5.0 - 1e-3)
+    else:
+        # An indoor mix: walls anywhere in range, more of them near, 15 % no echo.
+        ranges = PIONEER_MIN_RANGE + 0.2 + rng.triangular(0.0, 0.0, 4.7, n)
+        ranges[rng.random(n) < 0.15] = PIONEER_MAX_RANGE
+    return ranges, sensors
+
+
+def _drive(mapper: Mapper, ranges: np.ndarray, sensors: np.ndarray,
+           t_start: float) -> tuple[np.ndarray, float, float]:
+    """Feed readings with odometry of a robot driving and turning; time each reading."""
+    clock = time.perf_counter_ns
+    times = np.empty(len(ranges), np.int64)
+    v, w = 0.5, 0.4                     # m/s and rad/s: a wide circle
+    next_odom = t_start
+    t = t_start
+    add_range, add_odometry = mapper.add_range, mapper.add_odometry
+    fov, lo, hi = PIONEER_FOV, PIONEER_MIN_RANGE, PIONEER_MAX_RANGE
+    wall0 = clock()
+    for i in range(len(ranges)):
+        t = t_start + i * _PERIOD
+        while next_odom <= t + 1e-9:
+            yaw = w * next_odom
+            add_odometry(next_odom, v / w * math.sin(yaw), v / w * (1.0 - math.cos(yaw)), yaw)
+            next_odom += _ODOM_PERIOD
+        t0 = clock()
+        add_range(t, int(sensors[i]), float(ranges[i]), field_of_view=fov, min_range=lo,
+                  max_range=hi)
+        times[i] = clock() - t0
+    wall = (clock() - wall0) / 1e9
+    return times, wall, t
+
+
+def bench_rule(name: str, *, readings: int = 4000, seed: int = 1) -> dict[str, float]:
+    """Measure every figure of one rule (see the module's docstring)."""
+    out: dict[str, float] = {}
+    mapper = Mapper(MapperConfig(rule=name))
+    t = 0.0
+    for label, five in (('', False), ('_5m', True)):
+        ranges, sensors = _scenario(readings, seed, five)
+        # A warm-up lap builds the cone templates and fills the grid.
+        _, _, t = _drive(mapper, ranges[:500], sensors[:500], t)
+        times, wall, t = _drive(mapper, ranges, sensors, t + _PERIOD)
+        us = times / 1000.0
+        if label:
+            out['readings_per_s' + label] = readings / wall
+            out['reading_us_p50' + label] = float(np.percentile(us, 50))
+        else:
+            out['readings_per_s'] = readings / wall
+            out['reading_us_p50'] = float(np.percentile(us, 50))
+            out['reading_us_p99'] = float(np.percentile(us, 99))
+            out['reading_us_mean'] = float(us.mean())
+            # A Pioneer ring gives 50 readings/s: the share of one core that takes.
+            out['pioneer_core_share'] = 50.0 * float(us.mean()) * 1e-6
+    grid = mapper.grid
+    steps = iter(range(10**9))
+    out['scroll_us'] = _median_us(lambda: grid.shift(1 if next(steps) % 2 else -1, 0), 200)
+    out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1 if next(steps) % 2 else -1),
+                                       200)
+    out['forget_us'] = _median_us(mapper.forget, 50)
+    out['publish_us'] = _median_us(mapper.occupancy, 200)
+    out['belief_us'] = _median_us(mapper.rule.belief, 200)
+    out.update(_rule_figures(name, seed))
+    out['cells'] = float(grid.n * grid.n)
+    return {k: round(v, 3) for k, v in out.items()}
+
+
+def _rule_figures(name: str, seed: int) -> dict[str, float]:
+    """Issue 2's figures: one 2,600-cell update and forgetting on 200 x 200 cells."""
+    rng = np.random.default_rng(seed)
+    rule = make_rule(name, 200 * 200)
+    picks = [np.sort(rng.choice(200 * 200, 2600, replace=False)) for _ in range(50)]
+    for cells in picks[:10]:
+        rule.update(cells, 1.0)
+    signs = iter(range(10**9))
+
+    def one() -> None:
+        k = next(signs)
+        rule.update(picks[k % 50], -1.0 if k % 3 else 1.0)
+
+    figures = {'update_2600_us_p50': _median_us(one, 400)}
+    figures['forget_200x200_us'] = _median_us(rule.forget, 50)
+    return figures
+
+
+def _print_table(results: dict[str, dict[str, float]]) -> None:
+    columns = [('readings_per_s', 'readings/s', '{:>10.0f}'),
+               ('reading_us_p50', 'p50 us', '{:>7.1f}'),
+               ('reading_us_p99', 'p99 us', '{:>7.1f}'),
+               ('readings_per_s_5m', '5m rd/s', '{:>8.0f}'),
+               ('scroll_us', 'scroll us', '{:>9.1f}'),
+               ('forget_us', 'forget us', '{:>9.1f}'),
+               ('publish_us', 'publish us', '{:>10.1f}'),
+               ('update_2600_us_p50', 'upd2600 us', '{:>10.1f}'),
+               ('forget_200x200_us', 'fgt200 us', '{:>9.1f}')]
+    header = f'{"rule":<14}' + ' '.join(f'{title:>{len(fmt.format(0))}}'
+                                         for _, title, fmt in columns)
+    print('dyngrid bench: default configuration (10 m at 0.05 m, Pioneer ring, 30 deg, 5 m), '
+          'robot driving and turning')
+    print(header)
+    missed = []
+    for name, figures in results.items():
+        cells = []
+        for key, _, fmt in columns:
+            cells.append(fmt.format(figures[key]))
+            target = TARGETS.get(key)
+            if target is not None:
+                op, value = target
+                ok = figures[key] >= value if op == '>=' else figures[key] <= value
+                if not ok:
+                    missed.append(f'{name} {key}={figures[key]:g} (target {op} {value:g})')
+        print(f'{name:<14}' + ' '.join(cells))
+    print('targets: ' + ', '.join(f'{k} {op} {v:g}' for k, (op, v) in TARGETS.items()))
+    print('all targets met' if not missed else 'missed: ' + '; '.join(missed))
