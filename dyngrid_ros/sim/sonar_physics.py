@@ -1,0 +1,188 @@
+"""
+Sonar physics that matter for grids, and the Pioneer firmware's firing schedule.
+
+A transducer's reading is the cone's first return: of all rays across the
+cone, the nearest surface that sends an echo back. A smooth surface sends it
+back only when the ray meets it within the critical angle of its normal
+(specular reflection); a ray that meets it more obliquely is reflected away,
+so a wall seen at a steep angle is missed and the reading comes from a farther
+surface in the cone, from the wall the axis ray is mirrored onto (multipath:
+the reading is the length of the folded path), or is no echo at all.
+On top of that: range noise growing with range, echoes lost at random, and
+occasional spurious short echoes (crosstalk between transducers firing
+together). Readings follow REP 117: no echo is +inf, an object closer than
+``min_range`` is -inf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+from dyngrid_ros.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE, SensorPose
+from dyngrid_ros.sim.robot import Trajectory
+from dyngrid_ros.sim.world import cast_rays, World
+import numpy as np
+
+__all__ = ['FIRING_PERIOD_NS', 'SonarModel', 'fire', 'firing_schedule']
+
+#: The firmware fires one transducer of each array every 40 ms.
+FIRING_PERIOD_NS = 40_000_000
+
+
+@dataclass(frozen=True)
+class SonarModel:
+    """
+    The physical model of one transducer; defaults are a Pioneer 3's.
+
+    ``critical_angle`` (rad) is the largest angle from a surface's normal at
+    which it still echoes, varied per reading by ±``critical_jitter`` (a
+    fraction); ``noise_sigma`` + ``noise_rel`` · r is the standard deviation of
+    the range noise (m); ``p_lost`` and ``p_crosstalk`` are per-reading
+    probabilities; ``n_rays`` = 0 casts one ray per degree of the cone.
+    """
+
+    fov: float = PIONEER_FOV
+    min_range: float = PIONEER_MIN_RANGE
+    max_range: float = PIONEER_MAX_RANGE
+    critical_angle: float = math.radians(22.0)
+    critical_jitter: float = 0.2
+    noise_sigma: float = 0.005
+    noise_rel: float = 0.01
+    p_lost: float = 0.005
+    p_crosstalk: float = 0.01
+    multipath: bool = True
+    quantum: float = 0.001
+    n_rays: int = 0
+
+    def __post_init__(self) -> None:
+        checks = [
+            ('fov', self.fov, 0.0 < self.fov < math.pi, '(0, pi)'),
+            ('min_range', self.min_range, 0.0 <= self.min_range < self.max_range,
+             '[0, max_range)'),
+            ('max_range', self.max_range, math.isfinite(self.max_range), 'finite'),
+            ('critical_angle', self.critical_angle, 0.0 < self.critical_angle <= math.pi / 2,
+             '(0, pi/2]'),
+            ('critical_jitter', self.critical_jitter, 0.0 <= self.critical_jitter < 1.0,
+             '[0, 1)'),
+            ('noise_sigma', self.noise_sigma, self.noise_sigma >= 0.0, '>= 0'),
+            ('noise_rel', self.noise_rel, self.noise_rel >= 0.0, '>= 0'),
+            ('p_lost', self.p_lost, 0.0 <= self.p_lost <= 1.0, '[0, 1]'),
+            ('p_crosstalk', self.p_crosstalk, 0.0 <= self.p_crosstalk <= 1.0, '[0, 1]'),
+            ('quantum', self.quantum, self.quantum >= 0.0, '>= 0'),
+            ('n_rays', self.n_rays, self.n_rays >= 0, '>= 0'),
+        ]
+        for name, value, ok, allowed in checks:
+            if not ok:
+                raise ValueError(f'sonar model {name} = {value} is out of range {allowed}')
+
+    @property
+    def rays(self) -> int:
+        """Rays cast across the cone (odd, so one lies on the axis)."""
+        n = self.n_rays or max(5, int(math.ceil(math.degrees(self.fov))) + 1)
+        return n | 1
+
+    def sigma(self, r: np.ndarray) -> np.ndarray:
+        return self.noise_sigma + self.noise_rel * r
+
+
+def firing_schedule(duration_ns: int, *, n_sensors: int = 16, array_size: int = 8,
+                    period_ns: int = FIRING_PERIOD_NS, offset_ns: int = 5_000_000
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the firmware's schedule: each array fires its next transducer every period.
+
+    The ring is split into arrays of ``array_size`` (front 0-7, rear 8-15 on a
+    Pioneer) that fire at the same time; within an array the transducers fire
+    in order. ``offset_ns`` moves the first slot off the odometry instants.
+
+    :returns: ``(times_ns (K,), sensors (K, n_arrays))``.
+    """
+    n_arrays = max(1, -(-n_sensors // array_size))
+    k = np.arange(max(0, (int(duration_ns) - offset_ns + period_ns - 1) // period_ns),
+                  dtype=np.int64)
+    k = k[offset_ns + k * period_ns < duration_ns]
+    sensors = np.array([a * array_size + k % array_size for a in range(n_arrays)]).T
+    sensors = np.where(sensors < n_sensors, sensors, -1)
+    return offset_ns + k * period_ns, sensors.reshape(-1, n_arrays)
+
+
+def _sensor_poses(truth: Trajectory, t: np.ndarray, ring: Sequence[SensorPose],
+                  sensors: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x, y, yaw = truth.at(t)
+    table = np.asarray(ring, dtype=float)[sensors]            # (K, S, 3)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    sx = x[:, None] + c * table[..., 0] - s * table[..., 1]
+    sy = y[:, None] + s * table[..., 0] + c * table[..., 1]
+    return sx, sy, yaw[:, None] + table[..., 2]
+
+
+def fire(world: World, truth: Trajectory, ring: Sequence[SensorPose], t: np.ndarray,
+         sensors: np.ndarray, model: SonarModel, rng: np.random.Generator) -> np.ndarray:
+    """
+    Simulate the readings of ``sensors`` (K, S) fired at instants ``t`` (K,) seconds.
+
+    The robot's true pose at each instant places the transducers; all rays of
+    all transducers of the batch are cast at once.
+
+    :returns: ranges (K, S) in metres, +inf for no echo, -inf for too close.
+    """
+    t = np.asarray(t, dtype=float)
+    k, s = sensors.shape
+    n = model.rays
+    sx, sy, syaw = _sensor_poses(truth, t, ring, np.clip(sensors, 0, None))
+    half = model.fov / 2
+    offsets = np.linspace(-half, half, n)
+    angle = (syaw[..., None] + offsets).reshape(k, s * n)
+    ox = np.repeat(sx, n, axis=1)
+    oy = np.repeat(sy, n, axis=1)
+    dx, dy = np.cos(angle), np.sin(angle)
+    segments = world.segments_at(t)
+    discs = world.discs_at(t)
+    dist, cos_inc, nx, ny = cast_rays(ox, oy, dx, dy, segments, discs)
+    dist = dist.reshape(k, s, n)
+    cos_inc = cos_inc.reshape(k, s, n)
+
+    # Random draws of a fixed shape, so a seed gives the same run whatever happens.
+    jitter = rng.uniform(-1.0, 1.0, (k, s))
+    lost = rng.random((k, s)) < model.p_lost
+    crosstalk = rng.random((k, s)) < model.p_crosstalk
+    spurious = rng.random((k, s))
+    noise = rng.standard_normal((k, s))
+
+    critical = model.critical_angle * (1.0 + model.critical_jitter * jitter)
+    echoes = cos_inc >= np.cos(np.minimum(critical, math.pi / 2))[..., None]
+    first = np.where(echoes, dist, np.inf).min(axis=-1)
+
+    if model.multipath:
+        # The axis ray, mirrored by the surface it met, may find a surface that
+        # sends the sound back the same way: the reading is the folded path.
+        axis = n // 2
+        d1 = dist[..., axis]
+        todo = ~np.isfinite(first) & np.isfinite(d1) & (d1 < model.max_range)
+        if todo.any():
+            kk, ss = np.nonzero(todo)
+            col = ss * n + axis
+            rdx, rdy = dx[kk, col], dy[kk, col]
+            mnx, mny = nx.reshape(k, s * n)[kk, col], ny.reshape(k, s * n)[kk, col]
+            dot = rdx * mnx + rdy * mny
+            bdx, bdy = rdx - 2 * dot * mnx, rdy - 2 * dot * mny
+            px = ox[kk, col] + d1[kk, ss] * rdx + 1e-6 * bdx
+            py = oy[kk, col] + d1[kk, ss] * rdy + 1e-6 * bdy
+            d2, c2, _, _ = cast_rays(px[:, None], py[:, None], bdx[:, None], bdy[:, None],
+                                     segments[kk], discs[kk])
+            back = c2[:, 0] >= np.cos(np.minimum(critical[kk, ss], math.pi / 2))
+            folded = np.where(back, d1[kk, ss] + d2[:, 0], np.inf)
+            first[kk, ss] = folded
+
+    r = first + model.sigma(np.where(np.isfinite(first), first, 0.0)) * noise
+    r = np.where(lost, np.inf, r)
+    short = model.min_range + spurious * (np.minimum(r, model.max_range) - model.min_range)
+    r = np.where(crosstalk & (r > model.min_range), short, r)
+    if model.quantum > 0:
+        finite = np.isfinite(r)
+        r[finite] = np.round(r[finite] / model.quantum) * model.quantum
+    r = np.where(r >= model.max_range, np.inf, r)
+    r = np.where(r < model.min_range, -np.inf, r)
+    return r

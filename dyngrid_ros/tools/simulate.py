@@ -1,0 +1,103 @@
+"""``dyngrid simulate``: write a synthetic sonar log of a scene as an MCAP rosbag2."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from dyngrid_ros.bagio import BagError
+from dyngrid_ros.sim.scenes import SCENES
+from dyngrid_ros.sim.simulator import MAX_DURATION, simulate
+
+__all__ = ['register', 'run']
+
+
+def _duration(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not (math.isfinite(value) and 0 < value <= MAX_DURATION):
+        raise argparse.ArgumentTypeError(
+            f'{text} is out of range (0, {MAX_DURATION:g}] seconds')
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'{text} is negative (seeds are integers >= 0)')
+    return value
+
+
+def _fov(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not (0 < value < math.pi):
+        raise argparse.ArgumentTypeError(f'{text} is out of range (0, pi) radians')
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    scenes = '\n'.join(f'  {name:13s} {spec.description} (default {spec.default_duration:g} s)'
+                       for name, spec in SCENES.items())
+    parser = subparsers.add_parser(
+        'simulate', help='write a synthetic sonar log of a scene as an MCAP rosbag2',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description='Simulate a Pioneer 3-DX with its 16-sonar ring in a 2-D world and '
+                    'write /sonar_0 ... /sonar_15 (sensor_msgs/msg/Range), /odom '
+                    '(nav_msgs/msg/Odometry, 20 Hz) and /ground_truth '
+                    '(nav_msgs/msg/OccupancyGrid of the true occupancy around the robot, '
+                    '2 Hz) to a rosbag2 directory with MCAP storage that ros2 bag play '
+                    'plays. The same seed gives the same bag.\n\nscenes:\n' + scenes)
+    parser.add_argument('--scene', required=True, choices=list(SCENES),
+                        help='the scene to simulate')
+    parser.add_argument('--duration', type=_duration, default=None, metavar='S',
+                        help="seconds of log (default: the scene's)")
+    parser.add_argument('--seed', type=_seed, default=0, metavar='K',
+                        help='random seed of the sonar noise and odometry drift (default 0)')
+    parser.add_argument('--fov', type=_fov, default=None, metavar='RAD',
+                        help='field of view of the transducers in radians (default 0.5236, '
+                             'a Pioneer 3; 0.2618 for a Pioneer 2)')
+    parser.add_argument('--drift', action='store_true',
+                        help='odometry drifts from the true pose (scale errors and noise)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace the output bag if it exists')
+    parser.add_argument('--out', required=True, metavar='BAG',
+                        help='the rosbag2 directory to write (must not exist)')
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    show = sys.stderr.isatty()
+    started = time.monotonic()
+
+    def progress(fraction: float) -> None:
+        print(f'\rsimulate {args.scene}: {100 * fraction:3.0f}%', end='', file=sys.stderr,
+              flush=True)
+
+    try:
+        summary = simulate(args.out, args.scene, duration=args.duration, seed=args.seed,
+                           fov=args.fov, drift=args.drift, overwrite=args.overwrite,
+                           progress=progress if show else None)
+    except (BagError, ValueError) as error:
+        if show:
+            print(file=sys.stderr)
+        print(f'dyngrid simulate: error: {error}', file=sys.stderr)
+        return 1
+    if show:
+        print(file=sys.stderr)
+    counts = summary['counts']
+    sonars = sum(n for topic, n in counts.items() if topic.startswith('/sonar_'))
+    print(f"wrote {summary['path']}: {summary['scene']}, {summary['duration']:g} s, "
+          f"{sonars} sonar readings, {counts['/odom']} odometry, "
+          f"{counts['/ground_truth']} ground truth, {summary['size_bytes'] / 1e6:.2f} MB "
+          f'in {time.monotonic() - started:.1f} s')
+    return 0
