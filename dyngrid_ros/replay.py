@@ -1,0 +1,350 @@
+"""
+Offline replay of a sonar log through the mapper, on bag time (no ROS graph).
+
+The same loop serves ``dyngrid process``, ``dyngrid compare`` and the tests.
+Messages are taken in the bag's order (log time, the order in which
+``dyngrid play`` and ``ros2 bag play`` deliver them) and handed to a
+:class:`~dyngrid_ros.mapper.Mapper` exactly as the node does:
+
+- ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_range(header stamp,
+  i, range, field_of_view=, min_range=, max_range=)``;
+- ``nav_msgs/msg/Odometry``: ``add_odometry(header stamp, x, y, yaw)`` with the
+  yaw of the orientation quaternion.
+
+Timers, mirroring the node (``dyngrid_ros/node.py``) with ``use_sim_time:=true``:
+the node creates its two timers, publishing every ``1 / publish_rate`` first
+and forgetting every ``forgetting_period`` second, when it starts, before
+any ``/clock`` has arrived (ROS time 0). rcl keeps a timer's phase: after the
+first ``/clock`` at ``t0`` both timers fire at each multiple of their period
+on the bag clock after ``t0`` (``k * period > t0``), whatever ``t0`` is. (At
+``t0`` itself rcl also fires each timer once; the map is still empty then,
+so the replay leaves that empty publish out. For a bag starting at a
+multiple of the period, as simulated bags do, the schedule is the same as
+``t0 + k * period``.) Here ``t0`` is the log time of the bag's first message
+(the first ``/clock`` that ``dyngrid play --clock`` publishes). Every
+deadline before a message's log time ``t`` fires before the message is
+applied, a deadline equal to ``t`` after the messages logged at ``t``: the
+player publishes ``/clock`` at ``t`` just before such a message, and the
+executor runs the clock callback and the message's callback in one round,
+the timer (now due) in the next. Deadlines fire in time order; when both
+timers are due at the same instant, publishing runs before forgetting (the
+executor takes ready timers in their order of creation). Deadlines are integer
+nanoseconds ``k * period``, so they do not drift over long bags. The
+deadlines up to the last message's time fire; nothing after it: the clock
+stops there.
+
+A published frame carries, as the node's ``local_map`` does, the stamp of the
+newest applied reading in its header (:attr:`MapFrame.header_ns`) and the
+timer's time as its own time (:attr:`MapFrame.stamp_ns`, the log time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+from dyngrid_ros.bagio import bag_info, BagError, normalize_type, read_messages
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.mapper import APPLIED, Mapper
+import numpy as np
+
+__all__ = ['MapFrame', 'RANGE_TYPE', 'ODOMETRY_TYPE', 'GRID_TYPE', 'ReplayError', 'TruthFrame',
+           'TruthGrid', 'TopicPlan', 'load_messages', 'replay', 'replay_messages',
+           'resolve_topic', 'yaw_from_quaternion']
+
+RANGE_TYPE = 'sensor_msgs/msg/Range'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+GRID_TYPE = 'nav_msgs/msg/OccupancyGrid'
+
+#: Topic of the simulator's true occupancy (SPEC §9).
+GROUND_TRUTH_TOPIC = '/ground_truth'
+
+
+class ReplayError(BagError):
+    """The bag cannot be replayed: a topic is missing or has the wrong type."""
+
+
+@dataclass(frozen=True)
+class TruthGrid:
+    """
+    A ground-truth occupancy grid as plain values.
+
+    :ivar data: int8 per cell, row-major, row 0 at the lowest y: 100 occupied,
+        0 free, -1 unknown (values in between are read as occupied from 50).
+    :ivar yaw: Rotation of the grid in its frame (0 for an axis-aligned grid).
+
+    """
+
+    origin_x: float
+    origin_y: float
+    resolution: float
+    width: int
+    height: int
+    data: np.ndarray
+    yaw: float = 0.0
+    frame_id: str = ''
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """
+    One grid the mapper published, at a publish deadline on bag time.
+
+    :ivar grid: The mapper's :class:`~dyngrid_ros.mapper.GridMessage` (its
+        ``data`` may be a view of the mapper's buffer: copy it to keep it).
+    :ivar pose: The robot's pose ``(x, y, yaw)`` from the last odometry
+        message, or None before the first.
+    :ivar header_ns: The header stamp the node gives this grid: the newest
+        applied reading's stamp (``stamp_ns`` before the first).
+
+    """
+
+    stamp_ns: int
+    grid: Any
+    pose: tuple[float, float, float] | None
+    header_ns: int
+
+
+def _publish(mapper: Mapper, stamp_ns: int, newest_ns: int | None,
+             pose: tuple[float, float, float] | None) -> MapFrame:
+    # As the node: centred on the latest odometry, stamped with the newest reading.
+    return MapFrame(stamp_ns, mapper.occupancy(), pose,
+                    stamp_ns if newest_ns is None else newest_ns)
+
+
+@dataclass(frozen=True)
+class TruthFrame:
+    """One ``/ground_truth`` message of the bag, with the robot's pose at that time."""
+
+    stamp_ns: int
+    grid: TruthGrid
+    pose: tuple[float, float, float] | None
+
+
+def resolve_topic(name: str, namespace: str = '/') -> str:
+    """Resolve a node's relative topic name (``sonar_0``) to the bag's (``/sonar_0``)."""
+    if name.startswith('/'):
+        return name
+    namespace = '/' + namespace.strip('/')
+    return (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rotation about z) of a quaternion, in radians."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def truth_grid(msg: Any) -> TruthGrid:
+    """Convert a deserialised ``nav_msgs/msg/OccupancyGrid`` to a :class:`TruthGrid`."""
+    info = msg.info
+    q = info.origin.orientation
+    data = np.asarray(msg.data, dtype=np.int8).reshape(-1)
+    width, height = int(info.width), int(info.height)
+    if data.size != width * height:
+        raise ReplayError(
+            f'ground truth grid has {data.size} cells, expected {width}x{height}')
+    return TruthGrid(float(info.origin.position.x), float(info.origin.position.y),
+                     float(info.resolution), width, height, data,
+                     yaw_from_quaternion(q.x, q.y, q.z, q.w), str(msg.header.frame_id))
+
+
+@dataclass(frozen=True)
+class TopicPlan:
+    """
+    Which bag topics feed the mapper, resolved from a config.
+
+    :ivar sonars: Bag topic name -> sensor index.
+    :ivar odom: Bag topic of the odometry.
+    :ivar truth: Bag topic of the ground truth, or None to ignore it.
+
+    """
+
+    sonars: dict[str, int]
+    odom: str
+    truth: str | None
+
+    @classmethod
+    def from_config(cls, config: MapperConfig, *, namespace: str = '/',
+                    truth: str | None = GROUND_TRUTH_TOPIC) -> TopicPlan:
+        sonars = {resolve_topic(t, namespace): i for i, t in enumerate(config.sonar_topics)}
+        return cls(sonars, resolve_topic(config.odom_topic, namespace), truth)
+
+    @property
+    def topics(self) -> list[str]:
+        """Every topic the replay reads."""
+        names = list(self.sonars) + [self.odom]
+        return names + ([self.truth] if self.truth else [])
+
+    def expected_type(self, topic: str) -> str | None:
+        if topic in self.sonars:
+            return RANGE_TYPE
+        if topic == self.odom:
+            return ODOMETRY_TYPE
+        if topic == self.truth:
+            return GRID_TYPE
+        return None
+
+    def check(self, topic_types: dict[str, str], counts: dict[str, int] | None = None
+              ) -> None:
+        """
+        Check a bag's topics against the plan before replaying it.
+
+        :param topic_types: Topic -> message type, as the bag declares them.
+        :param counts: Topic -> message count, if known.
+        :raises ReplayError: naming the missing topics or the wrong types.
+        """
+        counts = counts or {}
+        for topic, kind in sorted(topic_types.items()):
+            want = self.expected_type(topic)
+            if want is not None and kind != want:
+                raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
+        present = [t for t in self.sonars if t in topic_types and counts.get(t, 1) > 0]
+        if not present:
+            raise ReplayError(
+                f'no sonar messages: none of the {len(self.sonars)} sonar topics '
+                f'({_span(list(self.sonars))}) is in the bag')
+        if self.odom not in topic_types or counts.get(self.odom, 1) == 0:
+            raise ReplayError(f'no odometry messages: topic {self.odom} is not in the bag')
+
+
+def _span(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else f'{names[0]} ... {names[-1]}'
+
+
+def _open(path: Any, plan: TopicPlan) -> Any:
+    """Check the bag's topics against ``plan`` and open it for reading."""
+    info = bag_info(path)
+    topics = info['topics']
+    plan.check({t: normalize_type(v['type']) for t, v in topics.items()},
+               {t: v['count'] for t, v in topics.items()})
+    optional = {t: RANGE_TYPE for t in plan.sonars}
+    if plan.truth:
+        optional[plan.truth] = GRID_TYPE
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
+
+
+def load_messages(path: Any, plan: TopicPlan) -> list[tuple[str, int, Any]]:
+    """
+    Read the plan's topics of a bag into memory (to replay it with several rules).
+
+    :raises BagError: for a bad bag, :class:`ReplayError` for missing topics or
+        wrong types.
+    """
+    with _open(path, plan) as messages:
+        return list(messages)
+
+
+def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
+           progress: Callable[[int], None] | None = None,
+           mapper: Mapper | None = None) -> Iterator[MapFrame | TruthFrame]:
+    """
+    Replay the bag at ``path`` through a new mapper built from ``config``.
+
+    Yields a :class:`MapFrame` for every publish and a :class:`TruthFrame`
+    for every ground-truth message, in time order.
+
+    :raises BagError: for a bad bag (:class:`ReplayError`, a subclass, for
+        missing topics or topics of the wrong type).
+    """
+    plan = plan or TopicPlan.from_config(config)
+    with _open(path, plan) as messages:
+        yield from replay_messages(messages, config, plan=plan, progress=progress,
+                                   mapper=mapper)
+
+
+def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, *,
+                    plan: TopicPlan | None = None,
+                    progress: Callable[[int], None] | None = None,
+                    mapper: Mapper | None = None) -> Iterator[MapFrame | TruthFrame]:
+    """
+    Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
+
+    :param progress: Called with the log time of every 1000th message.
+    :param mapper: The mapper to feed (a new one from ``config`` by default);
+        after the generator is exhausted it holds the final state and counts.
+    :raises ReplayError: if a topic carries the wrong message type, or when
+        the log has no odometry or no sonar message at all.
+    """
+    plan = plan or TopicPlan.from_config(config)
+    mapper = mapper if mapper is not None else Mapper(config)
+    sonars = plan.sonars
+    odom_topic = plan.odom
+    truth_topic = plan.truth
+    forget_ns = int(round(config.forgetting_period * 1e9))
+    publish_ns = int(round(1e9 / config.publish_rate))
+    checked: set[str] = set()
+    started = False
+    k_forget = k_publish = 0
+    next_forget = next_publish = 0
+    pose: tuple[float, float, float] | None = None
+    newest: int | None = None
+    n_range = n_odom = 0
+    count = 0
+    last_ns = 0
+    for topic, log_ns, msg in messages:
+        if topic not in checked:
+            want = plan.expected_type(topic)
+            if want is None:
+                continue
+            kind = getattr(msg, '__msgtype__', want)
+            if kind != want:
+                raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
+            checked.add(topic)
+        if not started:
+            started = True
+            k_forget, k_publish = log_ns // forget_ns + 1, log_ns // publish_ns + 1
+            next_forget, next_publish = k_forget * forget_ns, k_publish * publish_ns
+        # Fire every timer deadline before this message's time, in order.
+        while next_forget < log_ns or next_publish < log_ns:
+            if next_publish <= next_forget:
+                yield _publish(mapper, next_publish, newest, pose)
+                k_publish += 1
+                next_publish = k_publish * publish_ns
+            else:
+                mapper.forget()
+                k_forget += 1
+                next_forget = k_forget * forget_ns
+        last_ns = log_ns
+        sensor = sonars.get(topic)
+        if sensor is not None:
+            stamp = _stamp_ns(msg.header)
+            outcome = mapper.add_range(stamp * 1e-9, sensor, float(msg.range),
+                                       field_of_view=float(msg.field_of_view),
+                                       min_range=float(msg.min_range),
+                                       max_range=float(msg.max_range))
+            if outcome in APPLIED and (newest is None or stamp > newest):
+                newest = stamp
+            n_range += 1
+        elif topic == odom_topic:
+            p = msg.pose.pose
+            q = p.orientation
+            yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
+            if mapper.add_odometry(_stamp_ns(msg.header) * 1e-9, float(p.position.x),
+                                   float(p.position.y), yaw) is None:
+                pose = (float(p.position.x), float(p.position.y), yaw)
+            n_odom += 1
+        elif topic == truth_topic:
+            yield TruthFrame(log_ns, truth_grid(msg), pose)
+        count += 1
+        if progress is not None and count % 1000 == 0:
+            progress(log_ns)
+    # The clock stops at the last message: the deadlines up to it still fire.
+    while started and (next_forget <= last_ns or next_publish <= last_ns):
+        if next_publish <= next_forget:
+            yield _publish(mapper, next_publish, newest, pose)
+            k_publish += 1
+            next_publish = k_publish * publish_ns
+        else:
+            mapper.forget()
+            k_forget += 1
+            next_forget = k_forget * forget_ns
+    if n_odom == 0:
+        raise ReplayError(f'no odometry messages on {odom_topic}')
+    if n_range == 0:
+        raise ReplayError(
+            f'no sonar messages on any of the {len(sonars)} sonar topics ({_span(list(sonars))})')

@@ -1,0 +1,294 @@
+"""
+``dyngrid process``: replay a sonar bag through the mapper offline, on bag time.
+
+Writes ``/local_map`` (nav_msgs/msg/OccupancyGrid at ``publish_rate``) to an
+MCAP rosbag2 directory, and optionally the scene metrics (JSON) and a picture
+(PNG: the final map beside the ground truth; GIF: the whole run). Every output
+is complete or absent: the bag is written under a temporary name and renamed
+at the end, the metrics and picture are renamed into place only after it; an
+error or Ctrl-C leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+from contextlib import ExitStack
+import json
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, ns_to_stamp, OCCUPANCY_GRID,
+                               occupancy_grid_msg)
+from dyngrid_ros.config import load_params_file, MapperConfig
+from dyngrid_ros.params import ParamError
+from dyngrid_ros.rules import RULES
+import yaml
+
+__all__ = ['MAP_TOPIC', 'build_config', 'parse_param', 'process', 'register', 'run']
+
+#: The output topic, as the node publishes it (in the root namespace).
+MAP_TOPIC = '/local_map'
+
+
+def parse_param(text: str) -> tuple[str, Any]:
+    """Parse ``NAME=VALUE`` (the value read as YAML: ``12``, ``0.1``, ``true``, ``[1, 2]``)."""
+    name, sep, value = text.partition('=')
+    name = name.strip()
+    if not sep or not name:
+        raise ParamError(f'--param {text!r} is not NAME=VALUE (e.g. majority.memory=12)')
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else ''
+    except yaml.YAMLError:
+        parsed = value
+    if isinstance(parsed, (dict, type(None))):
+        parsed = value
+    return name, parsed
+
+
+def build_config(*, rule: str | None = None, params: Sequence[str] = (),
+                 params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
+                 odom_topic: str | None = None) -> MapperConfig:
+    """
+    Build the mapper's configuration the way the node does.
+
+    Order of precedence: ``--params-file`` < ``--param`` < ``--rule`` and the
+    topic options.
+
+    :raises ParamError: naming a bad parameter.
+    """
+    values: dict[str, Any] = {}
+    if params_file:
+        values.update(load_params_file(params_file))
+    for text in params:
+        name, value = parse_param(text)
+        values[name] = value
+    if rule is not None:
+        values['rule'] = rule
+    if sonar_topics:
+        values['sonar_topics'] = list(sonar_topics)
+    if odom_topic:
+        values['odom_topic'] = odom_topic
+    return MapperConfig.from_parameters(values)
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = True) -> None:
+    """Add the options that configure the mapper (shared by ``process`` and ``compare``)."""
+    if with_rule:
+        parser.add_argument('--rule', choices=list(RULES), default=None,
+                            help='cell update rule (default: from --params-file, else '
+                                 'differential)')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a node parameter, e.g. majority.memory=12 or resolution=0.1 '
+                             '(repeatable; names as in config/pioneer16.yaml)')
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='a ros__parameters YAML file, as for the node')
+    parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
+                        help='the sonar topics in sensor order (default sonar_0 ... sonar_15)')
+    parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
+    parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
+                        help='the ground-truth grid topic for metrics (default /ground_truth)')
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'process', help='replay a sonar bag through the mapper offline',
+        description=__doc__.split('\n\n')[0].strip('\n') + ' ' + ' '.join(
+            __doc__.split('\n\n')[1].split()),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('bag', help='input rosbag2 directory (MCAP or sqlite3) or ROS 1 bag')
+    add_config_arguments(parser)
+    parser.add_argument('--out', required=True, metavar='OUTBAG',
+                        help='output rosbag2 directory (MCAP) with /local_map')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace existing outputs (only once the new ones are complete)')
+    parser.add_argument('--metrics', metavar='FILE.json',
+                        help='write the scene metrics (needs the ground-truth topic)')
+    parser.add_argument('--render', metavar='FILE.png|FILE.gif',
+                        help='the final map beside the ground truth (.png) or the whole '
+                             'run (.gif)')
+    parser.add_argument('--gif-interval', type=float, default=0.5, metavar='S',
+                        help='seconds of bag time between GIF frames (default 0.5)')
+    parser.set_defaults(func=run)
+
+
+class _Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, start_ns: int, end_ns: int, stream: Any = None) -> None:
+        self.stream = stream or sys.stderr
+        self.enabled = bool(getattr(self.stream, 'isatty', lambda: False)())
+        self.start, self.span = start_ns, max(end_ns - start_ns, 1)
+        self._last = 0.0
+
+    def __call__(self, now_ns: int) -> None:
+        if not self.enabled:
+            return
+        wall = time.monotonic()
+        if wall - self._last < 0.1:
+            return
+        self._last = wall
+        self.draw(min(1.0, max(0.0, (now_ns - self.start) / self.span)))
+
+    def draw(self, fraction: float) -> None:
+        width = 30
+        done = int(round(fraction * width))
+        seconds = fraction * self.span * 1e-9
+        self.stream.write(f'\r[{"#" * done}{"." * (width - done)}] {fraction:4.0%} '
+                          f'{seconds:7.1f} / {self.span * 1e-9:.1f} s')
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.draw(1.0)
+            self.stream.write('\n')
+            self.stream.flush()
+
+
+def _check_output(path: str | None, suffixes: Sequence[str], what: str,
+                  overwrite: bool) -> Path | None:
+    if path is None:
+        return None
+    target = Path(path)
+    if target.suffix.lower() not in suffixes:
+        raise BagError(f'{what} {path} must end in {" or ".join(suffixes)}')
+    if target.exists() and not overwrite:
+        raise BagError(f'output {path} exists already (use --overwrite)')
+    return target
+
+
+def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.PathLike[str], *,
+            metrics: str | os.PathLike[str] | None = None,
+            render: str | os.PathLike[str] | None = None, overwrite: bool = False,
+            truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
+            progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """
+    Replay ``bag`` into ``out`` (see the module docstring).
+
+    :returns: A summary: ``frames`` written, reading ``counts``, the
+        ``metrics`` as a dict (or None), the output paths.
+    :raises BagError: for a bad input bag (missing, empty, corrupt, missing
+        topics, wrong types) or an output that exists already; nothing is left
+        behind then.
+    """
+    from dyngrid_ros.mapper import Mapper
+    from dyngrid_ros.metrics import SceneScorer
+    from dyngrid_ros.render import FrameRecorder, render_gif, render_png
+    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+
+    metrics_path = _check_output(None if metrics is None else str(metrics), ('.json',),
+                                 '--metrics', overwrite)
+    render_path = _check_output(None if render is None else str(render), ('.png', '.gif'),
+                                '--render', overwrite)
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise BagError(f'output {out} exists already (use --overwrite)')
+    info = bag_info(bag)
+    truth = None
+    if truth_topic:
+        from dyngrid_ros.bagio import normalize_topic
+        truth = normalize_topic(truth_topic)
+        if truth not in info['topics']:
+            if metrics_path is not None:
+                raise BagError(f'--metrics needs ground truth, but bag {bag} has no topic '
+                               f'{truth}')
+            truth = None
+    plan = TopicPlan.from_config(config, truth=truth)
+    scorer = SceneScorer() if metrics_path is not None else None
+    gif = render_path is not None and render_path.suffix.lower() == '.gif'
+    recorder = FrameRecorder(gif_interval if gif else float('inf')) if render_path else None
+    mapper = Mapper(config)
+    frames = 0
+    temps: list[tuple[Path, Path]] = []
+    try:
+        with ExitStack() as stack:
+            writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
+            writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
+            frame_id = config.map_frame
+            for frame in replay(bag, config, plan=plan, progress=progress, mapper=mapper):
+                if isinstance(frame, MapFrame):
+                    g = frame.grid
+                    msg = occupancy_grid_msg(frame.header_ns, frame_id, g.origin_x, g.origin_y,
+                                             g.resolution, g.width, g.height, g.data)
+                    msg.info.map_load_time = ns_to_stamp(frame.stamp_ns)
+                    writer.write(MAP_TOPIC, frame.stamp_ns, msg)
+                    frames += 1
+                if scorer is not None:
+                    scorer.add(frame)
+                if recorder is not None:
+                    recorder.add(frame)
+            if frames == 0:
+                raise BagError(f'bag {bag} is too short to publish a single map '
+                               f'(publish_rate {config.publish_rate:g} Hz)')
+            result = scorer.result() if scorer is not None else None
+            # Write the side outputs under temporary names while the bag is
+            # still uncommitted: a failure here leaves no bag either.
+            if metrics_path is not None:
+                tmp = metrics_path.with_name(f'.{metrics_path.name}.partial-{os.getpid()}')
+                temps.append((tmp, metrics_path))
+                summary = dict(result.as_dict(), rule=config.rule, bag=str(bag))
+                tmp.write_text(json.dumps(summary, indent=2) + '\n')
+            if render_path is not None:
+                tmp = render_path.with_name(
+                    f'.{render_path.stem}.partial-{os.getpid()}{render_path.suffix}')
+                temps.append((tmp, render_path))
+                title = f'{config.rule} map'
+                if gif:
+                    render_gif(tmp, recorder.snapshots, title=title)
+                else:
+                    render_png(tmp, recorder.final(), title=title)
+        for tmp, final in temps:
+            os.replace(tmp, final)
+    finally:
+        for tmp, _ in temps:
+            if tmp.exists():
+                tmp.unlink()
+    return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
+            'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
+            'metrics': None if result is None else result.as_dict(),
+            'metrics_file': None if metrics_path is None else str(metrics_path),
+            'render_file': None if render_path is None else str(render_path),
+            'duration': info['duration']}
+
+
+def run(args: argparse.Namespace) -> int:
+    config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
+                          sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
+    progress = None
+    try:
+        info = bag_info(args.bag)
+        progress = _Progress(info['start_ns'], info['end_ns'])
+        summary = process(args.bag, config, args.out, metrics=args.metrics,
+                          render=args.render, overwrite=args.overwrite,
+                          truth_topic=args.truth_topic, gif_interval=args.gif_interval,
+                          progress=progress)
+    except BagError as error:
+        if progress is not None and progress.enabled:
+            sys.stderr.write('\n')
+        print(f'dyngrid process: error: {error}', file=sys.stderr)
+        return 1
+    progress.close()
+    dropped = summary['dropped']
+    words = ', '.join(f'{k} {n}' for k, n in dropped.items()) or 'none'
+    print(f'{args.out}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
+          f'rule {config.rule}; readings applied {summary["applied"]}, dropped '
+          f'{sum(dropped.values())} ({words})')
+    if summary['metrics'] is not None:
+        m = summary['metrics']
+        print(f'{summary["metrics_file"]}: precision {_fmt(m["occupied_precision"])}, '
+              f'recall {_fmt(m["occupied_recall"])}, false-free '
+              f'{_fmt(m["false_free_rate"])}, TSO median {_fmt_s(m["tso"]["median"])}, '
+              f'TSH median {_fmt_s(m["tsh"]["median"])}')
+    if summary['render_file']:
+        print(f'{summary["render_file"]}: written')
+    return 0
+
+
+def _fmt(value: float | None) -> str:
+    return '-' if value is None else f'{value:.3f}'
+
+
+def _fmt_s(value: float | None) -> str:
+    return 'never' if value is None else f'{value:.2f} s'
