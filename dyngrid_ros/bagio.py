@@ -223,12 +223,42 @@ def _select(reader: AnyReader, path: Path, topics: Mapping[str, str] | None,
     return wanted
 
 
+_NUMPY_BASE = {'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8,
+               'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
+               'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64,
+               'float32': np.float32, 'float64': np.float64}
+
+
+def _default(desc: Any) -> Any:
+    """Return a zero value for a field described by ``desc`` (one the source lacks)."""
+    kind, detail = desc
+    kind = int(kind)
+    if kind == 1:                                   # base type
+        name = detail[0]
+        if name == 'string' or name == 'wstring':
+            return ''
+        return False if name == 'bool' else _NUMPY_BASE.get(name, float)(0).item()
+    if kind == 2:                                   # nested message
+        return _convert(None, normalize_type(detail))
+    sub, length = detail                            # array (3) or sequence (4)
+    if int(sub[0]) == 1 and sub[1][0] in _NUMPY_BASE:
+        return np.zeros(length if kind == 3 else 0, dtype=_NUMPY_BASE[sub[1][0]])
+    return [_default(sub) for _ in range(length if kind == 3 else 0)]
+
+
 def _convert(msg: Any, msgtype: str) -> Any:
-    """Rebuild a message of a foreign typestore as an instance of :data:`TYPESTORE`."""
+    """
+    Rebuild a message of a foreign typestore as an instance of :data:`TYPESTORE`.
+
+    Fields are copied by name; fields the source lacks (a ROS 1 Range has no
+    ``variance``) get zero values, fields the target lacks (a ROS 1 header's
+    ``seq``) are dropped.
+    """
     cls = TYPESTORE.types[msgtype]
     values = {}
-    for name in cls.__dataclass_fields__:
-        if name.isupper() or name == '__msgtype__':
+    for name, desc in TYPESTORE.fielddefs[msgtype][1]:
+        if msg is None or not hasattr(msg, name):
+            values[name] = _default(desc)
             continue
         value = getattr(msg, name)
         if hasattr(value, '__msgtype__'):
