@@ -1,0 +1,635 @@
+"""
+The ``mapper`` node: a thin rclpy adapter over :class:`dyngrid_ros.mapper.Mapper` (SPEC §8).
+
+The node turns ``sensor_msgs/Range`` and ``nav_msgs/Odometry`` messages into
+plain numbers for the pipeline, and the pipeline's grid back into a
+``nav_msgs/OccupancyGrid``. Everything else it adds is what a ROS user expects
+of a node: declared parameters with ranges, refusal of bad values with a
+reason, timers on the node's clock (so ``use_sim_time`` works), a ``~/clear``
+service and ``/diagnostics``.
+
+The published grid's ``header.stamp`` is the stamp of the newest reading
+applied to it (the time of the data, or the node's clock before the first
+reading); ``info.map_load_time`` is the node's clock when it was published.
+"""
+
+from __future__ import annotations
+
+import array
+from collections import Counter
+import math
+import sys
+import time
+import typing
+from typing import Any, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dyngrid_ros.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
+from dyngrid_ros.mapper import APPLIED, DROPPED, Mapper, ODOM_OUTCOMES
+from dyngrid_ros.params import ParamError, ParamSpec
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
+from sensor_msgs.msg import Range
+from std_srvs.srv import Trigger
+
+__all__ = ['MAP_QOS', 'MapperNode', 'NODE_NAME', 'StartupError', 'main']
+
+#: The map is latched, as nav2's map server and costmap publisher do it.
+MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Seconds between two warnings about the same kind of bad input.
+WARN_PERIOD = 5.0
+#: Seconds without a reading after which a sensor is reported silent.
+SILENT_AFTER = 1.0
+#: Period of ``/diagnostics`` (seconds, steady clock).
+DIAGNOSTICS_PERIOD = 1.0
+#: Odometry stamped this much (s) after the node's clock is dropped: accepting it
+#: would make every later message look out of order.
+FUTURE_LIMIT = 10.0
+#: Odometry this much (s) older than the last one means time went back (a bag
+#: replayed in a loop, a restarted simulator): the node starts afresh.
+TIME_JUMP_BACK = 1.0
+
+#: Why a message was dropped, for the warnings.
+_WHY = dict(DROPPED, **{
+    'odom_not_finite': 'the pose holds NaN or infinity',
+    'odom_out_of_order': 'its stamp is older than the last odometry',
+    'odom_bad_quaternion': 'the orientation quaternion is not finite or is zero',
+    'odom_future': f'its stamp is more than {FUTURE_LIMIT:g} s after the clock of the node',
+})
+
+
+class StartupError(Exception):
+    """A parameter given at start-up that the node cannot run with (one line)."""
+
+
+def _stamp_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _ros_type(kind: Any, default: Any) -> int:
+    """Return the rcl parameter type of a :data:`NODE_PARAMETERS` entry."""
+    scalar = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+    if kind in scalar:
+        return scalar[kind]
+    item = next(iter(typing.get_args(kind)), None)
+    if item is None and isinstance(default, (list, tuple)) and default:
+        item = type(default[0])
+    arrays = {bool: ParameterType.PARAMETER_BOOL_ARRAY,
+              int: ParameterType.PARAMETER_INTEGER_ARRAY,
+              float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+              str: ParameterType.PARAMETER_STRING_ARRAY}
+    if item in arrays:
+        return arrays[item]
+    raise TypeError(f'cannot declare a parameter of type {kind!r}')
+
+
+_TYPE_WORDS = {
+    ParameterType.PARAMETER_BOOL: 'true or false',
+    ParameterType.PARAMETER_INTEGER: 'an integer',
+    ParameterType.PARAMETER_DOUBLE: 'a double (written with a decimal point, e.g. 1.0)',
+    ParameterType.PARAMETER_STRING: 'a string',
+    ParameterType.PARAMETER_BOOL_ARRAY: 'a list of booleans',
+    ParameterType.PARAMETER_INTEGER_ARRAY: 'a list of integers',
+    ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of doubles (e.g. [0.1, -0.2])',
+    ParameterType.PARAMETER_STRING_ARRAY: 'a list of strings',
+}
+
+
+def _ros_value(ros_type: int, default: Any) -> Any:
+    """Convert a default to the Python value rclpy infers ``ros_type`` from."""
+    if ros_type == ParameterType.PARAMETER_DOUBLE:
+        return float(default)
+    if ros_type == ParameterType.PARAMETER_INTEGER:
+        return int(default)
+    if ros_type == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return [float(v) for v in default]
+    if ros_type == ParameterType.PARAMETER_INTEGER_ARRAY:
+        return [int(v) for v in default]
+    if ros_type in (ParameterType.PARAMETER_STRING_ARRAY, ParameterType.PARAMETER_BOOL_ARRAY):
+        return list(default)
+    return default
+
+
+def _plain(value: Any) -> Any:
+    """Parameter values as plain Python (arrays as lists)."""
+    if isinstance(value, (array.array, tuple, list)):
+        return list(value)
+    return value
+
+
+def describe(name: str, kind: Any, default: Any, spec: ParamSpec | None) -> ParameterDescriptor:
+    """
+    Build the descriptor of one node parameter from its :class:`ParamSpec`.
+
+    Closed numeric ranges become ``FloatingPointRange``/``IntegerRange`` (rclpy
+    enforces them); open ends and constraints between parameters are checked
+    by the node's set-parameters callback, and are spelled out in
+    ``additional_constraints``.
+    """
+    ros_type = _ros_type(kind, default)
+    descriptor = ParameterDescriptor(name=name, type=ros_type)
+    if spec is None:
+        return descriptor
+    descriptor.description = spec.description
+    scalar = kind if kind in (bool, int, float, str) else None
+    if scalar is not None:
+        descriptor.additional_constraints = spec.allowed(scalar)
+    if spec.low is not None and spec.high is not None:
+        if ros_type == ParameterType.PARAMETER_DOUBLE:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high),
+                                   step=0.0)]
+        elif ros_type == ParameterType.PARAMETER_INTEGER:
+            descriptor.integer_range = [
+                IntegerRange(from_value=int(math.ceil(spec.low)),
+                             to_value=int(math.floor(spec.high)), step=1)]
+    return descriptor
+
+
+class _Stats:
+    """Running count, sum and maximum of a duration, reset every diagnostics period."""
+
+    __slots__ = ('count', 'total', 'peak')
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.total = 0.0
+        self.peak = 0.0
+
+    def add(self, seconds: float) -> None:
+        self.count += 1
+        self.total += seconds
+        if seconds > self.peak:
+            self.peak = seconds
+
+    def mean_ms(self) -> str:
+        return f'{1e3 * self.total / self.count:.3f}' if self.count else 'n/a'
+
+    def peak_ms(self) -> str:
+        return f'{1e3 * self.peak:.3f}' if self.count else 'n/a'
+
+
+class MapperNode(Node):
+    """
+    The ``dyngrid_mapper`` node.
+
+    :raises StartupError: if a parameter given at start-up is not allowed; the
+        message is one line naming the parameter, its value and what is allowed.
+
+    """
+
+    def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._declare_parameters()
+        try:
+            self.config = MapperConfig.from_parameters(self._parameter_values())
+        except ParamError as error:
+            raise StartupError(str(error)) from None
+        self._warn_unknown_overrides()
+        self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
+        self._pending: MapperConfig | None = None
+        self._fresh_grids = 0
+
+        # Bookkeeping for diagnostics and throttled warnings.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._node_counts: Counter[str] = Counter()
+        self._warned: dict[str, tuple[float, int]] = {}
+        self._newest: Time | None = None
+        self._published = 0
+        self._update_stats = _Stats()
+        self._publish_stats = _Stats()
+        self._forget_stats = _Stats()
+        self._period_counts: Counter[str] = Counter()
+        self._period_start = time.monotonic()
+        self._reset_sensor_bookkeeping()
+
+        self._map_pub = self.create_publisher(OccupancyGrid, 'local_map', MAP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._sonar_subs: list[Any] = []
+        self._odom_sub: Any = None
+        self._subscribe()
+        self._publish_timer: Any = None
+        self._forget_timer: Any = None
+        self._start_timers()
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics,
+                                             clock=self._steady)
+        self._clear_srv = self.create_service(Trigger, '~/clear', self._on_clear)
+
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.get_logger().info(
+            f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
+            f'publishing local_map at {self.config.publish_rate:g} Hz')
+
+    # -- parameters -------------------------------------------------------
+
+    def _declare_parameters(self) -> None:
+        overrides = getattr(self, '_parameter_overrides', {})
+        for name, info in NODE_PARAMETERS.items():
+            kind, default, spec = info[0], info[1], info[2]
+            descriptor = describe(name, kind, default, spec)
+            try:
+                self.declare_parameter(name, _ros_value(descriptor.type, default), descriptor)
+            except (InvalidParameterTypeException, InvalidParameterValueException) as error:
+                given = overrides.get(name)
+                value = given.value if given is not None else default
+                raise StartupError(
+                    self._refusal(name, _plain(value), kind, spec, descriptor, error)) from None
+
+    @staticmethod
+    def _refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
+                 descriptor: ParameterDescriptor, error: Exception) -> str:
+        """One line saying why ``value`` is not allowed for ``name``."""
+        if isinstance(error, InvalidParameterTypeException):
+            return (f'{name}={value!r} has the wrong type: expected '
+                    f'{_TYPE_WORDS.get(descriptor.type, "another type")}')
+        if spec is not None and kind in (bool, int, float, str):
+            try:
+                spec.check(name, value, kind)
+            except ParamError as refused:
+                return str(refused)
+        return f'{name}={value!r} is not allowed: {error}'
+
+    def _parameter_values(self) -> dict[str, Any]:
+        return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
+
+    def _warn_unknown_overrides(self) -> None:
+        overrides = getattr(self, '_parameter_overrides', {})
+        unknown = sorted(n for n in overrides if not self.has_parameter(n)
+                         and not n.startswith('qos_overrides.'))
+        if unknown:
+            self.get_logger().warning(
+                'ignoring unknown parameter(s): ' + ', '.join(unknown)
+                + ' (see config/pioneer16.yaml for the known ones)')
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a change as a whole: open ranges and constraints between parameters."""
+        changes = {p.name: _plain(p.value) for p in parameters if p.name in NODE_PARAMETERS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        values = self._parameter_values()
+        values.update(changes)
+        try:
+            config = MapperConfig.from_parameters(values)
+        except ParamError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self._pending = config
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Put an accepted change into effect (the side effects of a parameter change)."""
+        config, self._pending = self._pending, None
+        names = sorted(p.name for p in parameters if p.name in NODE_PARAMETERS)
+        if config is None or not names:
+            return
+        self.reconfigure(config, names)
+
+    def reconfigure(self, config: MapperConfig, names: Sequence[str] = ()) -> None:
+        """
+        Switch to ``config`` (``names``: the parameters that changed, for the log).
+
+        Changing ``rule``, ``resolution`` or ``size`` (or a rule parameter)
+        starts a fresh grid, as does any other parameter the pipeline uses
+        (sonar model, ring, ``odom_tolerance``): the pipeline is rebuilt. Rates,
+        topics and the map frame keep the grid.
+        """
+        old, self.config = self.config, config
+        changed = ', '.join(f'{n}={_plain(v)!r}' for n, v in config.to_parameters().items()
+                            if n in names) or 'new configuration'
+        pipeline = [old.rule, old.rule_params, old.resolution, old.size, old.odom_tolerance,
+                    old.sonar, old.sensors]
+        if pipeline != [config.rule, config.rule_params, config.resolution, config.size,
+                        config.odom_tolerance, config.sonar, config.sensors]:
+            why = ('new rule or grid geometry' if old.needs_fresh_grid(config)
+                   else 'pipeline rebuilt for the new sonar, ring or odometry parameters')
+            self._fresh_mapper(keep_odometry=True)
+            self.get_logger().info(
+                f'{changed}: started a fresh grid ({why}; rule {config.rule}, '
+                f'{self._grid_words()})')
+        else:
+            self.get_logger().info(f'{changed}: applied, grid kept')
+        if (old.sonar_topics != config.sonar_topics or old.odom_topic != config.odom_topic):
+            self._subscribe()
+        if (old.publish_rate != config.publish_rate
+                or old.forgetting_period != config.forgetting_period):
+            self._start_timers()
+
+    def _fresh_mapper(self, *, keep_odometry: bool) -> None:
+        """Replace the pipeline by a new one for :attr:`config`, keeping the counts."""
+        old = self.mapper
+        fresh = Mapper(self.config, on_warning=self._pipeline_warning)
+        fresh.counts = old.counts
+        fresh.resets = old.resets
+        latest = old.odometry.latest if keep_odometry else None
+        if latest is not None:
+            history = old.odometry
+            history.tolerance = fresh.odometry.tolerance
+            history.jump = fresh.odometry.jump
+            fresh.odometry = history
+            fresh.add_odometry(latest[0], *latest[1])
+        self.mapper = fresh
+        self._fresh_grids += 1
+
+    def _pipeline_warning(self, text: str) -> None:
+        self.get_logger().warning(text)
+
+    def _grid_words(self) -> str:
+        c = self.config
+        cells = int(round(c.size / c.resolution))
+        return f'{cells}x{cells} cells of {c.resolution:g} m in {c.map_frame!r}'
+
+    # -- plumbing ---------------------------------------------------------
+
+    def _subscribe(self) -> None:
+        for sub in self._sonar_subs:
+            self.destroy_subscription(sub)
+        if self._odom_sub is not None:
+            self.destroy_subscription(self._odom_sub)
+        self._sonar_subs = [
+            self.create_subscription(Range, topic, self._range_callback(i),
+                                     qos_profile_sensor_data)
+            for i, topic in enumerate(self.config.sonar_topics)]
+        self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
+                                                  self._on_odometry, qos_profile_sensor_data)
+        self._reset_sensor_bookkeeping()
+
+    def _reset_sensor_bookkeeping(self) -> None:
+        n = len(self.config.sonar_topics)
+        self._last_seen: list[float | None] = [None] * n
+        self._per_sensor = [0] * n
+        self._started = time.monotonic()
+
+    def _start_timers(self) -> None:
+        for timer in (self._publish_timer, self._forget_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._publish_timer = self.create_timer(1.0 / self.config.publish_rate, self._publish)
+        self._forget_timer = self.create_timer(self.config.forgetting_period, self._forget)
+
+    # -- input ------------------------------------------------------------
+
+    def _range_callback(self, sensor: int) -> Any:
+        def callback(msg: Range) -> None:
+            self._on_range(sensor, msg)
+        return callback
+
+    def _on_range(self, sensor: int, msg: Range) -> None:
+        self._last_seen[sensor] = time.monotonic()
+        self._per_sensor[sensor] += 1
+        stamp = msg.header.stamp
+        start = time.perf_counter()
+        try:
+            outcome = self.mapper.add_range(
+                _stamp_seconds(stamp), sensor, msg.range, field_of_view=msg.field_of_view,
+                min_range=msg.min_range, max_range=msg.max_range)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            outcome = 'error'
+            self._node_counts['reading_error'] += 1
+            self._throttled('error', f'a reading from {self.config.sonar_topics[sensor]} '
+                            f'raised {type(error).__name__}: {error}')
+        self._update_stats.add(time.perf_counter() - start)
+        self._period_counts[outcome] += 1
+        if outcome in APPLIED:
+            newest = self._newest
+            if newest is None or (stamp.sec, stamp.nanosec) > (newest.sec, newest.nanosec):
+                self._newest = stamp
+        elif outcome != 'error':
+            self._throttled(
+                outcome,
+                f'dropped a reading from {self.config.sonar_topics[sensor]}: '
+                f'{_WHY.get(outcome, outcome)} (range={msg.range!r}, limits '
+                f'[{msg.min_range!r}, {msg.max_range!r}], field_of_view={msg.field_of_view!r}, '
+                f'stamp={_stamp_seconds(stamp):.3f})')
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        pose = msg.pose.pose
+        q = pose.orientation
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if not (math.isfinite(norm) and norm > 1e-9):
+            self._drop_odometry('odom_bad_quaternion', msg)
+            return
+        if abs(norm - 1.0) > 1e-3:
+            self._node_counts['odom_normalised'] += 1
+            self._throttled('odom_normalised',
+                            f'normalised an odometry quaternion of norm {norm:.6g}')
+        x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        stamp = _stamp_seconds(msg.header.stamp)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now > 0.0 and stamp > now + FUTURE_LIMIT:
+            self._drop_odometry('odom_future', msg)
+            return
+        try:
+            reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
+            latest = self.mapper.odometry.latest
+            if (reason == 'odom_out_of_order' and latest is not None
+                    and latest[0] - stamp > TIME_JUMP_BACK):
+                self.get_logger().warning(
+                    f'odometry went back in time by {latest[0] - stamp:.3f} s (a bag replayed '
+                    'in a loop, or a restarted clock): started a fresh grid')
+                self._fresh_mapper(keep_odometry=False)
+                self._newest = None
+                reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            self._node_counts['odom_error'] += 1
+            self._throttled('odom_error', f'odometry raised {type(error).__name__}: {error}')
+            return
+        if reason is not None:
+            self._drop_odometry(reason, msg, counted=True)
+
+    def _drop_odometry(self, reason: str, msg: Odometry, *, counted: bool = False) -> None:
+        if not counted:
+            self._node_counts[reason] += 1
+        p = msg.pose.pose
+        self._throttled(
+            reason,
+            f'dropped odometry: {_WHY.get(reason, reason)} (position=({p.position.x!r}, '
+            f'{p.position.y!r}), orientation=({p.orientation.x!r}, {p.orientation.y!r}, '
+            f'{p.orientation.z!r}, {p.orientation.w!r}), '
+            f'stamp={_stamp_seconds(msg.header.stamp):.3f})')
+
+    def _throttled(self, key: str, text: str) -> None:
+        """Warn about ``key`` at most once every :data:`WARN_PERIOD` seconds."""
+        now = time.monotonic()
+        last, suppressed = self._warned.get(key, (-math.inf, 0))
+        if now - last < WARN_PERIOD:
+            self._warned[key] = (last, suppressed + 1)
+            return
+        more = f' [{suppressed} more like it since the last warning]' if suppressed else ''
+        self.get_logger().warning(text + more)
+        self._warned[key] = (now, 0)
+
+    # -- output -----------------------------------------------------------
+
+    def _forget(self) -> None:
+        start = time.perf_counter()
+        self.mapper.forget()
+        self._forget_stats.add(time.perf_counter() - start)
+
+    def _publish(self) -> None:
+        start = time.perf_counter()
+        grid = self.mapper.occupancy()
+        msg = OccupancyGrid()
+        now = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.config.map_frame
+        msg.header.stamp = self._newest if self._newest is not None else now
+        info = msg.info
+        info.map_load_time = now
+        info.resolution = float(grid.resolution)
+        info.width = int(grid.width)
+        info.height = int(grid.height)
+        info.origin.position.x = float(grid.origin_x)
+        info.origin.position.y = float(grid.origin_y)
+        info.origin.orientation.w = 1.0
+        msg.data = array.array('b', grid.data.tobytes())
+        self._map_pub.publish(msg)
+        self._published += 1
+        self._publish_stats.add(time.perf_counter() - start)
+
+    def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        self.mapper.clear()
+        self.get_logger().info('grid cleared on request (~/clear)')
+        response.success = True
+        response.message = 'grid cleared'
+        return response
+
+    def diagnostics(self) -> DiagnosticArray:
+        """Build the diagnostics of the last period, as published on ``/diagnostics``."""
+        now = time.monotonic()
+        period = max(now - self._period_start, 1e-9)
+        mapper = self.mapper
+        counts = mapper.counts
+        dropped = mapper.dropped_by_reason()
+        recent_drops = {k: n for k, n in sorted(self._period_counts.items())
+                        if k not in APPLIED and n}
+        recent_applied = sum(n for k, n in self._period_counts.items() if k in APPLIED)
+        fqn = self.get_fully_qualified_name()
+
+        values: list[tuple[str, Any]] = [
+            ('rule', self.config.rule),
+            ('grid', self._grid_words()),
+            ('readings applied', mapper.applied),
+            ('readings dropped', mapper.dropped),
+        ]
+        values += [(f'applied.{k}', counts.get(k, 0)) for k in APPLIED]
+        values += [(f'dropped.{k}', n) for k, n in dropped.items()]
+        if self._node_counts.get('reading_error'):
+            values.append(('dropped.error', self._node_counts['reading_error']))
+        values.append(('readings per second', f'{recent_applied / period:.1f}'))
+        odometry = {k: counts[k] for k in ODOM_OUTCOMES if counts.get(k)}
+        odometry.update((k, n) for k, n in self._node_counts.items()
+                        if k.startswith('odom') and n)
+        values.append(('odometry accepted', odometry.pop('odom', 0)))
+        values += [(f'odometry.{k.removeprefix("odom_")}', n)
+                   for k, n in sorted(odometry.items())]
+        newest = self._newest
+        values += [
+            ('grid resets by odometry jumps', mapper.resets),
+            ('fresh grids by parameter changes', self._fresh_grids),
+            ('update time per reading mean (ms)', self._update_stats.mean_ms()),
+            ('update time per reading max (ms)', self._update_stats.peak_ms()),
+            ('publish time mean (ms)', self._publish_stats.mean_ms()),
+            ('publish time max (ms)', self._publish_stats.peak_ms()),
+            ('forgetting time mean (ms)', self._forget_stats.mean_ms()),
+            ('grids published', self._published),
+            ('last applied reading stamp',
+             'none' if newest is None else f'{newest.sec}.{newest.nanosec:09d}'),
+        ]
+        if recent_drops:
+            level = DiagnosticStatus.WARN
+            message = (f'{sum(recent_drops.values())} reading(s) dropped in the last '
+                       f'{period:.1f} s: '
+                       + ', '.join(f'{k} {n}' for k, n in recent_drops.items()))
+        else:
+            level = DiagnosticStatus.OK
+            message = f'{recent_applied / period:.1f} readings/s applied'
+        statuses = [DiagnosticStatus(
+            level=level, name=f'{fqn}: mapper', message=message, hardware_id='sonar ring',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values])]
+
+        for i, topic in enumerate(self.config.sonar_topics):
+            seen = self._last_seen[i]
+            silent = now - (self._started if seen is None else seen)
+            if seen is None:
+                level, message = DiagnosticStatus.WARN, 'no reading received yet'
+            elif silent > SILENT_AFTER:
+                level, message = DiagnosticStatus.WARN, f'silent for {silent:.1f} s'
+            else:
+                level, message = DiagnosticStatus.OK, 'receiving'
+            statuses.append(DiagnosticStatus(
+                level=level, name=f'{fqn}: {topic}', message=message, hardware_id=f'sonar {i}',
+                values=[KeyValue(key='sensor', value=str(i)),
+                        KeyValue(key='readings', value=str(self._per_sensor[i])),
+                        KeyValue(key='time since last reading (s)',
+                                 value='never' if seen is None else f'{now - seen:.3f}')]))
+
+        out = DiagnosticArray()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.status = statuses
+        return out
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_pub.publish(self.diagnostics())
+        self._period_counts.clear()
+        self._update_stats = _Stats()
+        self._publish_stats = _Stats()
+        self._forget_stats = _Stats()
+        self._period_start = time.monotonic()
+
+
+def _missing_params_file(args: Sequence[str]) -> str | None:
+    """Name a ``--params-file`` argument that cannot be read (rcl would log a cryptic error)."""
+    for flag, path in zip(args, args[1:]):
+        if flag == '--params-file':
+            try:
+                with open(path, 'rb'):
+                    pass
+            except OSError as error:
+                return f'--params-file {path}: {error.strerror}'
+    return None
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node; a bad parameter ends it with one line on stderr and status 2."""
+    problem = _missing_params_file(list(sys.argv if args is None else args))
+    if problem is not None:
+        print(f'{NODE_NAME}: error: {problem}', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args)
+    except Exception as error:  # noqa: B902 - rcl reports bad arguments as RCLError
+        print(f'{NODE_NAME}: error: {str(error).splitlines()[0]}', file=sys.stderr)
+        return 2
+    try:
+        node = MapperNode()
+    except (StartupError, ParameterException) as error:
+        print(f'{NODE_NAME}: error: {str(error).splitlines()[0]}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

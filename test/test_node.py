@@ -1,0 +1,481 @@
+"""
+End-to-end tests of the ``mapper`` node: real processes talking over real DDS.
+
+Each test starts the node (``python -m dyngrid_ros.node``, the code behind the
+``mapper`` entry point) and, where it needs input, ``test/scene_player.py`` as
+a second process; this process listens to ``local_map`` and ``/diagnostics``
+and calls the node's services. All of them run on this test run's own
+``ROS_DOMAIN_ID`` (the ``ros_env`` fixture).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Callable, Iterator, NamedTuple
+
+from dyngrid_ros.ring import PIONEER_16
+from dyngrid_ros.rules import make_rule
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402, I100
+from nav_msgs.msg import OccupancyGrid  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType  # noqa: E402
+from rcl_interfaces.msg import ParameterValue  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy)  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+pytestmark = [pytest.mark.slow, pytest.mark.ros]
+
+HERE = Path(__file__).resolve().parent
+PLAYER = HERE / 'scene_player.py'
+NODE = 'dyngrid_mapper'
+THETA = 0.95
+#: Published value at or below which a cell shows a hole (belief <= -theta), SPEC §2.
+HOLE_VALUE = round(50 * (1 - THETA))
+OCCUPIED_VALUE = 65
+FREE_VALUE = 25
+
+
+class Grid(NamedTuple):
+    """One received ``local_map``."""
+
+    received: float
+    stamp_ns: int
+    load_ns: int
+    origin_x: float
+    origin_y: float
+    resolution: float
+    cells: np.ndarray       # (height, width) int8, row 0 at the lowest y
+
+    def value_at(self, x: float, y: float) -> int:
+        col = int(math.floor((x - self.origin_x) / self.resolution))
+        row = int(math.floor((y - self.origin_y) / self.resolution))
+        return int(self.cells[row, col])
+
+
+# -- processes --------------------------------------------------------------
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop a child and its process group: SIGINT, then SIGKILL."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+
+
+@contextlib.contextmanager
+def mapper_node(env: dict[str, str], log: Path, *params: str) -> Iterator[subprocess.Popen]:
+    """Run the node with ``-p`` parameters; its output goes to ``log``."""
+    cmd = [sys.executable, '-m', 'dyngrid_ros.node', '--ros-args']
+    for p in params:
+        cmd += ['-p', p]
+    with open(log, 'w') as out:
+        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    try:
+        yield proc
+    finally:
+        _stop(proc)
+
+
+@contextlib.contextmanager
+def scene(env: dict[str, str], log: Path, *args: str) -> Iterator[subprocess.Popen]:
+    """Start the scene player; its JSON lines go to ``log``."""
+    with open(log, 'w') as out:
+        proc = subprocess.Popen([sys.executable, str(PLAYER), *args], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        _stop(proc)
+
+
+def played(log: Path) -> list[dict[str, Any]]:
+    out = []
+    for line in log.read_text().splitlines():
+        if line.startswith('{'):
+            out.append(json.loads(line))
+    return out
+
+
+# -- the listening side --------------------------------------------------------
+
+class Listener:
+    """This process's own ROS node: grids, diagnostics and service calls."""
+
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('test_listener', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.grids: list[Grid] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(OccupancyGrid, 'local_map', self._on_grid, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      self.diagnostics.append, 10)
+
+    def _on_grid(self, msg: OccupancyGrid) -> None:
+        info = msg.info
+        cells = np.frombuffer(msg.data, dtype=np.int8)
+        self.grids.append(Grid(
+            time.monotonic(), msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+            info.map_load_time.sec * 10**9 + info.map_load_time.nanosec,
+            info.origin.position.x, info.origin.position.y, info.resolution,
+            cells.reshape(info.height, info.width).copy()))
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if done():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return done()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def wait_grids(self, more: int = 1, timeout: float = 15.0) -> Grid:
+        n = len(self.grids) + more
+        assert self.spin_until(lambda: len(self.grids) >= n, timeout), 'no local_map received'
+        return self.grids[-1]
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+        client = self.node.create_client(srv_type, name)
+        try:
+            assert self.spin_until(client.service_is_ready, timeout), f'no service {name}'
+            future = client.call_async(request)
+            assert self.spin_until(future.done, timeout), f'{name} did not answer'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameter(self, name: str, value: Any) -> Any:
+        request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=_value(value))])
+        return self.call(SetParameters, f'/{NODE}/set_parameters', request).results[0]
+
+    def get_parameter(self, name: str) -> Any:
+        response = self.call(GetParameters, f'/{NODE}/get_parameters',
+                             GetParameters.Request(names=[name]))
+        v = response.values[0]
+        return {ParameterType.PARAMETER_STRING: v.string_value,
+                ParameterType.PARAMETER_DOUBLE: v.double_value,
+                ParameterType.PARAMETER_INTEGER: v.integer_value}.get(v.type)
+
+    def mapper_status(self, timeout: float = 5.0) -> dict[str, str]:
+        """Key-values of the node's next ``mapper`` diagnostic status."""
+        n = len(self.diagnostics)
+        assert self.spin_until(lambda: len(self.diagnostics) > n, timeout), 'no /diagnostics'
+        for status in self.diagnostics[-1].status:
+            if status.name.endswith(f'{NODE}: mapper'):
+                return {kv.key: kv.value for kv in status.values} | {
+                    '_level': status.level, '_message': status.message}
+        raise AssertionError('no mapper status in /diagnostics')
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _value(value: Any) -> ParameterValue:
+    if isinstance(value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    if isinstance(value, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+
+
+@pytest.fixture
+def listener(ros_env: dict[str, str]) -> Iterator[Listener]:
+    node = Listener()
+    try:
+        yield node
+    finally:
+        node.close()
+
+
+def wait_node_up(listener: Listener, proc: subprocess.Popen, log: Path) -> Grid:
+    """Wait for the node's first grid (it publishes from the start)."""
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not listener.grids:
+        assert proc.poll() is None, f'the node exited: {log.read_text()}'
+        listener.spin_for(0.1)
+    assert listener.grids, f'the node published no local_map: {log.read_text()}'
+    return listener.grids[-1]
+
+
+def run_scene(listener: Listener, env: dict[str, str], log: Path, *args: str,
+              timeout: float = 30.0) -> list[dict[str, Any]]:
+    """Play a scene to the end while listening; return what it sent."""
+    with scene(env, log, *args) as player:
+        listener.spin_until(lambda: player.poll() is not None, timeout)
+        assert player.poll() == 0, f'scene_player failed: {log.read_text()}'
+    listener.spin_for(0.3)
+    return played(log)
+
+
+# -- geometry ----------------------------------------------------------------
+
+def sonar_point(sensor: int, distance: float, robot: tuple[float, float] = (0.0, 0.0),
+                off_axis: float = 0.0) -> tuple[float, float]:
+    """Map point at ``distance`` along sonar ``sensor``'s axis (robot at yaw 0)."""
+    s = PIONEER_16[sensor]
+    return (robot[0] + s.x + distance * math.cos(s.yaw + off_axis),
+            robot[1] + s.y + distance * math.sin(s.yaw + off_axis))
+
+
+def predicted_tsh(rule: str, present: int, theta: float = THETA) -> int | None:
+    """Count the emptiness readings ``rule`` needs to show a hole after ``present`` echoes."""
+    cell = np.array([0])
+    model = make_rule(rule, 1)
+    for _ in range(present):
+        model.update(cell, 1.0)
+    for k in range(1, 200):
+        model.update(cell, -1.0)
+        if model.belief()[0] <= -theta:
+            return k
+    return None
+
+
+# -- tests -------------------------------------------------------------------
+
+@pytest.mark.parametrize('rule', ['differential', 'histogramic'])
+def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
+    r, present = 1.0, 10
+    tsh = predicted_tsh(rule, present)
+    assert tsh is not None
+    absent = tsh + 4
+    with mapper_node(ros_env, tmp_path / 'node.log', f'rule:={rule}', 'publish_rate:=20.0') \
+            as node:
+        wait_node_up(listener, node, tmp_path / 'node.log')
+        sent = run_scene(listener, ros_env, tmp_path / 'scene.log', 'obstacle',
+                         f'--range={r}', f'--present={present}', f'--absent={absent}',
+                         '--period=0.2')
+        assert node.poll() is None
+    readings = [m for m in sent if m['kind'] == 'range']
+    assert len(readings) == 2 * (present + absent)
+    last_present = max(m['stamp_ns'] for m in readings if m['phase'] == 'present')
+    absent3 = sorted(m['stamp_ns'] for m in readings
+                     if m['phase'] == 'absent' and m['sensor'] == 3)
+
+    # The grid just after the obstacle was last seen.
+    grid = next(g for g in listener.grids if g.stamp_ns >= last_present)
+    echo = sonar_point(3, r)
+    assert grid.value_at(*echo) > OCCUPIED_VALUE, 'no obstacle where sonar 3 saw it'
+    assert grid.value_at(*sonar_point(4, r)) > OCCUPIED_VALUE
+    for d in (0.3, 0.5, 0.7):
+        assert 0 <= grid.value_at(*sonar_point(3, d)) < FREE_VALUE, f'not free at {d} m'
+    for point in (sonar_point(3, r + 0.3), sonar_point(3, 2.0), (-1.0, 0.0), (0.0, 1.5),
+                  (0.0, -1.5), sonar_point(3, 0.5, off_axis=math.radians(40))):
+        assert grid.value_at(*point) == -1, f'{point} should be unknown'
+
+    # The hole: count the readings of sonar 3 (the only one whose cone holds
+    # the echo cell) applied before the first grid that shows it.
+    hole = next((g for g in listener.grids if g.stamp_ns > last_present
+                 and g.value_at(*echo) <= HOLE_VALUE), None)
+    assert hole is not None, 'the hole never appeared'
+    needed = sum(1 for s in absent3 if s <= hole.stamp_ns)
+    assert abs(needed - tsh) <= 1, f'hole after {needed} readings, {rule} predicts {tsh}'
+
+
+def test_grid_follows_the_robot(ros_env, listener, tmp_path):
+    x0, y0, vx, vy, drive = 0.02, 0.03, 0.5, 0.25, 2.0
+    res = 0.05
+    with mapper_node(ros_env, tmp_path / 'node.log', f'resolution:={res}', 'size:=6.0') \
+            as node:
+        wait_node_up(listener, node, tmp_path / 'node.log')
+        sent = run_scene(listener, ros_env, tmp_path / 'scene.log', 'drive',
+                         f'--x0={x0}', f'--y0={y0}', f'--vx={vx}', f'--vy={vy}',
+                         f'--drive={drive}', '--present=5', '--period=0.2')
+        assert node.poll() is None
+    start = next(m for m in sent if m['kind'] == 'pose' and m['phase'] == 'start')
+    end = next(m for m in sent if m['kind'] == 'pose' and m['phase'] == 'end')
+    grids = [g for g in listener.grids if g.stamp_ns > 0]
+    n = grids[-1].cells.shape[0]
+    centre = n // 2
+
+    def robot_cell(g: Grid, x: float, y: float) -> tuple[int, int]:
+        return (int(math.floor((x - g.origin_x) / res)), int(math.floor((y - g.origin_y) / res)))
+
+    for g in grids:
+        assert abs(g.origin_x / res - round(g.origin_x / res)) < 1e-6
+        assert abs(g.origin_y / res - round(g.origin_y / res)) < 1e-6
+    # The last grid before the robot moved, and the last one after it stopped.
+    first = [g for g in grids if g.load_ns < start['time_ns']][-1]
+    last = grids[-1]
+    assert last.load_ns > end['time_ns']
+    assert robot_cell(first, start['x'], start['y']) == (centre, centre)
+    assert robot_cell(last, end['x'], end['y']) == (centre, centre)
+    moved = (round((last.origin_x - first.origin_x) / res),
+             round((last.origin_y - first.origin_y) / res))
+    assert moved == (math.floor(end['x'] / res) - math.floor(start['x'] / res),
+                     math.floor(end['y'] / res) - math.floor(start['y'] / res))
+    assert moved[0] >= 15 and moved[1] >= 7
+    origins = [(g.origin_x, g.origin_y) for g in grids]
+    assert all(b[0] >= a[0] - 1e-9 and b[1] >= a[1] - 1e-9 for a, b in zip(origins, origins[1:]))
+    # What the sonar saw while standing stays where it was in the map frame.
+    echo = sonar_point(3, 1.0, robot=(start['x'], start['y']))
+    assert first.value_at(*echo) > OCCUPIED_VALUE
+    assert last.value_at(*echo) > OCCUPIED_VALUE
+    known_first = np.argwhere(first.cells != -1)
+    known_last = np.argwhere(last.cells != -1)
+    assert len(known_first) == len(known_last)
+    assert (known_first - known_last == [moved[1], moved[0]]).all()
+
+
+def test_malformed_input_is_counted_and_survived(ros_env, listener, tmp_path):
+    repeat = 3
+    with mapper_node(ros_env, tmp_path / 'node.log') as node:
+        wait_node_up(listener, node, tmp_path / 'node.log')
+        sent = run_scene(listener, ros_env, tmp_path / 'scene.log', 'malformed',
+                         f'--repeat={repeat}', '--present=5', '--period=0.1')
+        status = listener.mapper_status()
+        before = len(listener.grids)
+        listener.wait_grids(3)
+        assert len(listener.grids) > before
+        assert node.poll() is None, 'the node stopped'
+    log = (tmp_path / 'node.log').read_text()
+    assert 'Traceback' not in log
+
+    def count(key: str) -> int:
+        return int(status.get(key, 0))
+
+    phases = {m['phase'] for m in sent}
+    assert 'valid_after' in phases
+    assert count('dropped.no_odometry') >= repeat
+    assert count('dropped.nan') >= repeat
+    assert count('dropped.below_min') >= repeat
+    assert count('dropped.bad_fov') >= 3 * repeat      # zero, negative and NaN
+    assert count('dropped.bad_limits') >= 2 * repeat   # NaN and swapped limits
+    assert count('dropped.too_old') >= 2 * repeat      # far past and zero stamp
+    assert count('dropped.too_new') >= repeat
+    assert count('odometry.not_finite') >= 2 * repeat
+    assert count('odometry.bad_quaternion') >= 2 * repeat
+    assert count('odometry.normalised') >= repeat
+    # Over-range, +inf and -inf are valid readings (SPEC §5), so are the last ones.
+    valid = [m for m in sent if m['kind'] == 'range' and m['phase'] in (
+        'valid', 'valid_after', 'above_max', 'plus_inf', 'minus_inf')]
+    assert count('readings applied') == len(valid)
+    assert count('applied.no_echo') == 2 * repeat
+    assert count('applied.too_close') == repeat
+    last_valid = max(m['stamp_ns'] for m in valid)
+    assert listener.grids[-1].stamp_ns == last_valid
+    # Each kind of problem was warned about, but not once per message.
+    warnings = [line for line in log.splitlines() if '[WARN]' in line]
+    assert any('NaN' in line for line in warnings)
+    assert len(warnings) < 20
+
+
+def test_parameters_at_run_time(ros_env, listener, tmp_path):
+    node_log = tmp_path / 'node.log'
+    with mapper_node(ros_env, node_log, 'publish_rate:=10.0') as node:
+        wait_node_up(listener, node, node_log)
+        run_scene(listener, ros_env, tmp_path / 'scene1.log', 'obstacle', '--present=5',
+                  '--absent=0', '--tail=0.3')
+        echo = sonar_point(3, 1.0)
+        assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
+
+        refused = {
+            'majority.noise_th': (20, 'majority.noise_th=20'),
+            'differential.speed': (0.0, 'differential.speed=0.0 is out of range'),
+            'rule': ('bogus', "rule='bogus' is not allowed"),
+            'size': (-1.0, 'size'),
+            'resolution': (1, 'type'),
+        }
+        for name, (value, reason) in refused.items():
+            result = listener.set_parameter(name, value)
+            assert not result.successful, f'{name}={value!r} was accepted'
+            assert reason in result.reason, result.reason
+        assert listener.get_parameter('rule') == 'differential'
+        assert listener.get_parameter('differential.speed') == pytest.approx(0.4)
+        assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE, 'grid lost'
+
+        # A good value takes effect; a new rule starts a fresh grid.
+        assert listener.set_parameter('rule', 'majority').successful
+        assert listener.get_parameter('rule') == 'majority'
+        assert (listener.wait_grids(2).cells == -1).all(), 'no fresh grid for the new rule'
+        status = listener.mapper_status()
+        assert status['rule'] == 'majority'
+        assert status['fresh grids by parameter changes'] == '1'
+
+        run_scene(listener, ros_env, tmp_path / 'scene2.log', 'obstacle', '--present=10',
+                  '--absent=0', '--tail=0.3')
+        assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
+        assert listener.set_parameter('majority.memory', 12).successful
+        assert listener.get_parameter('majority.memory') == 12
+
+        # ~/clear empties the grid.
+        run_scene(listener, ros_env, tmp_path / 'scene3.log', 'obstacle', '--present=10',
+                  '--absent=0', '--tail=0.3')
+        assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
+        response = listener.call(Trigger, f'/{NODE}/clear', Trigger.Request())
+        assert response.success
+        assert (listener.wait_grids(2).cells == -1).all()
+
+        # The publish timer follows publish_rate (periods read on the node's clock).
+        assert listener.set_parameter('publish_rate', 4.0).successful
+        listener.wait_grids(2)
+        start = len(listener.grids)
+        listener.wait_grids(4)
+        loads = [g.load_ns for g in listener.grids[start:]]
+        periods = np.diff(loads) * 1e-9
+        assert np.median(periods) == pytest.approx(0.25, abs=0.05)
+        assert node.poll() is None
+    log = node_log.read_text()
+    assert 'fresh grid' in log and "rule='majority'" in log
+
+
+def test_sim_time(ros_env, listener, tmp_path):
+    start, speed = 1000.0, 2.0
+    with mapper_node(ros_env, tmp_path / 'node.log', 'use_sim_time:=true',
+                     'publish_rate:=5.0') as node:
+        with scene(ros_env, tmp_path / 'scene.log', 'obstacle', '--present=10', '--absent=0',
+                   f'--clock-start={start}', f'--clock-speed={speed}', '--period=0.1',
+                   '--tail=1.0') as player:
+            listener.spin_until(lambda: player.poll() is not None, 30)
+            assert player.poll() == 0, (tmp_path / 'scene.log').read_text()
+        assert node.poll() is None
+    grids = [g for g in listener.grids if g.load_ns > start * 1e9]
+    assert len(grids) >= 4, 'the node did not publish on simulated time'
+    periods = np.diff([g.load_ns for g in grids]) * 1e-9
+    # 5 Hz on the simulated clock, which runs twice as fast as the wall clock.
+    assert np.median(periods) == pytest.approx(0.2, abs=0.03)
+    assert grids[-1].value_at(*sonar_point(3, 1.0)) > OCCUPIED_VALUE
+
+
+@pytest.mark.parametrize('param, words', [
+    ('rule:=bogus', ['rule', 'bogus', 'majority']),
+    ('majority.noise_th:=20', ['majority.noise_th', '20', 'saturation_th']),
+])
+def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
+    result = subprocess.run(
+        [sys.executable, '-m', 'dyngrid_ros.node', '--ros-args', '-p', param], env=ros_env,
+        capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert len(lines) == 1, lines
+    assert all(w in lines[0] for w in words), lines[0]
+    assert 'Traceback' not in result.stderr
