@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 import re
 
-from dyngrid_ros.bagio import (BagError, BagWriter, bag_info, MAP_QOS, normalize_topic,
+from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, MAP_QOS, normalize_topic,
                                normalize_type, OCCUPANCY_GRID, occupancy_grid_msg, ODOMETRY,
                                odometry_msg, RANGE, range_msg, read_messages, SENSOR_QOS,
                                stamp_to_ns, TYPESTORE)
@@ -23,7 +23,7 @@ T0 = 1_700_000_000 * 1_000_000_000
 
 
 def _messages() -> list[tuple[str, int, object]]:
-    """A little log of every type we write: sonars (with REP 117 specials), odometry, grids."""
+    """Make a little log of every type we write: sonars (REP 117 specials too), odom, grids."""
     rng = np.random.default_rng(7)
     out = []
     ranges = [1.5, math.inf, -math.inf, 0.1234, 4.999]
