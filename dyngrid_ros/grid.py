@@ -124,10 +124,24 @@ class ScrollingGrid:
         if abs(dc) >= n or abs(dr) >= n:
             self.rule.reset()
             return
+        # new[row, col] = old[row + dr, col + dc]: in flat terms one move by
+        # dr * n + dc along the cell axis, then the entering bands are reset.
+        step = dr * n + dc
         for array, initial in self.rule.state_arrays():
+            flat = array.reshape(array.shape[:-1] + (n * n,))
+            if step > 0:
+                flat[..., :-step] = flat[..., step:]
+            elif step < 0:
+                flat[..., -step:] = flat[..., :step]
             grid = array.reshape(array.shape[:-1] + (n, n))
-            _shift_rows(grid, dr, initial)
-            _shift_cols(grid, dc, initial)
+            if dr > 0:
+                grid[..., -dr:, :] = initial
+            elif dr < 0:
+                grid[..., :-dr, :] = initial
+            if dc > 0:
+                grid[..., :, -dc:] = initial
+            elif dc < 0:
+                grid[..., :, :-dc] = initial
 
     def clear(self) -> None:
         """Every cell back to unknown; the window stays where it is."""
@@ -154,22 +168,3 @@ class ScrollingGrid:
         np.logical_not(self.rule.known, out=self._unknown)
         np.copyto(data, -1, where=self._unknown)
         return data
-
-
-def _shift_rows(grid: np.ndarray, dr: int, initial: Any) -> None:
-    # new[row] = old[row + dr]
-    if dr > 0:
-        grid[..., :-dr, :] = grid[..., dr:, :]
-        grid[..., -dr:, :] = initial
-    elif dr < 0:
-        grid[..., -dr:, :] = grid[..., :dr, :]
-        grid[..., :-dr, :] = initial
-
-
-def _shift_cols(grid: np.ndarray, dc: int, initial: Any) -> None:
-    if dc > 0:
-        grid[..., :, :-dc] = grid[..., :, dc:]
-        grid[..., :, -dc:] = initial
-    elif dc < 0:
-        grid[..., :, -dc:] = grid[..., :, :dc]
-        grid[..., :, :-dc] = initial

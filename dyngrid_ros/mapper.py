@@ -94,6 +94,7 @@ class Mapper:
         self._centre_stamp = -math.inf
         self._sensors = [(s.x, s.y, s.yaw) for s in c.sensors]
         self._clear_max = c.sonar.clear_on_max_reading
+        self._fov = c.sonar.field_of_view
 
     # -- summaries ----------------------------------------------------------
 
@@ -177,7 +178,7 @@ class Mapper:
             return 'bad_sensor'
         if r != r:
             return 'nan'
-        fov = self.sonar.field_of_view(fov)
+        fov = self._fov or fov
         if not (0.0 < fov < 2.0 * math.pi):          # False for NaN too
             return 'bad_fov'
         if not (math.isfinite(min_range) and math.isfinite(max_range)
@@ -195,33 +196,37 @@ class Mapper:
             return 'below_min'
         else:
             kind = 'echo'
-        odometry = self.odometry
-        why = odometry.check(stamp)
-        if why is not None:
-            return why
-        x, y, yaw = odometry.pose(stamp)
-        self._follow(stamp, x, y)
-        # The sensor's pose in the map frame.
-        px, py, pyaw = self._sensors[int(sensor)]
-        c, s = math.cos(yaw), math.sin(yaw)
+        pose = self.odometry.lookup(stamp)
+        if pose.__class__ is str:
+            return pose
+        x, y, yaw = pose
         grid = self.grid
         res = grid.resolution
+        if stamp >= self._centre_stamp:
+            # The shift this reading's pose requires (SPEC §7).
+            self._centre_stamp = stamp
+            dc = math.floor(x / res) - grid.centre - grid.origin_col
+            dr = math.floor(y / res) - grid.centre - grid.origin_row
+            if dc or dr:
+                grid.shift(dc, dr)
+        # The sensor's pose in the map frame, relative to the grid's corner.
+        px, py, pyaw = self._sensors[int(sensor)]
+        c, s = math.cos(yaw), math.sin(yaw)
         sx = x + c * px - s * py - grid.origin_col * res
         sy = y + s * px + c * py - grid.origin_row * res
         syaw = yaw + pyaw
-        sonar = self.sonar
+        footprint = self.sonar.footprint
         if kind == 'echo':
-            cells = sonar.footprint(sx, sy, syaw, r, fov, max_range=max_range)
+            cells = footprint(sx, sy, syaw, r, fov, max_range=max_range)
         elif kind == 'no_echo':
-            cells = sonar.footprint(sx, sy, syaw, max_range, fov, max_range=max_range,
-                                    echo=False)
+            cells = footprint(sx, sy, syaw, max_range, fov, max_range=max_range, echo=False)
         else:
-            cells = sonar.footprint(sx, sy, syaw, min_range, fov, max_range=max_range,
-                                    clear=False)
+            cells = footprint(sx, sy, syaw, min_range, fov, max_range=max_range, clear=False)
         rule = grid.rule
         rule.update(cells.empty, cells.empty_obs)
         rule.update(cells.arc, cells.arc_obs)
-        self._seen(stamp)
+        if self.last_stamp is None or stamp > self.last_stamp:
+            self.last_stamp = stamp
         return kind
 
     def _follow(self, stamp: float, x: float, y: float) -> None:

@@ -127,6 +127,18 @@ class OdometryHistory:
             return 'too_new'
         return None
 
+    def lookup(self, stamp: float) -> Pose | str:
+        """Return the pose at ``stamp``, or the reason of :meth:`check` when there is none."""
+        t = self._t
+        if not t:
+            return 'no_odometry'
+        last = t[-1]
+        if stamp < t[0] or stamp < last - self.history:
+            return 'too_old'
+        if stamp > last + self.tolerance:
+            return 'too_new'
+        return self.pose(stamp)
+
     def pose(self, stamp: float) -> Pose:
         """
         Interpolate the pose at ``stamp``.

@@ -209,8 +209,8 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
                ('publish_us', 'publish us', '{:>10.1f}'),
                ('update_2600_us_p50', 'upd2600 us', '{:>10.1f}'),
                ('forget_200x200_us', 'fgt200 us', '{:>9.1f}')]
-    header = f'{"rule":<14}' + ' '.join(f'{title:>{len(fmt.format(0))}}'
-                                         for _, title, fmt in columns)
+    header = f'{"rule":<14}' + ' '.join(
+        f'{title:>{len(fmt.format(0))}}' for _, title, fmt in columns)
     print('dyngrid bench: default configuration (10 m at 0.05 m, Pioneer ring, 30 deg, 5 m), '
           'robot driving and turning')
     print(header)
