@@ -23,10 +23,13 @@ the map, known in the truth, within ``view_range`` of the robot):
 
 Scene TSO and TSH (seconds): an *event* is a change of a cell's true state
 (free to occupied: TSO; occupied to free: TSH), detected at the ground-truth
-frame that first shows it. It starts once the cell is *in view*: within
-``view_range`` of the robot and not hidden behind other truly occupied cells
-(a ray through the truth grid). Its latency is the time from its start to the
-first map frame that agrees (occupied, resp. free). An event counts only if
+frame that first shows it, for a cell that was *in view* at the truth frame
+before (so the map had the chance to know the old state: the inside of a box
+that leaves does not count, its faces do). In view: within ``view_range`` of
+the robot and not hidden behind other truly occupied cells (a ray through the
+truth grid). The event starts once the cell is in view with its new state.
+Its latency is the time from its start to the first map frame that agrees
+(occupied, resp. free). An event counts only if
 its cell stays in view with the new state for at least ``min_dwell`` seconds:
 this choice depends on the truth and the robot's path alone, so every rule is
 scored on the same events. A counted event that the map never shows before
@@ -201,6 +204,7 @@ class SceneScorer:
         self._resolution: float | None = None
         # The truth on the global lattice of map cells: (classes, col0, row0).
         self._lattice: tuple[np.ndarray, int, int] | None = None
+        self._previous: tuple[TruthGrid, np.ndarray, Any] | None = None
         self._events: dict[tuple[int, int], _Event] = {}
         self._watch: tuple[list, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._tso: list[float | None] = []
@@ -276,15 +280,34 @@ class SceneScorer:
                 a = old[r_lo - prow0:r_hi - prow0, c_lo - pcol0:c_hi - pcol0]
                 b = lattice[r_lo - row0:r_hi - row0, c_lo - col0:c_hi - col0]
                 rows, cols = np.nonzero((a >= 0) & (b >= 0) & (a != b))
-                for r, c in zip((rows + r_lo).tolist(), (cols + c_lo).tolist()):
+                rows, cols = rows + r_lo, cols + c_lo
+                seen = self._seen_before(cols, rows)
+                for r, c, before in zip(rows.tolist(), cols.tolist(), seen.tolist()):
                     cell = (c, r)
                     old_event = self._events.pop(cell, None)
                     if old_event is not None:
                         self._close(old_event)
-                    self._events[cell] = _Event(int(lattice[r - row0, c - col0]), stamp)
-                    self._watch = None
+                        self._watch = None
+                    if before:
+                        self._events[cell] = _Event(int(lattice[r - row0, c - col0]), stamp)
+                        self._watch = None
+        self._previous = (truth, self._truth_cls, pose)
         if pose is not None and self._events:
             self._update_view(stamp, truth, pose)
+
+    def _seen_before(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Tell which lattice cells were in view, with their old state, at the last truth."""
+        truth, classes, pose = self._previous
+        if pose is None or cols.size == 0:
+            return np.zeros(cols.size, dtype=bool)
+        xy = (np.stack([cols, rows], axis=1).astype(float) + 0.5) * self._resolution
+        dx, dy = xy[:, 0] - pose[0], xy[:, 1] - pose[1]
+        near = dx * dx + dy * dy <= self.config.view_range ** 2
+        out = np.zeros(cols.size, dtype=bool)
+        if near.any():
+            out[near] = _unoccluded(truth, classes, pose[0], pose[1], xy[near],
+                                    clearance=max(self._resolution, truth.resolution))
+        return out
 
     def _update_view(self, stamp: float, truth: TruthGrid,
                      pose: tuple[float, float, float]) -> None:

@@ -1,0 +1,235 @@
+"""
+``dyngrid compare``: every update rule on one bag, the scene metrics side by side.
+
+The bag is read once and replayed through one mapper per rule, offline on bag
+time exactly as ``dyngrid process`` does; the metrics (see
+:mod:`dyngrid_ros.metrics`) need the ground-truth topic. Prints a table, or
+JSON with ``--json``, and draws a plot with ``--plot``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import sys
+from typing import Any, Callable, Sequence
+
+from dyngrid_ros.bagio import bag_info, BagError, normalize_topic
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.metrics import MetricsConfig, SceneMetrics, SceneScorer
+from dyngrid_ros.params import ParamError
+from dyngrid_ros.replay import load_messages, replay_messages, TopicPlan
+from dyngrid_ros.rules import RULES
+from dyngrid_ros.tools.process import add_config_arguments, build_config
+
+__all__ = ['compare', 'format_table', 'parse_rules', 'plot_comparison', 'register', 'run']
+
+
+def parse_rules(text: str) -> list[str]:
+    """``all`` or a comma-separated list of rule names, in the paper's order."""
+    if text.strip() == 'all':
+        return list(RULES)
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    unknown = [n for n in names if n not in RULES]
+    if unknown or not names:
+        raise ParamError(f'--rules {text!r} is not allowed: expected all or a comma-separated '
+                         f'list of {", ".join(RULES)}')
+    return names
+
+
+def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
+            params: Sequence[str] = (), params_file: str | None = None,
+            sonar_topics: Sequence[str] | None = None, odom_topic: str | None = None,
+            truth_topic: str = '/ground_truth', metrics: MetricsConfig | None = None,
+            on_rule: Callable[[str, SceneMetrics], None] | None = None,
+            ) -> dict[str, SceneMetrics]:
+    """
+    Replay ``bag`` with each rule and score it against the ground truth.
+
+    :param params: ``NAME=VALUE`` node parameters applied to every rule.
+    :param on_rule: Called after each rule with its metrics.
+    :returns: Rule name -> :class:`SceneMetrics`, in the order of ``rules``.
+    :raises BagError: for a bad bag or one without the ground-truth topic.
+    :raises ParamError: for a bad parameter.
+    """
+    configs = {rule: build_config(rule=rule, params=params, params_file=params_file,
+                                  sonar_topics=sonar_topics, odom_topic=odom_topic)
+               for rule in rules}
+    truth = normalize_topic(truth_topic)
+    info = bag_info(bag)
+    if truth not in info['topics']:
+        raise BagError(f'bag {bag} has no ground truth ({truth}): the comparison needs it')
+    first: MapperConfig = next(iter(configs.values()))
+    plan = TopicPlan.from_config(first, truth=truth)
+    messages = load_messages(bag, plan)
+    results: dict[str, SceneMetrics] = {}
+    for rule, config in configs.items():
+        scorer = SceneScorer(metrics)
+        for frame in replay_messages(messages, config, plan=plan):
+            scorer.add(frame)
+        results[rule] = scorer.result()
+        if on_rule is not None:
+            on_rule(rule, results[rule])
+    return results
+
+
+def _num(value: float | None, digits: int = 3) -> str:
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
+def _sec(value: float | None, events: int) -> str:
+    if events == 0:
+        return '-'
+    return 'never' if value is None else f'{value:.2f}'
+
+
+COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'TSO med', 'TSO p90', 'TSO never',
+           'TSH med', 'TSH p90', 'TSH never')
+
+
+def format_table(results: dict[str, SceneMetrics]) -> str:
+    """Format the metrics as a fixed-width text table (latencies in seconds)."""
+    rows = [COLUMNS]
+    for rule, m in results.items():
+        rows.append((rule, _num(m.occupied_precision), _num(m.occupied_recall),
+                     _num(m.false_free_rate),
+                     _sec(m.tso.median, m.tso.events), _sec(m.tso.p90, m.tso.events),
+                     f'{m.tso.never}/{m.tso.events}',
+                     _sec(m.tsh.median, m.tsh.events), _sec(m.tsh.p90, m.tsh.events),
+                     f'{m.tsh.never}/{m.tsh.events}'))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
+    lines = ['  '.join(c.ljust(w) if i == 0 else c.rjust(w)
+                       for i, (c, w) in enumerate(zip(row, widths))) for row in rows]
+    lines.insert(1, '  '.join('-' * w for w in widths))
+    return '\n'.join(lines)
+
+
+def results_json(bag: str | os.PathLike[str], results: dict[str, SceneMetrics]) -> dict[str, Any]:
+    """Give the comparison as a JSON-able dict: ``{'bag', 'rules': {rule: metrics}}``."""
+    return {'bag': str(bag), 'rules': {rule: m.as_dict() for rule, m in results.items()}}
+
+
+def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetrics], *,
+                    title: str = '') -> Path:
+    """Draw map quality (bars) and scene TSO/TSH (bars, never drawn hatched) to a PNG."""
+    import matplotlib
+    matplotlib.use('Agg', force=False)
+    from matplotlib.figure import Figure
+    import numpy as np
+
+    path = Path(path)
+    rules = list(results)
+    x = np.arange(len(rules))
+    fig = Figure(figsize=(12, 4.8), dpi=100, layout='constrained')
+    left, right = fig.subplots(1, 2)
+    quality = [('occupied precision', 'occupied_precision', '#4c72b0'),
+               ('occupied recall', 'occupied_recall', '#55a868'),
+               ('false-free rate', 'false_free_rate', '#c44e52')]
+    width = 0.8 / len(quality)
+    for i, (label, attr, colour) in enumerate(quality):
+        values = [getattr(results[r], attr) for r in rules]
+        left.bar(x + (i - 1) * width, [0 if v is None else v for v in values], width,
+                 label=label, color=colour)
+    left.set_xticks(x, rules, rotation=20)
+    left.set_ylim(0, 1)
+    left.set_ylabel('fraction of cells')
+    left.set_title('map quality (higher precision/recall, lower false-free)')
+    left.legend(loc='upper left', fontsize='small')
+
+    latency = [('TSO', 'tso', '#dd8452'), ('TSH', 'tsh', '#8172b3')]
+    finite = [v for r in rules for _, a, _ in latency
+              for v in (getattr(results[r], a).median, getattr(results[r], a).p90)
+              if v is not None]
+    top = max(finite, default=1.0) * 1.15 or 1.0
+    width = 0.8 / len(latency)
+    for i, (label, attr, colour) in enumerate(latency):
+        for j, rule in enumerate(rules):
+            stats = getattr(results[rule], attr)
+            pos = x[j] + (i - 0.5) * width
+            if stats.events == 0:
+                continue
+            if stats.median is None:
+                right.bar(pos, top, width, color='none', edgecolor=colour, hatch='//')
+            else:
+                right.bar(pos, stats.median, width, color=colour)
+                if stats.p90 is not None:
+                    right.plot([pos, pos], [stats.median, stats.p90], color='black', lw=1)
+                    right.plot([pos], [stats.p90], marker='_', color='black', markersize=8)
+                else:
+                    right.plot([pos], [top], marker='^', color='black', markersize=5)
+        right.bar([], [], color=colour, label=f'{label} median (whisker: p90)')
+    right.bar([], [], color='none', edgecolor='grey', hatch='//', label='median never')
+    right.set_xticks(x, rules, rotation=20)
+    right.set_ylim(0, top)
+    right.set_ylabel('seconds')
+    right.set_title('scene TSO / TSH: time until the map agrees')
+    right.legend(loc='upper left', fontsize='small')
+    if title:
+        fig.suptitle(title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f'.{path.stem}.partial-{os.getpid()}{path.suffix}')
+    try:
+        fig.savefig(tmp, format='png')
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> Path:
+    """Write ``data`` as indented JSON, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f'.{path.name}.partial-{os.getpid()}')
+    try:
+        tmp.write_text(json.dumps(data, indent=2) + '\n')
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'compare', help='run every update rule on one bag and compare the scene metrics',
+        description=' '.join(__doc__.split()))
+    parser.add_argument('bag', help='rosbag2 directory with the sonar topics, odom and '
+                                    '/ground_truth (e.g. from dyngrid simulate)')
+    parser.add_argument('--rules', default='all', metavar='all|R1,R2',
+                        help=f'the rules to compare (default all: {", ".join(RULES)})')
+    add_config_arguments(parser, with_rule=False)
+    parser.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
+                        help='print JSON instead of the table (or write it to FILE)')
+    parser.add_argument('--plot', metavar='FILE.png', help='draw the comparison to a PNG')
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    rules = parse_rules(args.rules)
+    if args.plot and Path(args.plot).suffix.lower() != '.png':
+        raise ParamError(f'--plot {args.plot} must end in .png')
+    try:
+        results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
+                          sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
+                          truth_topic=args.truth_topic)
+    except BagError as error:
+        print(f'dyngrid compare: error: {error}', file=sys.stderr)
+        return 1
+    data = results_json(args.bag, results)
+    if args.json == '-':
+        print(json.dumps(data, indent=2))
+    else:
+        print(f'{args.bag}: scene metrics per rule (latencies in s; never/events)')
+        print(format_table(results))
+        if args.json:
+            write_json(args.json, data)
+            print(f'{args.json}: written')
+    if args.plot:
+        plot_comparison(args.plot, results, title=str(args.bag))
+        if args.json != '-':
+            print(f'{args.plot}: written')
+    return 0
