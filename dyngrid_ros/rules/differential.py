@@ -65,7 +65,7 @@ class Differential(Rule):
 
     @property
     def forgets(self) -> bool:
-        return True
+        return self.params.forgetting < 1.0
 
     def _forget(self) -> None:
         self.e *= self.params.forgetting

@@ -46,19 +46,24 @@ class Probabilistic(Rule):
     def _allocate(self) -> None:
         p = self.params
         self.log_odds = self._state('log_odds', (), np.float64, 0.0)
-        # rho_obs / rho_prior of eq. 5 in log form; rho_prior = 1 for p = 0.5.
-        self._l_occ = float(logit(p.p_occ))
-        self._l_free = float(logit(p.p_free))
+        # rho_obs / rho_prior of eq. 5 in log form (rho_prior = 1 for p = 0.5),
+        # with the reading's p clamped to [delta, 1 - delta] as well.
         self._l_max = float(logit(1.0 - p.delta))
+        self._l_occ = min(float(logit(p.p_occ)), self._l_max)
+        self._l_free = max(float(logit(p.p_free)), -self._l_max)
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
         if np.ndim(obs) == 0 and abs(obs) == 1.0:
             step = self._l_occ if obs > 0 else self._l_free
         else:
+            obs = np.asarray(obs, dtype=np.float64)
             strength = np.abs(obs)
-            step = np.where(obs > 0, logit(0.5 + strength * (p.p_occ - 0.5)),
-                            logit(0.5 + strength * (p.p_free - 0.5)))
+            # Gradual: p = 0.5 + |o| (p - 0.5), written to be exact for |o| = 1.
+            prob = np.where(obs > 0, p.p_occ, p.p_free) * strength
+            prob += 0.5 * (1.0 - strength)
+            step = logit(prob)
+            step = np.clip(step, -self._l_max, self._l_max)
         value = self.log_odds[cells]
         value += step                                         # eq. 5
         np.clip(value, -self._l_max, self._l_max, out=value)  # p in [delta, 1 - delta]

@@ -1,0 +1,564 @@
+"""The six update rules of SPEC §3 and the facts of SPEC §4 they must reproduce."""
+
+from __future__ import annotations
+
+import math
+
+from dyngrid_ros.dynamics import analyse, run_series, THETA
+from dyngrid_ros.params import ParamError
+from dyngrid_ros.rules import make_rule, Rule, rule_class, RULES
+from dyngrid_ros.rules.fuzzy import UNIONS
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+import pytest
+
+FAST = settings(max_examples=60, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+#: SPEC §3: every rule's parameters and their defaults, in order.
+DEFAULTS = {
+    'probabilistic': {'p_occ': 0.7, 'p_free': 0.3, 'delta': 1e-7, 'decay': 1.0},
+    'evidence': {'m_occ': 0.7, 'm_emp': 0.7, 'delta': 1e-7, 'decay': 1.0},
+    'fuzzy': {'k_occ': 0.7, 'k_emp': 0.7, 'union': 'algebraic_sum', 'weight': 0.3,
+              'decay': 1.0},
+    'histogramic': {'cv_max': 15, 'increment': 3, 'decrement': 1, 'decay': 1.0},
+    'differential': {'speed': 0.4, 'seq_length': 3, 'forgetting': 0.98},
+    'majority': {'memory': 10, 'noise_th': 2, 'saturation_th': 8},
+}
+
+#: Parameter sets the properties run over: defaults, extremes, every union, decays.
+VARIANTS = {
+    'probabilistic': [{}, {'p_occ': 0.999999, 'p_free': 1e-6}, {'delta': 0.2},
+                      {'decay': 0.5}, {'p_occ': 0.55, 'p_free': 0.45, 'decay': 0.9}],
+    'evidence': [{}, {'m_occ': 0.999999, 'm_emp': 0.01}, {'delta': 0.3}, {'decay': 0.5},
+                 {'decay': 0.9, 'm_occ': 0.3}],
+    'fuzzy': [{'union': u} for u in UNIONS]
+    + [{'union': u, 'decay': 0.6} for u in UNIONS]
+    + [{'union': 'weighted_average', 'weight': 1.0, 'k_occ': 1.0, 'k_emp': 0.2}],
+    'histogramic': [{}, {'cv_max': 1}, {'increment': 20, 'decrement': 7},
+                    {'decay': 0.5}, {'decay': 0.99, 'cv_max': 40}],
+    'differential': [{}, {'speed': 1.0, 'seq_length': 1}, {'seq_length': 10, 'speed': 0.05},
+                     {'forgetting': 0.5}, {'forgetting': 1.0}],
+    'majority': [{}, {'memory': 1, 'noise_th': 0, 'saturation_th': 1},
+                 {'memory': 25, 'noise_th': 10, 'saturation_th': 11}],
+}
+
+PROPERTY = settings(max_examples=80, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+def test_registry_has_the_six_rules_in_the_papers_order():
+    assert list(RULES) == list(DEFAULTS)
+    for name, cls in RULES.items():
+        assert issubclass(cls, Rule) and cls.name == name
+        assert rule_class(name) is cls
+    with pytest.raises(ParamError, match=r"rule='sixth'.*majority"):
+        rule_class('sixth')
+
+
+# -- the facts of SPEC §4 -----------------------------------------------------
+
+def test_probabilistic_shows_the_obstacle_of_figure_2_in_15_readings():
+    result = analyse('probabilistic', '-10 +40', {'p_occ': 0.7, 'p_free': 0.3})
+    occupied = [c for c in result.changes if c.to == 'occupied']
+    assert [(c.tick, c.latency) for c in occupied] == [(10, 15)]
+    # Tick 10 to 25 in the paper: the belief crosses theta on the 15th surface reading.
+    assert result.belief[23] < THETA <= result.belief[24]
+
+
+@pytest.mark.parametrize('series', ['+20 -20', '+20 -20 +20 -20', '-5 +20 -30 +10'])
+def test_histogramic_takes_three_times_as_long_to_show_a_hole(series):
+    result = analyse('histogramic', series)
+    tso = [t for t in result.tso if t is not None]
+    tsh = [t for t in result.tsh[1 if series.startswith('-') else 0:] if t is not None]
+    assert tso and tsh
+    assert all(h == 3 * o for o in tso for h in tsh)
+
+
+def test_histogramic_ratio_follows_its_increments():
+    result = analyse('histogramic', '+30 -60', {'cv_max': 20, 'increment': 5, 'decrement': 2})
+    assert result.tso == [4] and result.tsh == [10]     # ceil(20/5), ceil(20/2)
+
+
+@pytest.mark.parametrize('union', ['algebraic_sum', 'bounded_sum'])
+def test_fuzzy_non_idempotent_union_blocks(union):
+    rule = make_rule('fuzzy', 1, {'union': union})
+    one = np.array([0])
+    for obs in [-1.0] * 10 + [1.0] * 40:
+        rule.update(one, obs)
+    assert rule.mu_empty[0] > 0.999 and rule.mu_occupied[0] > 0.999
+    blocked = rule.belief()[0]
+    for obs in [1.0] * 50 + [-1.0] * 50:
+        rule.update(one, obs)
+        assert abs(rule.belief()[0] - blocked) < 1e-4
+    assert abs(blocked) < 1e-3
+    # In the dynamics lab: the obstacle after ten hole readings never shows.
+    assert analyse('fuzzy', '-10 +40', {'union': union}).tso == [None]
+
+
+def test_fuzzy_weighted_average_follows_the_change_without_blocking():
+    belief = run_series('fuzzy', '-10 +40', {'union': 'weighted_average'})
+    assert belief[9] < -0.6 and belief[-1] > 0.69
+
+
+def _final(rule: str, params: dict, obs: list[float]) -> float:
+    cell = make_rule(rule, 1, params)
+    for o in obs:
+        cell.update(np.array([0]), o)
+    return float(cell.belief()[0])
+
+
+_OBS = st.one_of(st.sampled_from([-1.0, 1.0]),
+                 st.floats(-1.0, 1.0, allow_nan=False).filter(lambda o: abs(o) > 1e-3))
+
+
+@pytest.mark.parametrize('rule,params,longest,tol', [
+    ('probabilistic', {}, 18, 1e-9),       # 18 * logit(0.7) < logit(1 - 1e-7): no clamp
+    ('evidence', {}, 12, 1e-5),            # 0.3 ** 12 > 1e-7; the delta floor moves a bit
+    ('fuzzy', {'union': 'algebraic_sum'}, 40, 1e-9),
+    ('fuzzy', {'union': 'bounded_sum'}, 40, 1e-9),
+    ('fuzzy', {'union': 'max'}, 40, 1e-12),
+])
+@FAST
+@given(data=st.data())
+def test_associative_rules_are_order_insensitive(rule, params, longest, tol, data):
+    obs = data.draw(st.lists(_OBS, min_size=1, max_size=longest))
+    forward = _final(rule, params, obs)
+    backward = _final(rule, params, obs[::-1])
+    shuffled = _final(rule, params, data.draw(st.permutations(obs)))
+    assert forward == pytest.approx(backward, abs=tol)
+    assert forward == pytest.approx(shuffled, abs=tol)
+
+
+@pytest.mark.parametrize('rule', ['probabilistic', 'evidence', 'fuzzy'])
+def test_papers_sequences_a_and_b_end_alike_for_associative_rules(rule):
+    # Paper §4: sequence A (occupied then free) and its reverse B; short enough for no clamp.
+    a = [1.0] * 6 + [-1.0] * 6
+    assert _final(rule, {}, a) == pytest.approx(_final(rule, {}, a[::-1]), abs=1e-5)
+
+
+@pytest.mark.parametrize('rule', ['differential', 'majority'])
+def test_dynamic_rules_are_order_sensitive(rule):
+    for a in ([1.0] * 8 + [-1.0] * 8, [1.0] * 100 + [-1.0] * 100, [1.0] * 10 + [-1.0] * 5):
+        forward, backward = _final(rule, {}, a), _final(rule, {}, a[::-1])
+        assert abs(forward - backward) > 0.5
+        # The last readings win: sequence A ends empty, its reverse B occupied.
+        assert forward < backward
+
+
+# -- parameters ---------------------------------------------------------------
+
+@pytest.mark.parametrize('rule', list(DEFAULTS))
+def test_defaults_are_the_specs(rule):
+    params = rule_class(rule).Params()
+    assert params.as_dict() == DEFAULTS[rule]
+    assert list(rule_class(rule).Params.specs()) == list(DEFAULTS[rule])
+    assert params.qualified('decay') == f'{rule}.decay'
+    assert make_rule(rule, 3).params == params
+
+
+BAD = [
+    ('probabilistic', 'p_occ', 1.0, '(0.0, 1.0)'),
+    ('probabilistic', 'p_occ', 0.0, '(0.0, 1.0)'),
+    ('probabilistic', 'p_free', -0.2, '(0.0, 1.0)'),
+    ('probabilistic', 'delta', 0.5, '(0.0, 0.5)'),
+    ('probabilistic', 'delta', 0.0, '(0.0, 0.5)'),
+    ('probabilistic', 'decay', 0.0, '(0.0, 1.0]'),
+    ('probabilistic', 'decay', 1.5, '(0.0, 1.0]'),
+    ('probabilistic', 'p_occ', 'high', 'a number'),
+    ('evidence', 'm_occ', 1.0, '(0.0, 1.0)'),
+    ('evidence', 'm_emp', 0.0, '(0.0, 1.0)'),
+    ('evidence', 'delta', 0.7, '(0.0, 0.5)'),
+    ('evidence', 'decay', -1.0, '(0.0, 1.0]'),
+    ('evidence', 'm_occ', True, 'a number'),
+    ('fuzzy', 'k_occ', 0.0, '(0.0, 1.0]'),
+    ('fuzzy', 'k_emp', 1.01, '(0.0, 1.0]'),
+    ('fuzzy', 'union', 'min', "'algebraic_sum', 'bounded_sum', 'max', 'weighted_average'"),
+    ('fuzzy', 'union', 3, "'algebraic_sum'"),
+    ('fuzzy', 'weight', 0.0, '(0.0, 1.0]'),
+    ('fuzzy', 'decay', 2.0, '(0.0, 1.0]'),
+    ('histogramic', 'cv_max', 0, 'an integer in [1, 10000]'),
+    ('histogramic', 'cv_max', 15.5, 'an integer'),
+    ('histogramic', 'increment', 0, 'an integer in [1, 10000]'),
+    ('histogramic', 'decrement', 'one', 'an integer'),
+    ('histogramic', 'decay', 0.0, '(0.0, 1.0]'),
+    ('differential', 'speed', 0.0, '(0.0, 1.0]'),
+    ('differential', 'speed', 1.2, '(0.0, 1.0]'),
+    ('differential', 'seq_length', 0, 'an integer in [1, 1000]'),
+    ('differential', 'seq_length', 2.5, 'an integer'),
+    ('differential', 'forgetting', 0.0, '(0.0, 1.0]'),
+    ('differential', 'forgetting', 1.01, '(0.0, 1.0]'),
+    ('majority', 'memory', 0, 'an integer in [1, 1000]'),
+    ('majority', 'memory', '10.5', 'an integer'),
+    ('majority', 'noise_th', -1, 'an integer in [0, 1000]'),
+    ('majority', 'saturation_th', 0, 'an integer in [1, 1000]'),
+]
+
+
+@pytest.mark.parametrize('rule,name,value,allowed', BAD)
+def test_bad_values_are_refused_naming_parameter_value_and_range(rule, name, value, allowed):
+    cls = rule_class(rule).Params
+    with pytest.raises(ValueError) as caught:
+        cls(**{name: value})
+    message = str(caught.value)
+    assert isinstance(caught.value, ParamError)
+    assert f'{rule}.{name}=' in message
+    text = repr(value) if isinstance(value, str) else str(value)
+    assert text in message or f'{value:g}' in message
+    assert allowed in message
+    assert '\n' not in message
+    # The same through the rule's constructor with a mapping.
+    with pytest.raises(ParamError, match=f'{rule}.{name}='):
+        make_rule(rule, 4, {name: value})
+
+
+@pytest.mark.xfail(strict=True, raises=(ValueError, OverflowError),
+                   reason='params._fmt calls int() on NaN/inf: not a ParamError yet')
+@pytest.mark.parametrize('value', [float('nan'), float('inf'), float('-inf')])
+def test_non_finite_values_are_refused_as_param_errors(value):
+    with pytest.raises(ParamError, match=r'probabilistic\.p_occ=.*\(0, 1\)'):
+        rule_class('probabilistic').Params(p_occ=value)
+
+
+def test_strings_from_the_command_line_are_converted():
+    assert rule_class('majority').Params(memory='12').memory == 12
+    assert rule_class('differential').Params(speed='1').speed == 1.0
+    assert isinstance(rule_class('differential').Params(speed=1).speed, float)
+    assert rule_class('histogramic').Params(cv_max=20.0).cv_max == 20
+
+
+@pytest.mark.parametrize('values,names', [
+    ({'p_occ': 0.5, 'p_free': 0.3}, ['probabilistic.p_occ=0.5', 'p_occ > 0.5 > p_free']),
+    ({'p_occ': 0.6, 'p_free': 0.6}, ['probabilistic.p_free=0.6', 'p_occ > 0.5 > p_free']),
+    ({'p_occ': 0.4, 'p_free': 0.6}, ['probabilistic.p_occ=0.4']),
+])
+def test_probabilistic_cross_check(values, names):
+    with pytest.raises(ParamError) as caught:
+        rule_class('probabilistic').Params(**values)
+    for name in names:
+        assert name in str(caught.value)
+
+
+@pytest.mark.parametrize('values', [
+    {'noise_th': 8, 'saturation_th': 8},
+    {'noise_th': 9},
+    {'saturation_th': 11},
+    {'memory': 5},
+    {'memory': 20, 'noise_th': 20, 'saturation_th': 20},
+])
+def test_majority_cross_check(values):
+    with pytest.raises(ParamError) as caught:
+        rule_class('majority').Params(**values)
+    message = str(caught.value)
+    assert 'noise_th < saturation_th <= memory' in message
+    for name, value in values.items():
+        assert f'majority.{name}={value}' in message
+
+
+def test_majority_cross_check_edges_are_allowed():
+    params = rule_class('majority').Params(memory=8, noise_th=7, saturation_th=8)
+    assert (params.memory, params.noise_th, params.saturation_th) == (8, 7, 8)
+    rule_class('probabilistic').Params(p_occ=0.5000001, p_free=0.4999999)
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+def test_unknown_parameter_names_are_refused_with_the_known_ones(rule):
+    with pytest.raises(ParamError) as caught:
+        make_rule(rule, 2, {'sped': 0.4})
+    message = str(caught.value)
+    assert f"'{rule}.sped'" in message
+    for name in DEFAULTS[rule]:
+        assert f'{rule}.{name}' in message
+
+
+def test_a_rule_refuses_another_rules_parameter_set():
+    with pytest.raises(TypeError, match='MajorityParams'):
+        make_rule('majority', 2, rule_class('differential').Params())
+
+
+# -- the update equations -------------------------------------------------------
+
+ONE = np.array([0])
+
+
+@pytest.mark.parametrize('union,mu_o', [
+    ('algebraic_sum', [0.5, 0.75, 0.75]),       # a + b - ab
+    ('bounded_sum', [0.5, 1.0, 1.0]),           # min(1, a + b)
+    ('max', [0.5, 0.5, 0.5]),
+    ('weighted_average', [0.15, 0.255, 0.1785]),    # (1 - w) a + w b, w = 0.3
+])
+def test_fuzzy_unions(union, mu_o):
+    rule = make_rule('fuzzy', 1, {'union': union, 'k_occ': 0.5, 'k_emp': 0.4})
+    seen = []
+    for obs in (1.0, 1.0, -1.0):
+        rule.update(ONE, obs)
+        seen.append(rule.mu_occupied[0])
+    assert seen == pytest.approx(mu_o)
+    mu_e = {'algebraic_sum': 0.4, 'bounded_sum': 0.4, 'max': 0.4, 'weighted_average': 0.12}
+    assert rule.mu_empty[0] == pytest.approx(mu_e[union])
+    assert rule.belief()[0] == pytest.approx(mu_o[-1] - mu_e[union])
+
+
+def test_fuzzy_gradual_reading_scales_the_membership():
+    rule = make_rule('fuzzy', 2, {'k_occ': 0.8})
+    rule.update(np.array([0, 1]), np.array([0.5, -0.25]))
+    assert rule.mu_occupied == pytest.approx([0.4, 0.0])
+    assert rule.mu_empty == pytest.approx([0.0, 0.175])
+
+
+def test_probabilistic_is_bayes_in_log_odds_with_the_clamp():
+    rule = make_rule('probabilistic', 3, {'delta': 1e-3})
+    rule.update(np.array([0, 1, 2]), np.array([1.0, -1.0, 0.5]))
+    p = (rule.belief() + 1) / 2
+    assert p == pytest.approx([0.7, 0.3, 0.6])
+    for _ in range(30):
+        rule.update(np.array([0]), 1.0)
+    assert (rule.belief()[0] + 1) / 2 == pytest.approx(1 - 1e-3)
+    # Out of the clamp as fast as the clamp allows: one reading below it.
+    rule.update(np.array([0]), -1.0)
+    odds = (1 - 1e-3) / 1e-3 * (3 / 7)
+    assert (rule.belief()[0] + 1) / 2 == pytest.approx(odds / (1 + odds))
+
+
+def test_evidence_is_dempsters_rule():
+    rule = make_rule('evidence', 1)
+    rule.update(ONE, 1.0)
+    assert (rule.m_empty[0], rule.m_full[0]) == pytest.approx((1e-7, 0.7))
+    rule.update(ONE, -1.0)
+    # m = (0, 0.7), reading (0.7, 0): conflict 0.49, k = 0.51.
+    assert rule.m_empty[0] == pytest.approx(0.3 * 0.7 / 0.51, rel=1e-5)
+    assert rule.m_full[0] == pytest.approx(0.7 * 0.3 / 0.51, rel=1e-5)
+    assert rule.belief()[0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_histogramic_clamps_its_integer_certainty_value():
+    rule = make_rule('histogramic', 2)
+    for _ in range(7):
+        rule.update(np.array([0, 1]), np.array([1.0, -0.3]))
+    assert rule.cv.tolist() == [15, 0]
+    assert rule.belief().tolist() == [1.0, -1.0]
+
+
+def test_differential_saturation_and_sequence_terms():
+    rule = make_rule('differential', 1, {'speed': 0.5, 'seq_length': 3})
+    expected = []
+    for obs in (1, 1, 1, 1, -1, -1, -1, 1):
+        rule.update(ONE, float(obs))
+        expected.append(rule.belief()[0])
+    # Recompute eq. 1-2 by hand: seq grows 1/3, 2/3, 1 with the run of one sign.
+    e, last, n, out = 0.0, 0, 0, []
+    for obs in (1, 1, 1, 1, -1, -1, -1, 1):
+        n = min(n + 1, 3) if obs == last else 1
+        last = obs
+        sat = abs(1 - e) if obs > 0 else abs(-1 - e)
+        e += obs * sat * (n / 3) * 0.5
+        out.append(e)
+    assert expected == pytest.approx(out)
+    # The first contradiction matters less than the second and third.
+    steps = np.diff([0.0] + out)
+    assert abs(steps[4]) < abs(steps[5]) < abs(steps[6])
+
+
+def test_majority_shaping_function():
+    rule = make_rule('majority', 1)
+    seen = []
+    for _ in range(10):
+        rule.update(ONE, 1.0)
+        seen.append(rule.belief()[0])
+    assert seen == pytest.approx([0, 0, 1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6, 1, 1, 1])
+    for _ in range(5):
+        rule.update(ONE, -0.2)      # gradual evidence votes its sign
+    assert rule.total[0] == 0 and rule.belief()[0] == 0.0
+
+
+# -- forgetting and the known mask (SPEC §2, §3) -----------------------------------
+
+@pytest.mark.parametrize('rule,values,state', [
+    ('probabilistic', {'decay': 0.5}, lambda r: r.log_odds),
+    ('evidence', {'decay': 0.5}, lambda r: np.stack([r.m_empty, r.m_full])),
+    ('fuzzy', {'decay': 0.5}, lambda r: np.stack([r.mu_empty, r.mu_occupied])),
+    ('differential', {'forgetting': 0.5}, lambda r: r.e),
+])
+def test_decay_multiplies_the_state(rule, values, state):
+    cells = make_rule(rule, 2, values)
+    cells.update(np.array([0, 1]), np.array([1.0, -1.0]))
+    before = state(cells).copy()
+    cells.forget()
+    assert state(cells) == pytest.approx(before * 0.5)
+    assert cells.forgets
+
+
+def test_histogramic_decay_floors_the_certainty_value():
+    rule = make_rule('histogramic', 1, {'decay': 0.7})
+    for _ in range(5):
+        rule.update(ONE, 1.0)
+    seen = []
+    while rule.known[0]:
+        rule.forget()
+        seen.append(int(rule.cv[0]))
+    assert seen == [10, 7, 4, 2, 1, 0]
+
+
+@pytest.mark.parametrize('rule', ['probabilistic', 'evidence', 'fuzzy', 'histogramic'])
+def test_without_decay_forgetting_changes_nothing(rule):
+    cells = make_rule(rule, 3)
+    cells.update(np.array([0, 2]), np.array([1.0, -1.0]))
+    before = [a.copy() for a, _ in cells.state_arrays()]
+    assert not cells.forgets
+    for _ in range(100):
+        cells.forget()
+    assert all(np.array_equal(a, b) for (a, _), b in zip(cells.state_arrays(), before))
+    assert cells.known.tolist() == [True, False, True]
+
+
+def test_majority_forgetting_pushes_neutral_votes():
+    rule = make_rule('majority', 2)
+    for _ in range(10):
+        rule.update(np.array([0]), 1.0)
+    for _ in range(5):
+        rule.forget()
+    assert rule.total.tolist() == [5, 0] and rule.known.tolist() == [True, False]
+    rule.update(np.array([1]), -1.0)
+    rule.update(np.array([1]), 1.0)          # S = 0 but remembered: known
+    assert rule.known.tolist() == [True, True]
+    for _ in range(5):
+        rule.forget()
+    assert rule.total.tolist() == [0, 0] and rule.known.tolist() == [False, True]
+    for _ in range(4):
+        rule.forget()
+    assert rule.total.tolist() == [0, 1]     # the -1 is pushed out first
+    assert rule.known.tolist() == [False, True]
+    rule.forget()
+    assert rule.known.tolist() == [False, False]
+    assert not rule.votes.any() and not rule.head.any()
+
+
+def test_known_mask_follows_readings_forgetting_and_reset():
+    rule = make_rule('differential', 5)
+    assert not rule.known.any()
+    rule.update(np.array([1, 3]), 1.0)
+    assert rule.known.tolist() == [False, True, False, True, False]
+    rule.update(np.array([], dtype=np.intp), 1.0)
+    assert rule.known.sum() == 2
+    # Differential: unknown again once |e| < 1e-3 after forgetting.
+    steps = 0
+    while rule.known.any():
+        rule.forget()
+        steps += 1
+    e = 0.4 / 3                      # first reading: speed * seq = 0.4 * 1/3
+    assert steps == math.ceil(math.log(1e-3 / e) / math.log(0.98))
+    rule.update(np.array([0, 4]), -1.0)
+    rule.reset(np.array([4]))
+    assert rule.known.tolist() == [True, False, False, False, False]
+    assert rule.e[4] == 0.0 and rule.run[4] == 0
+    rule.reset()
+    assert not rule.known.any()
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+def test_state_arrays_have_the_cell_on_the_last_axis(rule):
+    cells = make_rule(rule, 7)
+    arrays = cells.state_arrays()
+    assert any(a is cells.known for a, _ in arrays)
+    for array, initial in arrays:
+        assert array.shape[-1] == 7
+        assert np.all(array == initial)
+
+
+# -- properties over random series ----------------------------------------------
+
+N_CELLS = 6
+
+
+@st.composite
+def _events(draw):
+    """Draw a random sequence of readings (cells, obs) and forgetting steps (None)."""
+    events = []
+    for _ in range(draw(st.integers(1, 40))):
+        if draw(st.integers(0, 5)) == 0:
+            events.append(None)
+            continue
+        cells = draw(st.lists(st.integers(0, N_CELLS - 1), min_size=1, max_size=N_CELLS,
+                              unique=True))
+        if draw(st.booleans()):
+            obs = draw(st.sampled_from([-1.0, 1.0]))
+        else:
+            obs = np.array(draw(st.lists(_OBS, min_size=len(cells), max_size=len(cells))))
+        events.append((np.array(cells, dtype=np.intp), obs))
+    return events
+
+
+def _apply(rule: Rule, events) -> None:
+    for event in events:
+        if event is None:
+            rule.forget()
+        else:
+            rule.update(*event)
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_belief_is_finite_and_bounded(rule, data):
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    events = data.draw(_events(), label='events')
+    cells = make_rule(rule, N_CELLS, values)
+    for event in events:
+        _apply(cells, [event])
+        belief = cells.belief()
+        assert belief.dtype == np.float64 and belief.shape == (N_CELLS,)
+        assert np.all(np.isfinite(belief))
+        assert np.all((belief >= -1.0) & (belief <= 1.0))
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_vectorised_update_equals_cells_one_at_a_time(rule, data):
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    events = data.draw(_events(), label='events')
+    grid = make_rule(rule, N_CELLS, values)
+    singles = [make_rule(rule, 1, values) for _ in range(N_CELLS)]
+    _apply(grid, events)
+    for event in events:
+        if event is None:
+            for single in singles:
+                single.forget()
+            continue
+        cells, obs = event
+        for i, cell in enumerate(cells.tolist()):
+            o = obs if np.ndim(obs) == 0 else float(obs[i])
+            singles[cell].update(ONE, o)
+    assert grid.known.tolist() == [bool(s.known[0]) for s in singles]
+    expected = np.array([s.belief()[0] for s in singles])
+    np.testing.assert_allclose(grid.belief(), expected, rtol=1e-9, atol=1e-12)
+    for k, (array, _) in enumerate(grid.state_arrays()):
+        single = np.stack([s.state_arrays()[k][0][..., 0] for s in singles], axis=-1)
+        if array.dtype.kind == 'f':
+            np.testing.assert_allclose(array, single, rtol=1e-9, atol=1e-12)
+        else:
+            assert np.array_equal(array, single)
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_forgetting_alone_returns_every_cell_to_unknown(rule, data):
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    events = data.draw(_events(), label='events')
+    cells = make_rule(rule, N_CELLS, values)
+    _apply(cells, events)
+    if not cells.forgets:
+        before = [a.copy() for a, _ in cells.state_arrays()]
+        cells.forget()
+        assert all(np.array_equal(a, b) for (a, _), b in zip(cells.state_arrays(), before))
+        return
+    for _ in range(2000):
+        if not cells.known.any():
+            break
+        cells.forget()
+    assert not cells.known.any()
+    for array, initial in cells.state_arrays():
+        assert np.all(array == initial)
+    initial_belief = make_rule(rule, N_CELLS, values).belief()
+    assert np.array_equal(cells.belief(), initial_belief)
