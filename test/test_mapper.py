@@ -1,0 +1,256 @@
+"""The mapper pipeline end to end, without ROS (SPEC §5–§7)."""
+
+from __future__ import annotations
+
+import math
+
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.mapper import APPLIED, DROPPED, GridMessage, Mapper
+from dyngrid_ros.ring import PIONEER_16, SensorPose
+from dyngrid_ros.rules import RULES
+from dyngrid_ros.sonar import SonarParams
+import numpy as np
+import pytest
+
+FOV = math.radians(30)
+LIMITS = {'field_of_view': FOV, 'min_range': 0.1, 'max_range': 5.0}
+FRONT = (SensorPose(0.0, 0.0, 0.0),)
+
+
+def one_sensor(rule: str, **kwargs) -> Mapper:
+    config = MapperConfig(rule=rule, size=8.0, sensors=FRONT, sonar_topics=('sonar',),
+                          **kwargs)
+    mapper = Mapper(config)
+    assert mapper.add_odometry(0.0, 0.0, 0.0, 0.0) is None
+    return mapper
+
+
+def cells_by_geometry(message: GridMessage, x: float, y: float) -> dict[str, np.ndarray]:
+    """Cell centres of the published grid, as distance and bearing from (x, y)."""
+    col, row = np.meshgrid(np.arange(message.width), np.arange(message.height))
+    cx = message.origin_x + (col.ravel() + 0.5) * message.resolution - x
+    cy = message.origin_y + (row.ravel() + 0.5) * message.resolution - y
+    return {'d': np.hypot(cx, cy), 'bearing': np.arctan2(cy, cx)}
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+def test_wall_in_front_of_a_static_robot(rule):
+    w = 0.15
+    mapper = one_sensor(rule, sonar=SonarParams(arc_width=w))
+    for k in range(20):
+        assert mapper.add_range(0.01 * k, 0, 2.0, **LIMITS) == 'echo'
+    grid = mapper.occupancy()
+    geo = cells_by_geometry(grid, 0.0, 0.0)
+    d, bearing = geo['d'], np.abs(geo['bearing'])
+    inner = bearing < FOV / 2 - 0.02                    # safely inside the cone
+    arc = inner & (np.abs(d - 2.0) < w / 2 - 0.01)
+    between = inner & (d > 0.2) & (d < 2.0 - w / 2 - 0.01)
+    behind = inner & (d > 2.0 + w / 2 + 0.01)
+    outside = bearing > FOV / 2 + 0.05
+    assert arc.sum() > 20 and between.sum() > 300
+    assert (grid.data[arc] > 50).all(), 'arc cells occupied'
+    assert (grid.data[between] >= 0).all() and (grid.data[between] < 50).all(), 'free'
+    assert (grid.data[behind] == -1).all(), 'behind the wall unknown'
+    assert (grid.data[outside] == -1).all(), 'outside the cone unknown'
+    assert mapper.counts['echo'] == 20 and mapper.applied == 20 and mapper.dropped == 0
+
+
+def test_neighbouring_sonar_seeing_nothing_does_not_wipe_the_echo():
+    mapper = Mapper(MapperConfig(rule='probabilistic'))
+    mapper.add_odometry(0.0, 0.0, 0.0, 0.0)
+    s3, s4 = PIONEER_16[3], PIONEER_16[4]                 # +10 and -10 degrees
+    for k in range(10):
+        assert mapper.add_range(0.02 * k, 3, 1.0, **LIMITS) == 'echo'
+        assert mapper.add_range(0.02 * k + 0.01, 4, math.inf, **LIMITS) == 'no_echo'
+    grid = mapper.occupancy()
+    geo3 = cells_by_geometry(grid, s3.x, s3.y)
+    geo4 = cells_by_geometry(grid, s4.x, s4.y)
+    off3 = np.abs(geo3['bearing'] - s3.yaw)
+    off4 = np.abs(geo4['bearing'] - s4.yaw)
+    echo = (off3 < FOV / 2) & (np.abs(geo3['d'] - 1.0) < 0.02)
+    not_cleared = echo & (off4 > FOV / 2 + 0.01)        # outside sensor 4's cone
+    assert not_cleared.sum() >= 5
+    assert (grid.data[not_cleared] > 50).all()
+    # The bounding box of sensor 4's cone covers them all: only the cone must count.
+    bx = geo4['d'] * np.cos(geo4['bearing'])
+    assert (bx[not_cleared] < 5.0).all()
+    axis = mapper.grid.index_of(s3.x + math.cos(s3.yaw), s3.y + math.sin(s3.yaw))
+    assert grid.data[axis] > 50
+
+
+def snapshot(mapper: Mapper):
+    grid = mapper.occupancy()
+    return grid.data.copy(), (grid.origin_x, grid.origin_y), [
+        a.copy() for a, _ in mapper.rule.state_arrays()]
+
+
+def same(a, b) -> bool:
+    return np.array_equal(a[0], b[0]) and a[1] == b[1] and all(
+        np.array_equal(x, y) for x, y in zip(a[2], b[2]))
+
+
+@pytest.mark.parametrize('reading, outcome', [
+    (dict(range_=math.nan), 'nan'),
+    (dict(range_=0.05), 'below_min'),
+    (dict(range_=math.inf, clear=False), 'clear_off'),
+    (dict(range_=5.0, clear=False), 'clear_off'),
+    (dict(range_=1.0, sensor=16), 'bad_sensor'),
+    (dict(range_=1.0, sensor=-1), 'bad_sensor'),
+    (dict(range_=1.0, fov=0.0), 'bad_fov'),
+    (dict(range_=1.0, fov=math.nan), 'bad_fov'),
+    (dict(range_=1.0, fov=7.0), 'bad_fov'),
+    (dict(range_=1.0, max_range=math.inf), 'bad_limits'),
+    (dict(range_=1.0, min_range=6.0), 'bad_limits'),
+    (dict(range_=1.0, stamp=0.5), 'too_old'),
+    (dict(range_=1.0, stamp=2.0 + 0.21), 'too_new'),
+    (dict(range_=1.0, stamp=math.nan), 'bad_stamp'),
+])
+def test_dropped_readings_are_counted_and_change_nothing(reading, outcome):
+    sonar = SonarParams(clear_on_max_reading=reading.pop('clear', True))
+    mapper = Mapper(MapperConfig(rule='majority', sonar=sonar))
+    mapper.add_odometry(1.0, 0.0, 0.0, 0.0)
+    mapper.add_odometry(2.0, 0.1, 0.0, 0.1)
+    mapper.add_range(1.5, 2, 2.0, **LIMITS)
+    before = snapshot(mapper)
+    counts = dict(mapper.counts)
+    limits = {'field_of_view': reading.pop('fov', FOV),
+              'min_range': reading.pop('min_range', 0.1),
+              'max_range': reading.pop('max_range', 5.0)}
+    got = mapper.add_range(reading.pop('stamp', 1.9), reading.pop('sensor', 3),
+                           reading.pop('range_'), **limits)
+    assert got == outcome and outcome in DROPPED
+    assert mapper.counts[outcome] == counts.get(outcome, 0) + 1
+    assert sum(mapper.counts.values()) == sum(counts.values()) + 1
+    assert mapper.dropped == 1 and mapper.applied == 1
+    assert same(snapshot(mapper), before)
+
+
+def test_no_odometry_yet_is_counted():
+    mapper = Mapper(MapperConfig())
+    assert mapper.add_range(0.0, 0, 1.0, **LIMITS) == 'no_odometry'
+    assert mapper.counts == {'no_odometry': 1}
+    assert (mapper.occupancy().data == -1).all()
+
+
+@pytest.mark.parametrize('r', [math.inf, 5.0, 5.0 * (1 - 1e-7), 7.5])
+def test_no_echo_clears_up_to_max_range_without_an_arc(r):
+    mapper = one_sensor('probabilistic')
+    assert mapper.add_range(0.0, 0, r, **LIMITS) == 'no_echo'
+    grid = mapper.occupancy()
+    geo = cells_by_geometry(grid, 0.0, 0.0)
+    inner = np.abs(geo['bearing']) < FOV / 2 - 0.02
+    known = grid.data >= 0
+    assert (grid.data[known] < 50).all()                 # no surface evidence at all
+    assert known[inner & (geo['d'] < 3.9)].all()          # cleared as far as the window goes
+    assert mapper.counts['no_echo'] == 1 and mapper.counts['echo'] == 0
+
+
+def test_minus_inf_is_an_object_at_min_range():
+    mapper = one_sensor('probabilistic')
+    assert mapper.add_range(0.0, 0, -math.inf, **LIMITS) == 'too_close'
+    grid = mapper.occupancy()
+    geo = cells_by_geometry(grid, 0.0, 0.0)
+    known = grid.data >= 0
+    assert known.any() and (grid.data[known] > 50).all()  # only surface evidence
+    assert (geo['d'][known] <= 0.1 + 0.05).all()
+    assert grid.data[mapper.grid.index_of(0.1, 0.0)] > 50
+
+
+def test_readings_are_applied_after_the_shift_their_pose_requires():
+    mapper = one_sensor('probabilistic')
+    mapper.add_odometry(1.0, 1.0, 0.5, math.pi / 2)
+    origin0 = mapper.grid.origin
+    # Halfway: the robot is at (0.5, 0.25), yaw 45 degrees.
+    assert mapper.add_range(0.5, 0, 1.0, **LIMITS) == 'echo'
+    assert mapper.grid.origin != origin0
+    assert mapper.grid.index_of(0.5, 0.25) == mapper.grid.centre * (mapper.grid.n + 1)
+    grid = mapper.occupancy(0.5)
+    hit = mapper.grid.index_of(0.5 + math.cos(math.pi / 4), 0.25 + math.sin(math.pi / 4))
+    assert grid.data[hit] > 50
+    # A late reading does not drag the window back.
+    mapper.occupancy(1.0)
+    origin1 = mapper.grid.origin
+    assert mapper.add_range(0.1, 0, 1.0, **LIMITS) == 'echo'
+    assert mapper.grid.origin == origin1
+
+
+def test_window_follows_the_robot_and_keeps_what_it_saw():
+    mapper = one_sensor('histogramic')
+    for k in range(5):
+        mapper.add_range(0.01 * k, 0, 2.0, **LIMITS)
+    wall = mapper.grid.index_of(2.0, 0.0)
+    value = mapper.occupancy().data[wall]
+    for k in range(1, 11):
+        mapper.add_odometry(0.1 * k, 0.05 * k, 0.0, 0.0)      # half a metre forward
+    grid = mapper.occupancy()
+    assert grid.origin_x == pytest.approx(-4.0 + 0.5)
+    assert grid.data[mapper.grid.index_of(2.0, 0.0)] == value > 50
+
+
+def test_an_odometry_jump_resets_the_grid_with_a_warning():
+    warnings = []
+    config = MapperConfig(sensors=FRONT, sonar_topics=('s',))
+    mapper = Mapper(config, on_warning=warnings.append)
+    mapper.add_odometry(0.0, 0.0, 0.0, 0.0)
+    mapper.add_range(0.0, 0, 2.0, **LIMITS)
+    assert (mapper.occupancy().data >= 0).any()
+    assert mapper.add_odometry(0.1, 4.9, 0.0, 0.0) is None     # < size / 2: no jump
+    assert mapper.resets == 0
+    assert mapper.add_odometry(0.2, 10.0, 0.0, 0.0) is None
+    assert mapper.resets == 1 and mapper.counts['odom_jump'] == 1
+    assert len(warnings) == 1 and 'reset' in warnings[0]
+    grid = mapper.occupancy()
+    assert (grid.data == -1).all()
+    assert mapper.grid.index_of(10.0, 0.0) == mapper.grid.centre * (mapper.grid.n + 1)
+    assert mapper.add_range(0.15, 0, 2.0, **LIMITS) == 'too_old'   # before the jump
+    assert mapper.add_range(0.2, 0, 2.0, **LIMITS) == 'echo'
+
+
+def test_bad_odometry_is_refused_and_counted():
+    mapper = Mapper(MapperConfig())
+    assert mapper.add_odometry(0.0, math.nan, 0.0, 0.0) == 'odom_not_finite'
+    assert mapper.pose is None
+    assert mapper.add_odometry(1.0, 0.0, 0.0, 0.0) is None
+    assert mapper.add_odometry(0.5, 0.0, 0.0, 0.0) == 'odom_out_of_order'
+    assert mapper.counts['odom_not_finite'] == 1 and mapper.counts['odom_out_of_order'] == 1
+    assert mapper.pose == (0.0, 0.0, 0.0) and mapper.dropped == 0
+
+
+def test_forget_clear_and_the_message_shape():
+    mapper = one_sensor('differential')
+    mapper.add_range(0.0, 0, 2.0, **LIMITS)
+    grid = mapper.occupancy()
+    assert isinstance(grid, GridMessage)
+    assert grid.data.dtype == np.int8 and grid.data.shape == (grid.width * grid.height,)
+    assert grid.width == grid.height == 160 and grid.resolution == 0.05
+    assert grid.frame_id == 'odom' and grid.stamp == 0.0
+    assert grid.origin_x == -4.0 and grid.origin_y == -4.0
+    known = (grid.data >= 0).sum()
+    for _ in range(400):
+        mapper.forget()
+    assert (mapper.occupancy().data >= 0).sum() < known
+    mapper.add_range(0.0, 0, 2.0, **LIMITS)
+    mapper.clear()
+    assert (mapper.occupancy().data == -1).all()
+    assert mapper.counts['echo'] == 2 and mapper.last_stamp == 0.0
+
+
+@pytest.mark.parametrize('sonar', [SonarParams(beam='axis'),
+                                   SonarParams(evidence_profile='tapered'),
+                                   SonarParams(field_of_view=math.radians(10))])
+def test_sonar_options_reach_the_grid(sonar):
+    wide = one_sensor('probabilistic')
+    other = one_sensor('probabilistic', sonar=sonar)
+    for m in (wide, other):
+        m.add_range(0.0, 0, 2.0, **LIMITS)
+    a, b = wide.occupancy().data, other.occupancy().data
+    assert (b >= 0).sum() > 0
+    if sonar.beam == 'axis' or sonar.field_of_view:
+        assert (b >= 0).sum() < (a >= 0).sum() / 2
+    else:
+        assert ((b >= 0) == (a >= 0)).all() and not np.array_equal(a, b)
+    assert b[other.grid.index_of(2.0, 0.0)] > 50
+
+
+def test_every_outcome_is_applied_or_dropped():
+    assert not set(APPLIED) & set(DROPPED)
