@@ -90,20 +90,20 @@ def same(a, b) -> bool:
 
 
 @pytest.mark.parametrize('reading, outcome', [
-    (dict(range_=math.nan), 'nan'),
-    (dict(range_=0.05), 'below_min'),
-    (dict(range_=math.inf, clear=False), 'clear_off'),
-    (dict(range_=5.0, clear=False), 'clear_off'),
-    (dict(range_=1.0, sensor=16), 'bad_sensor'),
-    (dict(range_=1.0, sensor=-1), 'bad_sensor'),
-    (dict(range_=1.0, fov=0.0), 'bad_fov'),
-    (dict(range_=1.0, fov=math.nan), 'bad_fov'),
-    (dict(range_=1.0, fov=7.0), 'bad_fov'),
-    (dict(range_=1.0, max_range=math.inf), 'bad_limits'),
-    (dict(range_=1.0, min_range=6.0), 'bad_limits'),
-    (dict(range_=1.0, stamp=0.5), 'too_old'),
-    (dict(range_=1.0, stamp=2.0 + 0.21), 'too_new'),
-    (dict(range_=1.0, stamp=math.nan), 'bad_stamp'),
+    ({'range_': math.nan}, 'nan'),
+    ({'range_': 0.05}, 'below_min'),
+    ({'range_': math.inf, 'clear': False}, 'clear_off'),
+    ({'range_': 5.0, 'clear': False}, 'clear_off'),
+    ({'range_': 1.0, 'sensor': 16}, 'bad_sensor'),
+    ({'range_': 1.0, 'sensor': -1}, 'bad_sensor'),
+    ({'range_': 1.0, 'fov': 0.0}, 'bad_fov'),
+    ({'range_': 1.0, 'fov': math.nan}, 'bad_fov'),
+    ({'range_': 1.0, 'fov': 7.0}, 'bad_fov'),
+    ({'range_': 1.0, 'max_range': math.inf}, 'bad_limits'),
+    ({'range_': 1.0, 'min_range': 6.0}, 'bad_limits'),
+    ({'range_': 1.0, 'stamp': 0.5}, 'too_old'),
+    ({'range_': 1.0, 'stamp': 2.0 + 0.21}, 'too_new'),
+    ({'range_': 1.0, 'stamp': math.nan}, 'bad_stamp'),
 ])
 def test_dropped_readings_are_counted_and_change_nothing(reading, outcome):
     sonar = SonarParams(clear_on_max_reading=reading.pop('clear', True))
