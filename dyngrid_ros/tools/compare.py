@@ -117,6 +117,7 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
     import matplotlib
     matplotlib.use('Agg', force=False)
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
     import numpy as np
 
     path = Path(path)
@@ -159,13 +160,14 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
                     right.plot([pos], [stats.p90], marker='_', color='black', markersize=8)
                 else:
                     right.plot([pos], [top], marker='^', color='black', markersize=5)
-        right.bar([], [], color=colour, label=f'{label} median (whisker: p90)')
-    right.bar([], [], color='none', edgecolor='grey', hatch='//', label='median never')
+    handles = [Patch(facecolor=c, label=f'{n} median (whisker: p90, ^ never)')
+               for n, _, c in latency]
+    handles.append(Patch(facecolor='none', edgecolor='grey', hatch='//', label='median never'))
     right.set_xticks(x, rules, rotation=20)
     right.set_ylim(0, top)
     right.set_ylabel('seconds')
     right.set_title('scene TSO / TSH: time until the map agrees')
-    right.legend(loc='upper left', fontsize='small')
+    right.legend(handles=handles, loc='upper left', fontsize='small')
     if title:
         fig.suptitle(title)
     path.parent.mkdir(parents=True, exist_ok=True)

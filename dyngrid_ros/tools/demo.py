@@ -1,0 +1,239 @@
+"""
+``dyngrid demo``: the main job (``make demo``), live and offline on one scene.
+
+1. Simulate the ``corridor`` scene (cached in ``DIR``: regenerated only when
+   missing or unreadable).
+2. Start the mapper node with ``rule:=majority`` and ``use_sim_time:=true``,
+   feed it with ``dyngrid play --clock`` and record its ``/local_map`` into
+   ``DIR/demo_live`` (a bag), exactly as on a robot.
+3. Draw the last live map beside the ground truth: ``DIR/demo_map.png``, and
+   say how well it agrees with the offline replay of the same bag.
+4. Compare all six rules offline on the scene: the table on stdout,
+   ``DIR/compare.json`` and ``DIR/compare.png``.
+5. The single-cell dynamics of the paper's figures, ``DIR/dynamics``.
+
+Every child process runs on a private ``ROS_DOMAIN_ID`` (unless one is set)
+and on localhost only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+from typing import Any
+
+from dyngrid_ros.bagio import bag_info, BagError, BagWriter, OCCUPANCY_GRID, TYPESTORE
+
+__all__ = ['register', 'run']
+
+RULE = 'majority'
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'demo', help='the main job: the live node on a simulated corridor, then all rules',
+        description=' '.join(__doc__.split('\n\n')[0].split()),
+        epilog='Steps: simulate the corridor scene (cached), run the node live with '
+               'rule:=majority fed by dyngrid play --clock, record /local_map, render the '
+               'final map beside the ground truth, compare the six rules offline.')
+    parser.add_argument('--out', default='out', metavar='DIR',
+                        help='directory for everything (default out)')
+    parser.add_argument('--duration', type=float, default=60.0, metavar='S',
+                        help='seconds of the simulated scene (default 60)')
+    parser.add_argument('--seed', type=int, default=1, help='simulation seed (default 1)')
+    parser.add_argument('--rate', type=float, default=2.0, metavar='X',
+                        help='speed of the live replay (default 2: twice real time)')
+    parser.set_defaults(func=run)
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    if 'ROS_DOMAIN_ID' not in env:
+        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 101))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _script(name: str) -> list[str]:
+    """Find the console script ``name`` of this environment (or a ``python -c`` stand-in)."""
+    beside = Path(sys.executable).with_name(name)
+    if beside.exists():
+        return [str(beside)]
+    module = {'mapper': 'dyngrid_ros.node', 'dyngrid': 'dyngrid_ros.cli'}[name]
+    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
+
+
+def _scene(out: Path, duration: float, seed: int, env: dict[str, str]) -> Path:
+    bag = out / f'corridor_{duration:g}s_seed{seed}'
+    if bag.exists():
+        try:
+            bag_info(bag)
+            _say(f'[1/5] scene: {bag} (cached)')
+            return bag
+        except BagError:
+            import shutil
+            shutil.rmtree(bag, ignore_errors=True)
+    _say(f'[1/5] scene: simulating corridor, {duration:g} s -> {bag}')
+    subprocess.run(_script('dyngrid') + ['simulate', '--scene', 'corridor', '--duration',
+                                         f'{duration:g}', '--seed', str(seed), '--out',
+                                         str(bag)], check=True, env=env)
+    return bag
+
+
+def _stop(process: subprocess.Popen, name: str) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def _live(bag: Path, out: Path, rate: float, env: dict[str, str]) -> tuple[Any, int]:
+    """Run node + player, record /local_map; return the last grid (deserialised) and count."""
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from nav_msgs.msg import OccupancyGrid
+
+    record = out / 'demo_live'
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    node_log = open(out / 'demo_node.log', 'w')
+    mapper = subprocess.Popen(
+        _script('mapper') + ['--ros-args', '-p', f'rule:={RULE}', '-p', 'use_sim_time:=true'],
+        env=env, stdout=node_log, stderr=subprocess.STDOUT)
+    player = None
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    received: list[tuple[int, bytes]] = []
+    try:
+        from rclpy.executors import SingleThreadedExecutor
+        node = rclpy.create_node('dyngrid_demo_recorder', context=context)
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(OccupancyGrid, '/local_map',
+                                 lambda data: received.append((time.time_ns(), data)), qos,
+                                 raw=True)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 30
+        while node.count_publishers('/local_map') == 0:
+            if mapper.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f'the mapper node did not start (see {node_log.name})')
+            executor.spin_once(timeout_sec=0.1)
+        _say(f'[2/5] live: node {RULE} up (domain {env["ROS_DOMAIN_ID"]}); playing {bag} '
+             f'at {rate:g}x with /clock')
+        player = subprocess.Popen(
+            _script('dyngrid') + ['play', str(bag), '--clock', '--rate', f'{rate:g}',
+                                  '--wait', '10'], env=env)
+        while player.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        if player.returncode != 0:
+            raise RuntimeError(f'dyngrid play failed with status {player.returncode}')
+        if not received:
+            raise RuntimeError(f'no /local_map received from the node (see {node_log.name})')
+        with BagWriter(record, overwrite=True) as writer:
+            writer.add_topic('/local_map', OCCUPANCY_GRID)
+            for _, data in received:
+                msg = TYPESTORE.deserialize_cdr(bytes(data), OCCUPANCY_GRID)
+                stamp = msg.info.map_load_time
+                writer.write_raw('/local_map', stamp.sec * 1_000_000_000 + stamp.nanosec,
+                                 bytes(data))
+        _say(f'      recorded {len(received)} live maps -> {record}')
+        last = TYPESTORE.deserialize_cdr(bytes(received[-1][1]), OCCUPANCY_GRID)
+        return last, len(received)
+    finally:
+        if player is not None:
+            _stop(player, 'player')
+        _stop(mapper, 'mapper')
+        node_log.close()
+        rclpy.try_shutdown(context=context)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dyngrid_ros.config import MapperConfig
+    from dyngrid_ros.render import Snapshot, render_png
+    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    from dyngrid_ros.tools.compare import compare, format_table, plot_comparison, \
+        results_json, write_json
+    import numpy as np
+
+    start = time.monotonic()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = _child_env()
+    try:
+        bag = _scene(out, args.duration, args.seed, env)
+    except subprocess.CalledProcessError as error:
+        print(f'dyngrid demo: error: simulation failed ({error})', file=sys.stderr)
+        return 1
+
+    try:
+        live, count = _live(bag, out, args.rate, env)
+    except (RuntimeError, BagError) as error:
+        print(f'dyngrid demo: error: {error}', file=sys.stderr)
+        return 1
+
+    # The last live map beside the ground truth, and the offline run of the same bag.
+    config = MapperConfig.from_parameters({'rule': RULE})
+    last_frame = truth = None
+    for frame in replay(bag, config, plan=TopicPlan.from_config(config)):
+        if isinstance(frame, MapFrame):
+            last_frame = frame
+        else:
+            truth = frame.grid
+    info = live.info
+    live_data = np.asarray(live.data, dtype=np.int8).reshape(info.height, info.width)
+    offline = np.asarray(last_frame.grid.data, dtype=np.int8).reshape(info.height, info.width)
+    same = float(np.mean(live_data == offline)) if offline.shape == live_data.shape else 0.0
+    x0, y0, res = info.origin.position.x, info.origin.position.y, info.resolution
+    extent = (x0, x0 + info.width * res, y0, y0 + info.height * res)
+    truth_part = None
+    if truth is not None:
+        tdata = np.asarray(truth.data, dtype=np.int8).reshape(truth.height, truth.width)
+        truth_part = (tdata, (truth.origin_x, truth.origin_x + truth.width * truth.resolution,
+                              truth.origin_y, truth.origin_y + truth.height * truth.resolution))
+    picture = render_png(out / 'demo_map.png',
+                         Snapshot(0.0, live_data, extent, last_frame.pose, truth_part),
+                         title=f'live {RULE} map (node, use_sim_time)')
+    _say(f'[3/5] map: {picture} (last of {count} live maps; {same:.1%} of its cells equal '
+         f'to the offline replay)')
+
+    _say(f'[4/5] comparison of all rules on {bag} (offline, bag time):')
+    results = compare(bag, ['probabilistic', 'evidence', 'fuzzy', 'histogramic',
+                            'differential', 'majority'])
+    print(format_table(results), flush=True)
+    json_path = write_json(out / 'compare.json', results_json(bag, results))
+    plot_path = plot_comparison(out / 'compare.png', results, title=f'{bag.name}')
+    _say(f'      {json_path}, {plot_path}')
+
+    dynamics_dir = out / 'dynamics'
+    try:
+        from dyngrid_ros.tools.dynamics import paper_comparison
+    except ImportError:
+        paper_comparison = None
+    if paper_comparison is not None:
+        result = paper_comparison(dynamics_dir)
+        _say(f'[5/5] single-cell dynamics of the paper: {dynamics_dir}'
+             + (f' ({result})' if isinstance(result, (str, os.PathLike)) else ''))
+    else:
+        _say('[5/5] single-cell dynamics: not available (dyngrid_ros.tools.dynamics)')
+    _say(f'done in {time.monotonic() - start:.0f} s; everything is in {out}/: '
+         f'demo_map.png, demo_live/, compare.json, compare.png, dynamics/, {bag.name}/')
+    return 0

@@ -1,0 +1,206 @@
+"""
+``dyngrid play``: publish a bag's messages live, with their timing and ``/clock``.
+
+A stand-in for ``ros2 bag play`` where rosbag2 is not installed. The bag's
+serialised (CDR) messages are published unchanged on their topics, each at
+its log time scaled by ``--rate``. QoS: occupancy grids reliable and transient
+local (depth 1, as a map server), every other topic the sensor-data profile
+(best effort, keep last 5, as the mapper subscribes). With ``--clock``,
+``rosgraph_msgs/msg/Clock`` goes out on ``/clock`` at ``--clock-rate`` Hz of
+bag time (at every multiple of its period) and just before every message with
+that message's log time, so a node with ``use_sim_time:=true`` sees the bag's
+clock: its timers fire on bag time exactly as ``dyngrid process`` fires them.
+
+Before the first message the player waits (``--wait`` seconds at most) for
+the subscribers of its topics to be matched, then publishes the first clock
+and gives the node a moment (``--settle``) to start its clocked timers.
+rclpy is imported only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from typing import Any, Sequence
+
+from dyngrid_ros.bagio import bag_info, BagError, normalize_topic, normalize_type, read_messages
+
+__all__ = ['message_class', 'play', 'register', 'run']
+
+GRID_TYPES = ('nav_msgs/msg/OccupancyGrid', 'map_msgs/msg/OccupancyGridUpdate')
+
+
+def message_class(msgtype: str) -> Any:
+    """Import the rclpy message class of ``pkg/msg/Name``."""
+    pkg, _, name = normalize_type(msgtype).partition('/msg/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise BagError(f'message type {msgtype} is not installed here') from None
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'play', help='publish a bag live with its timing (and /clock), like ros2 bag play',
+        description=' '.join(__doc__.split('\n\n')[1].split()))
+    parser.add_argument('bag', help='rosbag2 directory (MCAP or sqlite3) or ROS 1 bag')
+    parser.add_argument('--rate', type=float, default=1.0, metavar='X',
+                        help='speed factor (default 1.0; 2 plays twice as fast)')
+    parser.add_argument('--clock', action='store_true',
+                        help='publish /clock (rosgraph_msgs/Clock) from the bag time')
+    parser.add_argument('--clock-rate', type=float, default=100.0, metavar='HZ',
+                        help='clock messages per second of bag time (default 100)')
+    parser.add_argument('--loop', action='store_true', help='play again and again')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='only these topics (default: all)')
+    parser.add_argument('--wait', type=float, default=3.0, metavar='S',
+                        help='wait up to S seconds for subscribers before starting '
+                             '(default 3)')
+    parser.add_argument('--settle', type=float, default=0.3, metavar='S',
+                        help='pause after the first clock, before the first message '
+                             '(default 0.3)')
+    parser.add_argument('--quiet', action='store_true', help='no summary at the end')
+    parser.set_defaults(func=run)
+
+
+def _select(bag: str, topics: Sequence[str] | None) -> dict[str, str]:
+    info = bag_info(bag)
+    available = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
+    if info['message_count'] == 0:
+        raise BagError(f'bag {bag} is empty (no messages)')
+    if not topics:
+        return available
+    chosen = {}
+    for topic in topics:
+        name = normalize_topic(topic)
+        if name not in available:
+            raise BagError(f'bag {bag} has no topic {name} (topics: {", ".join(available)})')
+        chosen[name] = available[name]
+    return chosen
+
+
+def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float = 100.0,
+         loop: bool = False, topics: Sequence[str] | None = None, wait: float = 3.0,
+         settle: float = 0.3, node: Any = None) -> dict[str, int]:
+    """
+    Play ``bag`` (see the module docstring); needs rclpy initialised.
+
+    :param node: The rclpy node to publish from (a new ``dyngrid_play`` when None).
+    :returns: Messages published per topic (and ``/clock``).
+    :raises BagError: for a bad bag or a message type that is not installed.
+    """
+    from rclpy.node import Node
+    from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
+                           ReliabilityPolicy)
+    from rosgraph_msgs.msg import Clock
+
+    if not rate > 0:
+        raise BagError(f'--rate {rate} is not allowed: expected a number > 0')
+    if not clock_rate > 0:
+        raise BagError(f'--clock-rate {clock_rate} is not allowed: expected a number > 0')
+    selected = _select(bag, topics)
+    own = node is None
+    node = node or Node('dyngrid_play')
+    grid_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    publishers = {}
+    try:
+        for topic, msgtype in selected.items():
+            qos = grid_qos if msgtype in GRID_TYPES else qos_profile_sensor_data
+            publishers[topic] = node.create_publisher(message_class(msgtype), topic, qos)
+        clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
+        _wait_for_subscribers(list(publishers.values()) + ([clock_pub] if clock_pub else []),
+                              wait)
+        counts = dict.fromkeys(publishers, 0)
+        counts['/clock'] = 0
+        period = int(round(1e9 / clock_rate))
+        while True:
+            _play_once(bag, selected, publishers, clock_pub, rate, period, settle, counts)
+            if not loop:
+                break
+        return counts
+    finally:
+        if own:
+            node.destroy_node()
+
+
+def _wait_for_subscribers(publishers: list[Any], wait: float) -> None:
+    deadline = time.monotonic() + max(wait, 0.0)
+    while time.monotonic() < deadline:
+        if all(p.get_subscription_count() > 0 for p in publishers):
+            # Matching is seen from the publisher first; give the other side a moment.
+            time.sleep(0.2)
+            return
+        time.sleep(0.05)
+
+
+def _publish_clock(pub: Any, stamp_ns: int) -> None:
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    pub.publish(msg)
+
+
+def _play_once(bag: str, selected: dict[str, str], publishers: dict[str, Any], clock_pub: Any,
+               rate: float, period: int, settle: float, counts: dict[str, int]) -> None:
+    wall0 = t0 = None
+    last_clock = -1
+    with read_messages(bag, selected, raw=True) as messages:
+        for topic, log_ns, _msgtype, data in messages:
+            if t0 is None:
+                t0 = log_ns
+                if clock_pub is not None:
+                    _publish_clock(clock_pub, t0)
+                    counts['/clock'] += 1
+                    last_clock = t0
+                    time.sleep(max(settle, 0.0))
+                wall0 = time.monotonic()
+            if clock_pub is not None:
+                # Clock ticks at the multiples of the period up to this message.
+                tick = (last_clock // period + 1) * period
+                while tick < log_ns:
+                    _sleep_until(wall0 + (tick - t0) * 1e-9 / rate)
+                    _publish_clock(clock_pub, tick)
+                    counts['/clock'] += 1
+                    last_clock = tick
+                    tick += period
+            _sleep_until(wall0 + (log_ns - t0) * 1e-9 / rate)
+            if clock_pub is not None and log_ns > last_clock:
+                _publish_clock(clock_pub, log_ns)
+                counts['/clock'] += 1
+                last_clock = log_ns
+            publishers[topic].publish(data)
+            counts[topic] += 1
+
+
+def _sleep_until(wall: float) -> None:
+    delay = wall - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+    except ImportError as error:
+        print(f'dyngrid play: error: rclpy is not available ({error})', file=sys.stderr)
+        return 1
+    rclpy.init()
+    try:
+        counts = play(args.bag, rate=args.rate, clock=args.clock, clock_rate=args.clock_rate,
+                      loop=args.loop, topics=args.topics, wait=args.wait, settle=args.settle)
+    except BagError as error:
+        print(f'dyngrid play: error: {error}', file=sys.stderr)
+        return 1
+    except ExternalShutdownException:
+        return 0
+    finally:
+        rclpy.try_shutdown()
+    if not args.quiet:
+        total = sum(n for t, n in counts.items() if t != '/clock')
+        print(f'{args.bag}: published {total} messages on {len(counts) - 1} topics'
+              + (f' and {counts["/clock"]} clock ticks' if args.clock else ''))
+    return 0
