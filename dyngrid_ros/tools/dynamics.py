@@ -95,9 +95,21 @@ def sweep_params(items: Sequence[str], rules: Sequence[str]) -> dict[str, list[P
                 if scope is not None or name not in mine:
                     mine[name] = values
         names = list(mine)
-        out[rule] = [cls.from_mapping(dict(zip(names, combo)))
+        out[rule] = [_param_set(cls, dict(zip(names, combo)))
                      for combo in itertools.product(*(mine[n] for n in names))]
     return out
+
+
+def _param_set(cls: type[ParamSet], values: dict[str, str]) -> ParamSet:
+    try:
+        return cls.from_mapping(values)
+    except ParamError:
+        raise
+    except (ValueError, OverflowError):
+        # A value that cannot even be described (nan, inf): still one clear line.
+        shown = ', '.join(f'{cls.qualified(k)}={v}' for k, v in values.items())
+        raise ParamError(f'{shown} is not allowed: expected finite values in the ranges '
+                         'of dyngrid dynamics --help and SPEC §3') from None
 
 
 def _fmt(value: Any) -> str:
