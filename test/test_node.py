@@ -479,3 +479,23 @@ def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
     assert len(lines) == 1, lines
     assert all(w in lines[0] for w in words), lines[0]
     assert 'Traceback' not in result.stderr
+
+
+def test_live_bench_runs(ros_env, tmp_path):
+    # A short run of `dyngrid bench --live`: the figures are there and consistent.
+    dyngrid = Path(sys.executable).parent / 'dyngrid'
+    result = subprocess.run(
+        [str(dyngrid), 'bench', '--live', '--duration=2', '--warmup=0.5', '--json'],
+        env=ros_env, capture_output=True, text=True, timeout=90, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    assert figures['readings_published'] >= 500
+    counted = figures['readings_counted_by_node']
+    assert counted == figures['readings_applied'] + figures['readings_dropped_by_node']
+    assert counted + figures['readings_lost_in_transport'] == figures['readings_published']
+    assert counted > 0.9 * figures['readings_published']
+    assert figures['grids_received'] >= 10
+    assert 0 < figures['latency_ms_p50'] <= figures['latency_ms_p99'] <= figures['latency_ms_max']
+    assert 0 < figures['node_rss_mb'] <= figures['node_rss_peak_mb']
+    assert figures['node_cpu_percent'] > 0
+    assert set(figures['targets']) == {'no_drop', 'latency_p99', 'rss'}
