@@ -147,6 +147,21 @@ def test_steep_incidence_loses_the_echo_or_folds_it():
     assert fire(world, truth, ring, t, sensors, no_bounce, rng)[0, 0] == math.inf
 
 
+def test_square_corner_echoes_when_its_apex_is_in_the_cone():
+    # Facing a square corner 5 degrees off its diagonal: the walls are met at 40 and
+    # 50 degrees (no direct echo), but the corner mirrors the sound straight back.
+    ring = [SensorPose(0.0, 0.0, math.radians(40.0))]
+    truth = drive_commands([(1.0, 0.0, 0.0)], 2.0)
+    t, sensors, rng = np.array([0.5]), np.array([[0]]), np.random.default_rng(0)
+    corner = World(walls=[Wall(2.0, -5.0, 2.0, 2.0), Wall(-5.0, 2.0, 2.0, 2.0)])
+    assert fire(corner, truth, ring, t, sensors, QUIET, rng)[0, 0] == pytest.approx(
+        2 * math.sqrt(2), abs=0.02)
+    # The apex at (2, 4) is 63 degrees off the x axis, outside the 40 +- 15 degree
+    # cone: the twice-mirrored sound passes well to the side, and nothing comes back.
+    far = World(walls=[Wall(2.0, -5.0, 2.0, 4.0), Wall(-5.0, 4.0, 2.0, 4.0)])
+    assert fire(far, truth, ring, t, sensors, QUIET, rng)[0, 0] == math.inf
+
+
 def test_noise_crosstalk_and_rep117_limits():
     ring = [SensorPose(0.0, 0.0, 0.0)]
     world, truth = _lone_sensor_world()

@@ -7,7 +7,8 @@ back only when the ray meets it within the critical angle of its normal
 (specular reflection); a ray that meets it more obliquely is reflected away,
 so a wall seen at a steep angle is missed and the reading comes from a farther
 surface in the cone, from the wall the axis ray is mirrored onto (multipath:
-the reading is the length of the folded path), or is no echo at all.
+the reading is the length of the folded path), from a corner that mirrors it
+twice back towards the transducer, or is no echo at all.
 On top of that: range noise growing with range, echoes lost at random, and
 occasional spurious short echoes (crosstalk between transducers firing
 together). Readings follow REP 117: no echo is +inf, an object closer than
@@ -170,10 +171,27 @@ def fire(world: World, truth: Trajectory, ring: Sequence[SensorPose], t: np.ndar
             bdx, bdy = rdx - 2 * dot * mnx, rdy - 2 * dot * mny
             px = ox[kk, col] + d1[kk, ss] * rdx + 1e-6 * bdx
             py = oy[kk, col] + d1[kk, ss] * rdy + 1e-6 * bdy
-            d2, c2, _, _ = cast_rays(px[:, None], py[:, None], bdx[:, None], bdy[:, None],
-                                     segments[kk], discs[kk])
-            back = c2[:, 0] >= np.cos(np.minimum(critical[kk, ss], math.pi / 2))
-            folded = np.where(back, d1[kk, ss] + d2[:, 0], np.inf)
+            d2, c2, n2x, n2y = cast_rays(px[:, None], py[:, None], bdx[:, None],
+                                         bdy[:, None], segments[kk], discs[kk])
+            d2, n2x, n2y = d2[:, 0], n2x[:, 0], n2y[:, 0]
+            cos_critical = np.cos(np.minimum(critical[kk, ss], math.pi / 2))
+            back = c2[:, 0] >= cos_critical
+            folded = np.where(back, d1[kk, ss] + d2, np.inf)
+            # A corner: mirrored twice, the sound comes back parallel to the axis
+            # (a retroreflector). The transducer hears it when the returning ray
+            # passes within the cone's reach of it (for a square corner: when the
+            # corner's apex is in the cone); the range is half the path.
+            dot2 = bdx * n2x + bdy * n2y
+            cdx, cdy = bdx - 2 * dot2 * n2x, bdy - 2 * dot2 * n2y
+            with np.errstate(invalid='ignore'):
+                qx, qy = px + d2 * bdx, py + d2 * bdy
+                hx, hy = ox[kk, col] - qx, oy[kk, col] - qy
+                home = hx * cdx + hy * cdy
+                offset = np.abs(hx * cdy - hy * cdx)
+                corner_range = 0.5 * (d1[kk, ss] + d2 + home)
+                corner = (~back & np.isfinite(d2) & (-(cdx * rdx + cdy * rdy) >= cos_critical)
+                          & (home > 0) & (offset <= 2 * corner_range * math.sin(half)))
+            folded = np.where(corner, corner_range, folded)
             first[kk, ss] = folded
 
     r = first + model.sigma(np.where(np.isfinite(first), first, 0.0)) * noise
