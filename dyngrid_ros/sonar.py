@@ -40,7 +40,9 @@ TAPER_FLOOR = 0.05
 _TIERS = (1.0, 2.0, 3.0, 4.0)
 #: Polar templates shared by every model, keyed by geometry, radius, fov, sub-cell.
 _TEMPLATES: dict[tuple, _Template] = {}
-_MAX_TEMPLATES = 8 * (len(_TIERS) + 1) * SUBCELL * SUBCELL
+#: Memory the shared templates may take before the oldest are dropped.
+_MAX_BYTES = 256 * 2**20
+_bytes = [0]
 _TWO_PI = 2.0 * math.pi
 _NO_CELLS = np.zeros(0, np.intp)
 _NO_CELLS.flags.writeable = False
@@ -102,6 +104,7 @@ class _Template(NamedTuple):
     pos: np.ndarray         # int32 [row + pos_k, col + pos_k] -> index, -1 if absent
     pos_k: int
     n_main: int             # cells before the repeated ones
+    radius: float           # reach of the template (m)
 
 
 def _build_template(fx: float, fy: float, radius: float, resolution: float, width: int,
@@ -127,7 +130,24 @@ def _build_template(fx: float, fy: float, radius: float, resolution: float, widt
     flat = (row.astype(np.intp) * width + col).astype(np.intp)
     pos = np.full((2 * k + 1, 2 * k + 1), -1, np.int32)
     pos[row[:len(order)] + k, col[:len(order)] + k] = np.arange(len(order), dtype=np.int32)
-    return _Template(bearing, dist[index], flat, col, row, pos, k, len(order))
+    return _Template(bearing, dist[index], flat, col, row, pos, k, len(order), radius)
+
+
+def _size(tpl: _Template) -> int:
+    return sum(a.nbytes for a in tpl if isinstance(a, np.ndarray))
+
+
+def _keep(key: tuple, tpl: _Template) -> None:
+    _TEMPLATES[key] = tpl
+    _bytes[0] += _size(tpl)
+    while _bytes[0] > _MAX_BYTES and len(_TEMPLATES) > 1:
+        _drop(next(iter(_TEMPLATES)))           # the oldest; models keep theirs alive
+
+
+def _drop(key: tuple) -> None:
+    tpl = _TEMPLATES.pop(key, None)
+    if tpl is not None:
+        _bytes[0] -= _size(tpl)
 
 
 class SonarModel:
@@ -150,7 +170,9 @@ class SonarModel:
         self.width = int(width)
         self.height = self.width if height is None else int(height)
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
-        self._long: dict[tuple[float, int, int], float] = {}
+        self._w2 = 0.5 * self.arc_width
+        self._inv_res = 1.0 / self.resolution
+        self._cache: dict[tuple[int, float, int], _Template] = {}
         self._tapered = self.params.evidence_profile == 'tapered'
         self._axis = self.params.beam == 'axis'
 
@@ -179,7 +201,7 @@ class SonarModel:
             cell appears twice.
 
         """
-        w2 = 0.5 * self.arc_width
+        w2 = self._w2
         if echo:
             near, far = range_ - w2, range_ + w2
         else:
@@ -189,97 +211,81 @@ class SonarModel:
         if self._axis:
             return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
         half = 0.5 * field_of_view
-        res = self.resolution
+        inv = self._inv_res
         width = self.width
-        gx, gy = x / res, y / res
+        gx, gy = x / self.resolution, y / self.resolution
         base_c, base_r = math.floor(gx), math.floor(gy)
-        # The sub-cell position the template was made for.
-        qx = min(int((gx - base_c) * SUBCELL), SUBCELL - 1)
-        qy = min(int((gy - base_r) * SUBCELL), SUBCELL - 1)
-        tpl = self._template(qx, qy, far, field_of_view)
+        # The template made for this sub-cell position, field of view and reach.
+        q = (min(int((gx - base_c) * SUBCELL), SUBCELL - 1) * SUBCELL
+             + min(int((gy - base_r) * SUBCELL), SUBCELL - 1))
+        tier = 0 if far <= 1.0 else 1 if far <= 2.0 else 2 if far <= 3.0 else (
+            3 if far <= 4.0 else 4)
+        tpl = self._cache.get((tier, field_of_view, q))
+        if tpl is None or far > tpl.radius:
+            tpl = self._template(tier, field_of_view, q, far)
         lo = (yaw - half + math.pi) % _TWO_PI - math.pi
         hi = lo + 2.0 * half
         bearing = tpl.bearing
-        i0 = int(bearing.searchsorted(lo, 'left'))
-        i1 = int(bearing.searchsorted(hi, 'right'))
+        i0 = bearing.searchsorted(lo, 'left')
+        i1 = bearing.searchsorted(hi, 'right')
         dist = tpl.dist[i0:i1]
         flat = tpl.flat[i0:i1]
         within = dist <= far if echo else dist < far
-        if not self._inside(base_c, base_r, far):
-            if not (-far <= x <= width * res + far and -far <= y <= self.height * res + far):
-                return self._nothing()
+        reach = int(far * inv) + 2
+        clipped = not (reach <= base_c < width - reach and reach <= base_r < self.height - reach)
+        if clipped:
+            if not (-reach <= base_c < width + reach and -reach <= base_r < self.height + reach):
+                return Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
             self._clip(within, tpl, i0, i1, base_c, base_r, gx, gy, lo, hi, far)
         base = base_r * width + base_c
-        if echo:
-            is_empty = dist < near
-            if not clear:
-                is_arc = within
-            else:
-                is_empty &= within
-                is_arc = within ^ is_empty
-            appended = self._axis_in_arc(tpl, i0, i1, is_empty, is_arc, x, y, yaw, range_,
-                                         base_c, base_r)
-            empty = flat[is_empty]
+        if not echo:
+            empty = flat.compress(within)
             empty += base
-            arc = flat[is_arc]
-            if appended >= 0:
-                arc = np.append(arc, appended - base)
-            arc += base
-        else:
-            empty = flat[within]
-            empty += base
-            arc = _NO_CELLS
+            if not self._tapered:
+                return Footprint(empty, _NO_CELLS, -1.0, 1.0)
+            strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
+            return Footprint(empty, _NO_CELLS, -strength.compress(within), 1.0)
+        is_empty = dist < near
+        if clipped:
+            is_empty &= within
+        is_arc = within ^ is_empty
+        # At least the cell on the axis at distance r gets surface evidence: if
+        # the cone has it, move it from the empty cells to the arc, else add it.
+        extra = -1
+        ac = math.floor((x + range_ * math.cos(yaw)) / self.resolution)
+        ar = math.floor((y + range_ * math.sin(yaw)) / self.resolution)
+        if 0 <= ac < width and 0 <= ar < self.height:
+            extra = ar * width + ac
+            k = tpl.pos_k
+            dc, dr = ac - base_c + k, ar - base_r + k
+            if 0 <= dc <= 2 * k and 0 <= dr <= 2 * k:
+                j = int(tpl.pos[dr, dc])
+                if j >= 0:
+                    if j < i0:
+                        j += tpl.n_main
+                    if i0 <= j < i1:
+                        j -= i0
+                        if is_arc[j]:
+                            extra = -1
+                        elif is_empty[j]:
+                            is_empty[j] = False
+                            is_arc[j] = True
+                            extra = -1
+        empty = flat.compress(is_empty)
+        empty += base
+        arc = flat.compress(is_arc)
+        if extra >= 0:
+            arc = np.append(arc, extra - base)
+        arc += base
         if not self._tapered:
             return Footprint(empty, arc, -1.0, 1.0)
-        angle = tpl.bearing[i0:i1] - (lo + half)
-        strength = self._taper(angle, dist, half, max_range)
-        if not echo:
-            return Footprint(empty, arc, -strength[within], 1.0)
-        arc_obs = strength[is_arc]
-        if appended >= 0:
+        strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
+        arc_obs = strength.compress(is_arc)
+        if extra >= 0:
             arc_obs = np.append(arc_obs, 1.0)
-        return Footprint(empty, arc, -strength[is_empty], arc_obs)
-
-    def _nothing(self) -> Footprint:
-        return Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
-
-    def _axis_in_arc(self, tpl: _Template, i0: int, i1: int, is_empty: np.ndarray,
-                     is_arc: np.ndarray, x: float, y: float, yaw: float, range_: float,
-                     base_c: int, base_r: int) -> int:
-        """
-        Make sure the cell on the axis at distance r gets surface evidence.
-
-        Moves it from the empty cells to the arc when the cone has it, and
-        returns -1; returns its flat index when the cone misses it (it is then
-        appended to the arc), or -1 when it is outside the grid.
-        """
-        axis = self._axis_cell(x, y, yaw, range_)
-        if axis < 0:
-            return -1
-        dc = axis % self.width - base_c
-        dr = axis // self.width - base_r
-        k = tpl.pos_k
-        if abs(dc) <= k and abs(dr) <= k:
-            j = int(tpl.pos[dr + k, dc + k])
-            if j >= 0:
-                if not i0 <= j < i1:
-                    j += tpl.n_main
-                if i0 <= j < i1:
-                    j -= i0
-                    if is_arc[j]:
-                        return -1
-                    if is_empty[j]:
-                        is_empty[j] = False
-                        is_arc[j] = True
-                        return -1
-        return axis
+        return Footprint(empty, arc, -strength.compress(is_empty), arc_obs)
 
     # -- internals ----------------------------------------------------------
-
-    def _inside(self, base_c: int, base_r: int, far: float) -> bool:
-        reach = int(far / self.resolution) + 2
-        return (base_c - reach >= 0 and base_c + reach < self.width
-                and base_r - reach >= 0 and base_r + reach < self.height)
 
     def _clip(self, within: np.ndarray, tpl: _Template, i0: int, i1: int, base_c: int,
               base_r: int, gx: float, gy: float, lo: float, hi: float, far: float) -> None:
@@ -309,29 +315,23 @@ class SonarModel:
             if high_r:
                 within &= row < self.height - base_r
 
-    def _template(self, qx: int, qy: int, far: float, fov: float) -> _Template:
-        radius = next((t for t in _TIERS if far <= t), None)
-        if radius is None:
-            # One long template per sub-cell position, grown in steps of a
-            # quarter metre when a longer reading comes.
-            radius = self._long.get((fov, qx, qy), 0.0)
-            if far > radius:
-                old = (radius, fov, qx, qy)
-                radius = math.ceil(far * 4.0 + 1e-9) / 4.0
-                self._long[(fov, qx, qy)] = radius
-                _TEMPLATES.pop(self._key(old), None)
-        key = self._key((radius, fov, qx, qy))
+    def _template(self, tier: int, fov: float, q: int, far: float) -> _Template:
+        # Tiers 0-3 reach 1, 2, 3 and 4 m; tier 4 reaches the longest reading
+        # seen so far, rounded up to a quarter metre.
+        radius = _TIERS[tier] if tier < len(_TIERS) else math.ceil(far * 4.0 + 1e-9) / 4.0
+        key = (self.resolution, self.width, radius, fov, q)
+        old = self._cache.get((tier, fov, q))
+        if old is not None and old.radius != radius:
+            _drop((self.resolution, self.width, old.radius, fov, q))     # outgrown
         tpl = _TEMPLATES.get(key)
         if tpl is None:
-            if len(_TEMPLATES) > _MAX_TEMPLATES:
-                _TEMPLATES.clear()
-            tpl = _build_template((qx + 0.5) / SUBCELL, (qy + 0.5) / SUBCELL, radius,
-                                  self.resolution, self.width, fov)
-            _TEMPLATES[key] = tpl
+            tpl = _build_template((q // SUBCELL + 0.5) / SUBCELL, (q % SUBCELL + 0.5) / SUBCELL,
+                                  radius, self.resolution, self.width, fov)
+            _keep(key, tpl)
+        if len(self._cache) >= 4096:
+            self._cache.clear()
+        self._cache[(tier, fov, q)] = tpl
         return tpl
-
-    def _key(self, key: tuple) -> tuple:
-        return (self.resolution, self.width) + key
 
     def sensor_cell_position(self, x: float, y: float) -> tuple[float, float]:
         """

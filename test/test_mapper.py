@@ -106,6 +106,7 @@ def same(a, b) -> bool:
     ({'range_': 1.0, 'stamp': math.nan}, 'bad_stamp'),
 ])
 def test_dropped_readings_are_counted_and_change_nothing(reading, outcome):
+    reading = dict(reading)
     sonar = SonarParams(clear_on_max_reading=reading.pop('clear', True))
     mapper = Mapper(MapperConfig(rule='majority', sonar=sonar))
     mapper.add_odometry(1.0, 0.0, 0.0, 0.0)

@@ -123,7 +123,7 @@ def _scenario(n: int, seed: int, five_metres: bool) -> tuple[np.ndarray, np.ndar
 
 
 def _drive(mapper: Mapper, ranges: np.ndarray, sensors: np.ndarray,
-           t_start: float) -> tuple[np.ndarray, float, float]:
+           t_start: float) -> tuple[np.ndarray, float, float, float]:
     """Feed readings with odometry of a robot driving and turning; time each reading."""
     clock = time.perf_counter_ns
     times = np.empty(len(ranges), np.int64)
@@ -133,6 +133,7 @@ def _drive(mapper: Mapper, ranges: np.ndarray, sensors: np.ndarray,
     add_range, add_odometry = mapper.add_range, mapper.add_odometry
     fov, lo, hi = PIONEER_FOV, PIONEER_MIN_RANGE, PIONEER_MAX_RANGE
     wall0 = clock()
+    cpu0 = time.thread_time_ns()
     for i in range(len(ranges)):
         t = t_start + i * _PERIOD
         while next_odom <= t + 1e-9:
@@ -144,30 +145,42 @@ def _drive(mapper: Mapper, ranges: np.ndarray, sensors: np.ndarray,
                   max_range=hi)
         times[i] = clock() - t0
     wall = (clock() - wall0) / 1e9
-    return times, wall, t
+    cpu = (time.thread_time_ns() - cpu0) / 1e9
+    return times, wall, cpu, t
 
 
-def bench_rule(name: str, *, readings: int = 4000, seed: int = 1) -> dict[str, float]:
-    """Measure every figure of one rule (see the module's docstring)."""
+def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
+               rounds: int = 3) -> dict[str, float]:
+    """
+    Measure every figure of one rule (see the module's docstring).
+
+    The machine may be shared: throughput is the best of ``rounds`` runs (as
+    ``timeit`` does), and ``cpu_readings_per_s`` counts this thread's CPU time
+    only, which other processes do not inflate.
+    """
     out: dict[str, float] = {}
     mapper = Mapper(MapperConfig(rule=name))
     t = 0.0
     for label, five in (('', False), ('_5m', True)):
         ranges, sensors = _scenario(readings, seed, five)
         # A warm-up lap builds the cone templates and fills the grid.
-        _, _, t = _drive(mapper, ranges[:500], sensors[:500], t)
-        times, wall, t = _drive(mapper, ranges, sensors, t + _PERIOD)
+        _, _, _, t = _drive(mapper, ranges[:500], sensors[:500], t)
+        best = None
+        for _ in range(rounds):
+            times, wall, cpu, t = _drive(mapper, ranges, sensors, t + _PERIOD)
+            if best is None or wall < best[1]:
+                best = (times, wall, cpu)
+        times, wall, cpu = best
         us = times / 1000.0
-        if label:
-            out['readings_per_s' + label] = readings / wall
-            out['reading_us_p50' + label] = float(np.percentile(us, 50))
-        else:
-            out['readings_per_s'] = readings / wall
-            out['reading_us_p50'] = float(np.percentile(us, 50))
+        out['readings_per_s' + label] = readings / wall
+        out['reading_us_p50' + label] = float(np.percentile(us, 50))
+        if not label:
+            out['cpu_readings_per_s'] = readings / cpu
             out['reading_us_p99'] = float(np.percentile(us, 99))
             out['reading_us_mean'] = float(us.mean())
             # A Pioneer ring gives 50 readings/s: the share of one core that takes.
             out['pioneer_core_share'] = 50.0 * float(us.mean()) * 1e-6
+    out['cells_per_reading'] = _mean_cells(mapper, readings, seed)
     grid = mapper.grid
     steps = iter(range(10**9))
     out['scroll_us'] = _median_us(lambda: grid.shift(1 if next(steps) % 2 else -1, 0), 200)
@@ -176,9 +189,38 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1) -> dict[str, f
     out['forget_us'] = _median_us(mapper.forget, 50)
     out['publish_us'] = _median_us(mapper.occupancy, 200)
     out['belief_us'] = _median_us(mapper.rule.belief, 200)
+    out['cone_us_p50'] = _cone_us(mapper, readings, seed)
     out.update(_rule_figures(name, seed))
     out['cells'] = float(grid.n * grid.n)
     return {k: round(v, 3) for k, v in out.items()}
+
+
+def _mean_cells(mapper: Mapper, n: int, seed: int) -> float:
+    """Cells one reading of the mix touches, on average."""
+    ranges, _ = _scenario(min(n, 1000), seed, False)
+    sonar, half = mapper.sonar, 0.5 * mapper.grid.size
+    total = 0
+    for i, r in enumerate(ranges):
+        echo = r < PIONEER_MAX_RANGE
+        fp = sonar.footprint(half, half, 0.1 * i, float(r), PIONEER_FOV,
+                             max_range=PIONEER_MAX_RANGE, echo=echo)
+        total += len(fp.empty) + len(fp.arc)
+    return total / len(ranges)
+
+
+def _cone_us(mapper: Mapper, n: int, seed: int) -> float:
+    """Median time of the cone model alone (no update) over the mix."""
+    ranges, _ = _scenario(min(n, 2000), seed, False)
+    sonar, half = mapper.sonar, 0.5 * mapper.grid.size
+    clock = time.perf_counter_ns
+    times = []
+    for i, r in enumerate(ranges):
+        echo = r < PIONEER_MAX_RANGE
+        t0 = clock()
+        sonar.footprint(half + 0.1, half - 0.07, 0.1 * i, float(r), PIONEER_FOV,
+                        max_range=PIONEER_MAX_RANGE, echo=echo)
+        times.append(clock() - t0)
+    return float(np.median(times)) / 1000.0
 
 
 def _rule_figures(name: str, seed: int) -> dict[str, float]:
