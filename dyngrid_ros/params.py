@@ -72,7 +72,7 @@ class ParamSpec:
 
 
 def _fmt(value: float) -> str:
-    return repr(value) if isinstance(value, float) and value != int(value) else str(value)
+    return repr(value) if isinstance(value, float) else str(value)
 
 
 def _coerce(name: str, value: Any, kind: type, spec: ParamSpec) -> Any:

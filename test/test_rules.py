@@ -212,8 +212,6 @@ def test_bad_values_are_refused_naming_parameter_value_and_range(rule, name, val
         make_rule(rule, 4, {name: value})
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, OverflowError),
-                   reason='params._fmt calls int() on NaN/inf: not a ParamError yet')
 @pytest.mark.parametrize('value', [float('nan'), float('inf'), float('-inf')])
 def test_non_finite_values_are_refused_as_param_errors(value):
     with pytest.raises(ParamError, match=r'probabilistic\.p_occ=.*\(0, 1\)'):
