@@ -19,7 +19,9 @@ the map, known in the truth, within ``view_range`` of the robot):
 - occupied precision: truly occupied among the cells shown occupied;
 - occupied recall: shown occupied among the truly occupied cells;
 - false-free rate: shown free among the truly occupied cells (the error that
-  lets an avoidance node drive into things).
+  lets an avoidance node drive into things);
+- occupied fraction: truly occupied among the evaluated cells (the precision
+  of a map that marks cells occupied at random).
 
 Scene TSO and TSH (seconds): an *event* is a change of a cell's true state
 (free to occupied: TSO; occupied to free: TSH), detected at the ground-truth
@@ -121,6 +123,7 @@ class SceneMetrics:
     occupied_precision: float | None = None
     occupied_recall: float | None = None
     false_free_rate: float | None = None
+    occupied_fraction: float | None = None
     tso: LatencyStats = field(default_factory=LatencyStats)
     tsh: LatencyStats = field(default_factory=LatencyStats)
     settings: dict[str, Any] = field(default_factory=dict)
@@ -399,6 +402,7 @@ class SceneScorer:
             occupied_precision=_ratio(self._hits, self._shown_occ),
             occupied_recall=_ratio(self._hits, self._true_occ),
             false_free_rate=_ratio(self._false_free, self._true_occ),
+            occupied_fraction=_ratio(self._true_occ, self._evaluated),
             tso=LatencyStats.from_latencies(tso), tsh=LatencyStats.from_latencies(tsh),
             settings=asdict(self.config))
 
