@@ -352,8 +352,9 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     Summarise a bag without reading its messages.
 
     :returns: ``{'path', 'topics': {topic: {'type', 'count'}}, 'message_count',
-        'start_ns', 'end_ns', 'start', 'end', 'duration'}`` (times in seconds
-        as floats besides the ``_ns`` integers).
+        'start_ns', 'end_ns', 'start', 'end', 'duration', 'custom_data'}``
+        (times in seconds as floats besides the ``_ns`` integers;
+        ``custom_data`` the rosbag2 metadata's, empty if none).
     :raises BagError: as :func:`read_messages`.
     """
     path = Path(path)
@@ -365,6 +366,10 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         start = reader.start_time if count else 0
         # AnyReader's end time is one past the last message.
         end = max(start, reader.end_time - 1) if count else 0
+        custom = {}
+        for sub in reader.readers:
+            metadata = getattr(getattr(sub, 'storage', None), 'metadata', None)
+            custom.update(getattr(metadata, 'custom', None) or {})
     except BagError:
         raise
     except Exception as error:  # noqa: B902
@@ -377,7 +382,7 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
             pass
     return {'path': str(path), 'topics': topics, 'message_count': count,
             'start_ns': start, 'end_ns': end, 'start': start * 1e-9, 'end': end * 1e-9,
-            'duration': (end - start) * 1e-9}
+            'duration': (end - start) * 1e-9, 'custom_data': custom}
 
 
 # --------------------------------------------------------------------------- writing
@@ -387,6 +392,8 @@ class BagWriter:
     """
     Write a rosbag2 directory (MCAP storage, zstd chunk compression) all or nothing.
 
+    ``custom_data`` (strings to strings) goes into the metadata's
+    ``custom_data``, as ``ros2 bag record --custom-data`` puts it there.
     Messages go into a temporary sibling directory that is renamed to ``path``
     only when the ``with`` block ends cleanly; an exception (or Ctrl-C) removes
     it and leaves no output. An existing ``path`` is refused unless
@@ -400,10 +407,12 @@ class BagWriter:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: bool = True,
-                 overwrite: bool = False) -> None:
+                 overwrite: bool = False, custom_data: Mapping[str, str] | None = None
+                 ) -> None:
         self.path = Path(path)
         self.compression = compression
         self.overwrite = overwrite
+        self.custom_data = dict(custom_data or {})
         self._tmp: Path | None = None
         self._writer: Writer | None = None
         self._connections: dict[str, tuple[Any, str]] = {}
@@ -426,6 +435,8 @@ class BagWriter:
             writer = Writer(tmp / self.path.name, version=9, storage_plugin=StoragePlugin.MCAP)
             if self.compression:
                 writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            for key, value in self.custom_data.items():
+                writer.set_custom_data(str(key), str(value))
             writer.open()
         except (OSError, WriterError) as error:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -191,6 +191,14 @@ def test_metadata_is_what_rosbag2_reads(good_bag):
         assert entry['message_count'] == sum(1 for t, _, _ in written if t == name)
 
 
+def test_custom_data_round_trip(tmp_path, good_bag):
+    with BagWriter(tmp_path / 'tagged', custom_data={'origin': 'test', 'seed': '3'}) as bag:
+        bag.add_topic('/odom', ODOMETRY)
+        bag.write('/odom', T0, odometry_msg(T0, 0, 0, 0, 0, 0))
+    assert bag_info(tmp_path / 'tagged')['custom_data'] == {'origin': 'test', 'seed': '3'}
+    assert bag_info(good_bag[0])['custom_data'] == {}
+
+
 def test_compression_makes_bags_smaller(tmp_path):
     messages = _messages()
     _write(tmp_path / 'small', messages)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -225,6 +226,11 @@ def test_scene_bag_topics_and_types(bags, scene):
     for i in range(16):
         assert abs(info['topics'][f'/sonar_{i}']['count'] - duration / 0.32) <= 1
     assert summary['counts']['/odom'] == info['topics']['/odom']['count']
+    # The run's settings and events travel in the metadata.
+    provenance = json.loads(info['custom_data']['dyngrid.simulate'])
+    assert (provenance['scene'], provenance['seed'], provenance['duration']) == (
+        scene, 5, duration)
+    assert provenance['events'] == summary['events']
 
 
 @pytest.mark.parametrize('scene', list(SCENES))

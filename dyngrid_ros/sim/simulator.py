@@ -4,12 +4,17 @@ A whole simulated run written to a rosbag2 (MCAP) directory.
 Topics: ``/sonar_0`` … ``/sonar_15`` (sensor_msgs/msg/Range, frame ``sonar_<i>``),
 ``/odom`` (nav_msgs/msg/Odometry, ``odom`` → ``base_link``) and
 ``/ground_truth`` (nav_msgs/msg/OccupancyGrid in ``odom``). Every message's log
-time is its header stamp. The same seed gives the same bag, byte for byte.
+time is its header stamp. The same seed gives the same bag, byte for byte (for
+the same output directory name, which the storage file is named after). The
+metadata's ``custom_data`` key ``dyngrid.simulate`` holds the run's settings and
+its events (JSON): scene, duration, seed, sonar model, and e.g. the times the
+person crosses or the boxes leave and arrive.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+import json
 import math
 import os
 from pathlib import Path
@@ -113,7 +118,13 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
                         0.0)
     out = Path(out)
     step = max(1, len(order) // 200)
-    with BagWriter(out, overwrite=overwrite) as bag:
+    events = {k: v for k, v in built.events.items() if isinstance(v, (float, list))}
+    provenance = {'scene': scene, 'duration': duration, 'seed': int(seed), 'drift': bool(drift),
+                  'fov': fov_f, 'model': dict(model.__dict__),
+                  'events': events}
+    with BagWriter(out, overwrite=overwrite,
+                   custom_data={'dyngrid.simulate': json.dumps(provenance, sort_keys=True)}
+                   ) as bag:
         for i in range(len(ring)):
             bag.add_topic(sonar_topic(i), RANGE)
         bag.add_topic('/odom', ODOMETRY)
@@ -149,8 +160,7 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     return {'scene': scene, 'duration': duration, 'seed': int(seed), 'drift': bool(drift),
             'fov': fov_f, 'path': str(out), 'counts': counts, 'messages': sum(counts.values()),
             'size_bytes': size, 'no_echo_fraction': float(np.mean(np.isposinf(valid))),
-            'too_close_fraction': float(np.mean(np.isneginf(valid))),
-            'events': {k: v for k, v in built.events.items() if isinstance(v, (float, list))}}
+            'too_close_fraction': float(np.mean(np.isneginf(valid))), 'events': events}
 
 
 def _wrap(angle: float) -> float:
