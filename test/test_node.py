@@ -121,7 +121,8 @@ def played(log: Path) -> list[dict[str, Any]]:
 class Listener:
     """This process's own ROS node: grids, diagnostics and service calls."""
 
-    def __init__(self) -> None:
+    def __init__(self, namespace: str = '') -> None:
+        self.namespace = namespace
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('test_listener', context=self.context)
@@ -131,7 +132,8 @@ class Listener:
         self.diagnostics: list[DiagnosticArray] = []
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.node.create_subscription(OccupancyGrid, 'local_map', self._on_grid, qos)
+        self.node.create_subscription(OccupancyGrid, f'{namespace}/local_map', self._on_grid,
+                                      qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       self.diagnostics.append, 10)
 
@@ -172,10 +174,11 @@ class Listener:
 
     def set_parameter(self, name: str, value: Any) -> Any:
         request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=_value(value))])
-        return self.call(SetParameters, f'/{NODE}/set_parameters', request).results[0]
+        return self.call(SetParameters, f'{self.namespace}/{NODE}/set_parameters',
+                         request).results[0]
 
     def get_parameter(self, name: str) -> Any:
-        response = self.call(GetParameters, f'/{NODE}/get_parameters',
+        response = self.call(GetParameters, f'{self.namespace}/{NODE}/get_parameters',
                              GetParameters.Request(names=[name]))
         v = response.values[0]
         return {ParameterType.PARAMETER_STRING: v.string_value,
@@ -187,7 +190,7 @@ class Listener:
         n = len(self.diagnostics)
         assert self.spin_until(lambda: len(self.diagnostics) > n, timeout), 'no /diagnostics'
         for status in self.diagnostics[-1].status:
-            if status.name.endswith(f'{NODE}: mapper'):
+            if status.name == f'{self.namespace}/{NODE}: mapper':
                 return {kv.key: kv.value for kv in status.values} | {
                     '_level': status.level, '_message': status.message}
         raise AssertionError('no mapper status in /diagnostics')
@@ -375,6 +378,7 @@ def test_malformed_input_is_counted_and_survived(ros_env, listener, tmp_path):
     assert count('odometry.not_finite') >= 2 * repeat
     assert count('odometry.bad_quaternion') >= 2 * repeat
     assert count('odometry.normalised') >= repeat
+    assert count('odometry.future') >= repeat
     # Over-range, +inf and -inf are valid readings (SPEC §5), so are the last ones.
     valid = [m for m in sent if m['kind'] == 'range' and m['phase'] in (
         'valid', 'valid_after', 'above_max', 'plus_inf', 'minus_inf')]
@@ -464,6 +468,34 @@ def test_sim_time(ros_env, listener, tmp_path):
     # 5 Hz on the simulated clock, which runs twice as fast as the wall clock.
     assert np.median(periods) == pytest.approx(0.2, abs=0.03)
     assert grids[-1].value_at(*sonar_point(3, 1.0)) > OCCUPIED_VALUE
+
+
+def test_namespace(ros_env, tmp_path):
+    listener = Listener('/robot1')
+    log = tmp_path / 'node.log'
+    try:
+        with open(log, 'w') as out:
+            proc = subprocess.Popen(
+                [sys.executable, '-m', 'dyngrid_ros.node', '--ros-args', '-r', '__ns:=/robot1'],
+                env=ros_env,
+                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            wait_node_up(listener, proc, log)
+            assert listener.spin_until(
+                lambda: '/robot1/sonar_15' in dict(listener.node.get_topic_names_and_types()),
+                10)
+            names = dict(listener.node.get_topic_names_and_types())
+            assert names['/robot1/local_map'] == ['nav_msgs/msg/OccupancyGrid']
+            assert names['/robot1/odom'] == ['nav_msgs/msg/Odometry']
+            assert names['/robot1/sonar_0'] == ['sensor_msgs/msg/Range']
+            response = listener.call(Trigger, '/robot1/dyngrid_mapper/clear', Trigger.Request())
+            assert response.success
+            assert listener.mapper_status()['rule'] == 'differential'
+            assert listener.get_parameter('rule') == 'differential'
+        finally:
+            _stop(proc)
+    finally:
+        listener.close()
 
 
 @pytest.mark.parametrize('param, words', [
