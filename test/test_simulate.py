@@ -420,12 +420,20 @@ def test_cli(tmp_path, capsys):
     for argv, message in ((['--scene', 'garden'], "invalid choice: 'garden'"),
                           (['--scene', 'static', '--duration', '-5'], '-5 is out of range'),
                           (['--scene', 'static', '--duration', 'soon'], "not a number: 'soon'"),
-                          (['--scene', 'static', '--seed', '-1'], 'negative')):
+                          (['--scene', 'static', '--seed', '-1'], 'negative'),
+                          (['--scene', 'static', '--gt-rate', '0'], '0 is out of range')):
         with pytest.raises(SystemExit) as exit_:
             cli.main(['simulate', *argv, '--out', str(tmp_path / 'never')])
         assert exit_.value.code == 2
         assert message in capsys.readouterr().err
     assert not (tmp_path / 'never').exists()
+    # The ground truth's rate, resolution and window are settable.
+    assert cli.main(['simulate', '--scene', 'static', '--duration', '2', '--gt-rate', '4',
+                     '--gt-resolution', '0.1', '--gt-size', '6', '--out',
+                     str(tmp_path / 'coarse')]) == 0
+    grids = _load(tmp_path / 'coarse')['/ground_truth']
+    assert len(grids) == 8
+    assert (grids[0][1].info.width, grids[0][1].info.resolution) == (60, np.float32(0.1))
 
 
 def test_independent_reader_reads_simulated_bag(bags):

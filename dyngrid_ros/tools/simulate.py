@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import textwrap
 import time
 
 from dyngrid_ros.bagio import BagError
@@ -45,18 +46,33 @@ def _fov(text: str) -> float:
     return value
 
 
+def _positive(name: str, high: float):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+        if not (math.isfinite(value) and 0 < value <= high):
+            raise argparse.ArgumentTypeError(f'{text} is out of range (0, {high:g}] {name}')
+        return value
+    return parse
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    scenes = '\n'.join(f'  {name:13s} {spec.description} (default {spec.default_duration:g} s)'
+    scenes = '\n'.join(textwrap.fill(f'{spec.description} (default {spec.default_duration:g} s)',
+                                     79, initial_indent=f'  {name:14s}',
+                                     subsequent_indent=' ' * 16)
                        for name, spec in SCENES.items())
     parser = subparsers.add_parser(
         'simulate', help='write a synthetic sonar log of a scene as an MCAP rosbag2',
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        description='Simulate a Pioneer 3-DX with its 16-sonar ring in a 2-D world and '
-                    'write /sonar_0 ... /sonar_15 (sensor_msgs/msg/Range), /odom '
-                    '(nav_msgs/msg/Odometry, 20 Hz) and /ground_truth '
-                    '(nav_msgs/msg/OccupancyGrid of the true occupancy around the robot, '
-                    '2 Hz) to a rosbag2 directory with MCAP storage that ros2 bag play '
-                    'plays. The same seed gives the same bag.\n\nscenes:\n' + scenes)
+        description=textwrap.fill(
+            'Simulate a Pioneer 3-DX with its 16-sonar ring in a 2-D world and write '
+            '/sonar_0 ... /sonar_15 (sensor_msgs/msg/Range, fired on the firmware schedule), '
+            '/odom (nav_msgs/msg/Odometry, 20 Hz) and /ground_truth '
+            '(nav_msgs/msg/OccupancyGrid of the true occupancy around the robot, 2 Hz by '
+            'default) to a rosbag2 directory with MCAP storage that ros2 bag play plays. '
+            'The same seed gives the same bag.', 79) + '\n\nscenes:\n' + scenes)
     parser.add_argument('--scene', required=True, choices=list(SCENES),
                         help='the scene to simulate')
     parser.add_argument('--duration', type=_duration, default=None, metavar='S',
@@ -68,6 +84,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              'a Pioneer 3; 0.2618 for a Pioneer 2)')
     parser.add_argument('--drift', action='store_true',
                         help='odometry drifts from the true pose (scale errors and noise)')
+    parser.add_argument('--gt-rate', type=_positive('Hz', 100.0), default=2.0, metavar='HZ',
+                        help='ground truth rate (default 2 Hz)')
+    parser.add_argument('--gt-resolution', type=_positive('m', 1.0), default=0.05, metavar='M',
+                        help='ground truth cell size (default 0.05 m)')
+    parser.add_argument('--gt-size', type=_positive('m', 100.0), default=10.0, metavar='M',
+                        help='side of the square ground truth window around the robot '
+                             '(default 10 m)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace the output bag if it exists')
     parser.add_argument('--out', required=True, metavar='BAG',
@@ -86,6 +109,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = simulate(args.out, args.scene, duration=args.duration, seed=args.seed,
                            fov=args.fov, drift=args.drift, overwrite=args.overwrite,
+                           gt_rate=args.gt_rate, gt_resolution=args.gt_resolution,
+                           gt_size=args.gt_size,
                            progress=progress if show else None)
     except (BagError, ValueError) as error:
         if show:
