@@ -48,8 +48,8 @@ class ParamSpec:
         what = 'an integer' if kind is int else ('true or false' if kind is bool else 'a number')
         if self.low is None and self.high is None:
             return what
-        lo = '-inf' if self.low is None else f'{self.low:g}'
-        hi = 'inf' if self.high is None else f'{self.high:g}'
+        lo = '-inf' if self.low is None else _fmt(self.low)
+        hi = 'inf' if self.high is None else _fmt(self.high)
         left = '(' if self.low_open or self.low is None else '['
         right = ')' if self.high_open or self.high is None else ']'
         return f'{what} in {left}{lo}, {hi}{right}'

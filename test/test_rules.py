@@ -214,7 +214,7 @@ def test_bad_values_are_refused_naming_parameter_value_and_range(rule, name, val
 
 @pytest.mark.parametrize('value', [float('nan'), float('inf'), float('-inf')])
 def test_non_finite_values_are_refused_as_param_errors(value):
-    with pytest.raises(ParamError, match=r'probabilistic\.p_occ=.*\(0, 1\)'):
+    with pytest.raises(ParamError, match=r'probabilistic\.p_occ=-?(nan|inf) .*\(0\.0, 1\.0\)'):
         rule_class('probabilistic').Params(p_occ=value)
 
 
