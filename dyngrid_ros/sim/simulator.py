@@ -159,8 +159,10 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
     return {'scene': scene, 'duration': duration, 'seed': int(seed), 'drift': bool(drift),
             'fov': fov_f, 'path': str(out), 'counts': counts, 'messages': sum(counts.values()),
-            'size_bytes': size, 'no_echo_fraction': float(np.mean(np.isposinf(valid))),
-            'too_close_fraction': float(np.mean(np.isneginf(valid))), 'events': events}
+            'size_bytes': size,
+            'no_echo_fraction': float(np.isposinf(valid).sum() / max(1, valid.size)),
+            'too_close_fraction': float(np.isneginf(valid).sum() / max(1, valid.size)),
+            'events': events}
 
 
 def _wrap(angle: float) -> float:
