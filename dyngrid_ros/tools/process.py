@@ -20,8 +20,8 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
-from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, ns_to_stamp, OCCUPANCY_GRID,
-                               occupancy_grid_msg)
+from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, normalize_topic, normalize_type,
+                               ns_to_stamp, OCCUPANCY_GRID, occupancy_grid_msg)
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.params import ParamError
 from dyngrid_ros.rules import RULES
@@ -186,9 +186,13 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     if out.exists() and not overwrite:
         raise BagError(f'output {out} exists already (use --overwrite)')
     info = bag_info(bag)
+    if info['message_count'] == 0:
+        raise BagError(f'bag {bag} is empty (no messages)')
+    TopicPlan.from_config(config, truth=None).check(
+        {t: normalize_type(v['type']) for t, v in info['topics'].items()},
+        {t: v['count'] for t, v in info['topics'].items()})
     truth = None
     if truth_topic:
-        from dyngrid_ros.bagio import normalize_topic
         truth = normalize_topic(truth_topic)
         if truth not in info['topics']:
             if metrics_path is not None:

@@ -1,0 +1,238 @@
+"""``dyngrid process`` and ``dyngrid compare``: outputs, read-back, options, every bad bag."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import shutil
+
+from dyngrid_ros.bagio import BagError, BagWriter, ODOMETRY, odometry_msg, RANGE, range_msg
+from dyngrid_ros.cli import main
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.replay import MapFrame, replay
+from dyngrid_ros.tools.process import process
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+from PIL import Image
+import pytest
+from scene_bags import scene_bag
+
+
+def _run(capsys, *argv: str) -> tuple[int, str, str]:
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def _leftovers(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir() if '.partial' in p.name)
+
+
+def _read_with_mcap(bag: Path) -> list[tuple[int, object]]:
+    """Read /local_map with the independent mcap + mcap_ros2 reader."""
+    [storage] = list(bag.glob('*.mcap'))
+    out = []
+    with open(storage, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert channel.topic == '/local_map'
+            out.append((message.log_time, decoded))
+    return out
+
+
+def test_output_reads_back_with_mcap_to_the_replayed_grids(capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    out = tmp_path / 'maps'
+    status, stdout, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--out',
+                               str(out))
+    assert status == 0, err
+    assert err == '' and 'maps over' in stdout
+    config = MapperConfig.from_parameters({'rule': 'majority'})
+    frames = [(f.stamp_ns, f.header_ns, f.grid.origin_x, f.grid.origin_y, f.grid.data.copy())
+              for f in replay(bag, config) if isinstance(f, MapFrame)]
+    written = _read_with_mcap(out)
+    assert len(written) == len(frames) > 0
+    for (stamp, header, ox, oy, data), (log_time, msg) in zip(frames, written):
+        assert log_time == stamp
+        assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == header
+        assert msg.header.frame_id == 'odom'
+        assert (msg.info.width, msg.info.height) == (200, 200)
+        assert msg.info.resolution == pytest.approx(0.05)
+        assert (msg.info.origin.position.x, msg.info.origin.position.y) == \
+            pytest.approx((ox, oy))
+        assert np.array_equal(np.asarray(msg.data, dtype=np.int8), data)
+    assert (out / 'metadata.yaml').exists()
+
+
+def test_metrics_and_pictures(capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    status, stdout, err = _run(capsys, 'process', str(bag), '--rule', 'differential', '--out',
+                               str(tmp_path / 'a'), '--metrics', str(tmp_path / 'm.json'),
+                               '--render', str(tmp_path / 'final.png'))
+    assert status == 0, err
+    metrics = json.loads((tmp_path / 'm.json').read_text())
+    assert metrics['rule'] == 'differential'
+    assert 0 < metrics['occupied_precision'] <= 1 and metrics['tsh']['events'] > 0
+    with Image.open(tmp_path / 'final.png') as image:
+        assert image.format == 'PNG' and image.width > image.height  # map beside the truth
+    # The same metrics as compare gives for that rule.
+    status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'differential,majority',
+                               '--json')
+    assert status == 0, err
+    compared = json.loads(stdout)
+    assert list(compared['rules']) == ['differential', 'majority']
+    same = {k: v for k, v in metrics.items() if k not in ('rule', 'bag')}
+    assert compared['rules']['differential'] == same
+    status, _, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--out',
+                          str(tmp_path / 'b'), '--render', str(tmp_path / 'run.gif'),
+                          '--gif-interval', '4')
+    assert status == 0, err
+    with Image.open(tmp_path / 'run.gif') as image:
+        assert image.format == 'GIF' and image.n_frames >= 8  # 40 s at one frame per 4 s
+    assert _leftovers(tmp_path) == []
+
+
+def test_compare_table_and_plot(capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    status, stdout, err = _run(capsys, 'compare', str(bag), '--plot', str(tmp_path / 'c.png'),
+                               '--json', str(tmp_path / 'c.json'))
+    assert status == 0, err
+    lines = stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith('rule'))
+    rows = [line.split()[0] for line in lines[header + 2:header + 8]]
+    assert rows == ['probabilistic', 'evidence', 'fuzzy', 'histogramic', 'differential',
+                    'majority']
+    assert set(json.loads((tmp_path / 'c.json').read_text())['rules']) == set(rows)
+    with Image.open(tmp_path / 'c.png') as image:
+        assert image.format == 'PNG'
+    status, _, err = _run(capsys, 'compare', str(bag), '--rules', 'majority,nope')
+    assert status == 2 and 'nope' in err and len(err.strip().splitlines()) == 1
+
+
+def test_parameters_as_for_the_node(capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    status, _, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--param',
+                          'resolution=0.1', '--param', 'majority.memory=12', '--out',
+                          str(tmp_path / 'coarse'))
+    assert status == 0, err
+    _, msg = _read_with_mcap(tmp_path / 'coarse')[-1]
+    assert msg.info.resolution == pytest.approx(0.1) and msg.info.width == 100
+    params = tmp_path / 'p.yaml'
+    params.write_text('dyngrid_mapper:\n  ros__parameters:\n    size: 6.0\n    rule: fuzzy\n')
+    status, stdout, err = _run(capsys, 'process', str(bag), '--params-file', str(params),
+                               '--out', str(tmp_path / 'small'))
+    assert status == 0, err
+    assert 'rule fuzzy' in stdout
+    assert _read_with_mcap(tmp_path / 'small')[-1][1].info.width == 120
+    for bad, name in (('majority.memory=0', 'majority.memory'), ('nope=1', 'nope'),
+                      ('resolution', 'NAME=VALUE')):
+        status, _, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--param',
+                              bad, '--out', str(tmp_path / 'bad'))
+        assert status == 2 and name in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / 'bad').exists()
+
+
+def _bag_with(path: Path, topics: dict[str, str], messages) -> Path:
+    with BagWriter(path) as writer:
+        for topic, msgtype in topics.items():
+            writer.add_topic(topic, msgtype)
+        for topic, stamp, msg in messages:
+            writer.write(topic, stamp, msg)
+    return path
+
+
+def _bad_bags(tmp_path: Path, good: Path) -> dict[str, tuple[Path, str]]:
+    """Each bad bag and a word its error must contain."""
+    bags = {'missing': (tmp_path / 'no_such_bag', 'not found')}
+    empty = tmp_path / 'empty_dir'
+    empty.mkdir()
+    bags['empty directory'] = (empty, 'empty')
+    text = tmp_path / 'notes.txt'
+    text.write_text('not a bag\n')
+    bags['not a bag'] = (text, 'not a bag')
+    for name, damage in (('truncated', 'truncate'), ('corrupt', 'scribble')):
+        copy = tmp_path / name
+        shutil.copytree(good, copy)
+        [storage] = list(copy.glob('*.mcap'))
+        raw = bytearray(storage.read_bytes())
+        if damage == 'truncate':
+            raw = raw[:len(raw) // 2]
+        else:
+            middle = len(raw) // 2
+            raw[middle:middle + 4096] = bytes(range(256)) * 16
+        storage.write_bytes(bytes(raw))
+        bags[name] = (copy, 'corrupt')
+    t = 1_000_000_000_000
+    bags['no messages'] = (_bag_with(tmp_path / 'no_messages', {'/odom': ODOMETRY}, []),
+                           'empty')
+    bags['missing sonar topics'] = (_bag_with(
+        tmp_path / 'only_odom', {'/odom': ODOMETRY},
+        [('/odom', t + k, odometry_msg(t + k, 0, 0, 0, 0, 0)) for k in range(5)]), 'sonar')
+    bags['missing odometry'] = (_bag_with(
+        tmp_path / 'only_sonar', {'/sonar_0': RANGE},
+        [('/sonar_0', t + k, range_msg(t + k, 's', 1, 0.5, 0.1, 5)) for k in range(5)]),
+        '/odom')
+    bags['wrong type'] = (_bag_with(
+        tmp_path / 'wrong_type', {'/odom': RANGE, '/sonar_0': RANGE},
+        [('/odom', t, range_msg(t, 's', 1, 0.5, 0.1, 5)),
+         ('/sonar_0', t, range_msg(t, 's', 1, 0.5, 0.1, 5))]), 'type')
+    return bags
+
+
+def test_every_bad_bag_gives_one_line_and_leaves_nothing(capsys, tmp_path, tmp_path_factory):
+    good = scene_bag(tmp_path_factory, 'static')
+    bad_dir = tmp_path / 'bad'
+    bad_dir.mkdir()
+    outputs = tmp_path / 'outputs'
+    outputs.mkdir()
+    for what, (bag, word) in _bad_bags(bad_dir, good).items():
+        out = outputs / 'out'
+        status, stdout, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--out',
+                                   str(out), '--metrics', str(outputs / 'm.json'), '--render',
+                                   str(outputs / 'r.png'))
+        assert status == 1, what
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('dyngrid process: error: '), (what, err)
+        assert word in lines[0], (what, lines[0])
+        assert 'Traceback' not in err
+        assert list(outputs.iterdir()) == [], (what, list(outputs.iterdir()))
+    # No ground truth for --metrics: refused before anything is written.
+    no_truth = _bag_with(bad_dir / 'no_truth', {'/odom': ODOMETRY, '/sonar_0': RANGE}, [
+        ('/odom', 10 ** 12, odometry_msg(10 ** 12, 0, 0, 0, 0, 0)),
+        ('/sonar_0', 10 ** 12, range_msg(10 ** 12, 's', 1, 0.5, 0.1, 5))])
+    status, _, err = _run(capsys, 'process', str(no_truth), '--out', str(outputs / 'out'),
+                          '--metrics', str(outputs / 'm.json'))
+    assert status == 1 and '/ground_truth' in err
+    assert list(outputs.iterdir()) == []
+
+
+def test_existing_outputs_are_refused_unless_overwrite(capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    out = tmp_path / 'out'
+    out.mkdir()
+    (out / 'keep').write_text('mine')
+    status, _, err = _run(capsys, 'process', str(bag), '--out', str(out))
+    assert status == 1 and 'exists' in err
+    assert (out / 'keep').read_text() == 'mine'
+    status, _, err = _run(capsys, 'process', str(bag), '--out', str(out), '--overwrite')
+    assert status == 0, err
+    assert (out / 'metadata.yaml').exists() and _leftovers(tmp_path) == []
+
+
+def test_an_interrupt_leaves_nothing_behind(tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    calls = []
+
+    def progress(now_ns: int) -> None:
+        calls.append(now_ns)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        process(bag, MapperConfig(), tmp_path / 'out', metrics=tmp_path / 'm.json',
+                render=tmp_path / 'r.gif', progress=progress)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(BagError, match='must end in'):
+        process(bag, MapperConfig(), tmp_path / 'out', render=tmp_path / 'r.jpg')
+    assert list(tmp_path.iterdir()) == []
