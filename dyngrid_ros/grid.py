@@ -3,10 +3,17 @@ The robot-centred scrolling window that owns the rule's state (SPEC §2, §7).
 
 The window is square, ``n`` x ``n`` cells, axis-aligned with the map frame.
 Its origin is kept as integer cell coordinates, so it is always a multiple of
-the resolution. Cell (col, row) has flat index ``row * n + col``, row 0 at the
-lowest y, which is also the order of the published data. Shifting copies every
-state array of the rule in place (the cell is the last axis of each) and resets
-the cells that enter to the rule's initial values.
+the resolution. Window cell (col, row) is published at ``row * n + col``, row
+0 at the lowest y.
+
+The rule's state lives in a slightly larger square buffer of ``N = n + 2 m``
+cells a side (``m`` the margin): the window is an ``n`` x ``n`` view into it at
+offset (``off_col``, ``off_row``). A shift of the window by a few cells moves
+the offset and resets the cells that leave, which costs a strip of cells;
+only when the offset would leave the buffer is the window copied back to its
+centre (one move of every state array along its cell axis, whatever the
+rule keeps there). Every buffer cell outside the window is always in the
+rule's initial state, so cells that enter the window are unknown.
 """
 
 from __future__ import annotations
@@ -18,12 +25,17 @@ from dyngrid_ros.params import ParamError, ParamSet
 from dyngrid_ros.rules import make_rule, Rule
 import numpy as np
 
-__all__ = ['ScrollingGrid', 'cells_per_side']
+__all__ = ['ScrollingGrid', 'cells_per_side', 'margin_for']
 
 
 def cells_per_side(size: float, resolution: float) -> int:
     """Cells along one side of a ``size`` metre window at ``resolution``."""
     return max(1, int(round(size / resolution)))
+
+
+def margin_for(n: int) -> int:
+    """Margin of the state buffer around an ``n`` cell window: a twentieth of it."""
+    return max(2, n // 20)
 
 
 class ScrollingGrid:
@@ -32,35 +44,47 @@ class ScrollingGrid:
 
     :param resolution: Metres per cell.
     :param size: Side of the window in metres (rounded to whole cells).
-    :param rule: A rule name, or a :class:`Rule` over ``n * n`` cells.
+    :param rule: A rule name, or a :class:`Rule` over ``N * N`` cells.
     :param rule_params: The rule's parameters when ``rule`` is a name.
+    :param margin: Margin ``m`` of the buffer in cells (0 copies at every shift);
+        default :func:`margin_for`.
 
-    :ivar n: Cells per side (width and height).
+    :ivar n: Cells per side of the window (its width and height).
+    :ivar margin: The margin m.
+    :ivar side: Cells per side of the buffer, N = n + 2 m: the rule has N * N cells.
     :ivar rule: The rule owning the cell state.
-    :ivar origin_col: Map-frame column of cell (0, 0), integer.
-    :ivar origin_row: Map-frame row of cell (0, 0), integer.
+    :ivar origin_col: Map-frame column of window cell (0, 0), integer.
+    :ivar origin_row: Map-frame row of window cell (0, 0), integer.
+    :ivar off_col: Buffer column of window cell (0, 0), in [0, 2 m].
+    :ivar off_row: Buffer row of window cell (0, 0), in [0, 2 m].
 
     """
 
     def __init__(self, resolution: float, size: float, rule: str | Rule = 'differential',
-                 rule_params: ParamSet | Mapping[str, Any] | None = None) -> None:
+                 rule_params: ParamSet | Mapping[str, Any] | None = None, *,
+                 margin: int | None = None) -> None:
         if not (math.isfinite(resolution) and resolution > 0):
             raise ParamError(f'resolution={resolution!r} is out of range: expected a number > 0')
         self.resolution = float(resolution)
         self.n = cells_per_side(size, resolution)
         self.size = self.n * self.resolution
+        self.margin = margin_for(self.n) if margin is None else int(margin)
+        self.side = self.n + 2 * self.margin
+        cells = self.side * self.side
         if isinstance(rule, Rule):
-            if rule.n_cells != self.n * self.n:
-                raise ValueError(f'rule has {rule.n_cells} cells, the grid {self.n * self.n}')
+            if rule.n_cells != cells:
+                raise ValueError(f'rule has {rule.n_cells} cells, the grid {cells}')
             self.rule = rule
         else:
-            self.rule = make_rule(rule, self.n * self.n, rule_params)
+            self.rule = make_rule(rule, cells, rule_params)
         self.centre = self.n // 2
         self.origin_col = -self.centre
         self.origin_row = -self.centre
+        self.off_col = self.off_row = self.margin
+        self.recentres = 0
         self._data = np.empty(self.n * self.n, np.int8)
-        self._scratch = np.empty(self.n * self.n, np.float64)
-        self._unknown = np.empty(self.n * self.n, bool)
+        self._scratch = np.empty((self.n, self.n), np.float64)
+        self._unknown = np.empty((self.n, self.n), bool)
 
     # -- geometry -----------------------------------------------------------
 
@@ -74,21 +98,42 @@ class ScrollingGrid:
 
     @property
     def origin(self) -> tuple[float, float]:
-        """Map-frame corner (x, y) of cell (0, 0) in metres."""
+        """Map-frame corner (x, y) of window cell (0, 0) in metres."""
         return self.origin_col * self.resolution, self.origin_row * self.resolution
+
+    @property
+    def buffer_origin(self) -> tuple[float, float]:
+        """Map-frame corner (x, y) of buffer cell (0, 0) in metres."""
+        return ((self.origin_col - self.off_col) * self.resolution,
+                (self.origin_row - self.off_row) * self.resolution)
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        """The window in buffer cells: (first column, end column, first row, end row)."""
+        return self.off_col, self.off_col + self.n, self.off_row, self.off_row + self.n
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
         """Map-frame (column, row) of the cell holding the point (x, y)."""
         return math.floor(x / self.resolution), math.floor(y / self.resolution)
 
     def index_of(self, x: float, y: float) -> int:
-        """Flat index of the cell holding map point (x, y), or -1 outside the window."""
+        """Window index (as published) of the cell holding map point (x, y), -1 outside."""
         c, r = self.cell_of(x, y)
         c -= self.origin_col
         r -= self.origin_row
         if 0 <= c < self.n and 0 <= r < self.n:
             return r * self.n + c
         return -1
+
+    def buffer_index(self, window_index: int | np.ndarray) -> int | np.ndarray:
+        """Return the rule's cell index of a window index."""
+        r, c = np.divmod(window_index, self.n)
+        return (r + self.off_row) * self.side + c + self.off_col
+
+    def view(self, array: np.ndarray) -> np.ndarray:
+        """Return the window's part of a state array (cell axis last) as ``(..., n, n)``."""
+        grid = array.reshape(array.shape[:-1] + (self.side, self.side))
+        return grid[..., self.off_row:self.off_row + self.n, self.off_col:self.off_col + self.n]
 
     def centre_on(self, x: float, y: float) -> tuple[int, int]:
         """
@@ -110,6 +155,7 @@ class ScrollingGrid:
         c, r = self.cell_of(x, y)
         self.origin_col = c - self.centre
         self.origin_row = r - self.centre
+        self.off_col = self.off_row = self.margin
 
     def shift(self, dc: int, dr: int) -> None:
         """
@@ -118,36 +164,73 @@ class ScrollingGrid:
         State that leaves is dropped; cells that enter are unknown. A shift of
         the window's size or more clears everything.
         """
-        n = self.n
+        n, m = self.n, self.margin
         self.origin_col += dc
         self.origin_row += dr
         if abs(dc) >= n or abs(dr) >= n:
             self.rule.reset()
+            self.off_col = self.off_row = m
             return
-        # new[row, col] = old[row + dr, col + dc]: in flat terms one move by
-        # dr * n + dc along the cell axis, then the entering bands are reset.
-        step = dr * n + dc
+        c0, r0 = self.off_col, self.off_row
+        c1, r1 = c0 + dc, r0 + dr
+        if 0 <= c1 <= 2 * m and 0 <= r1 <= 2 * m:
+            # Reset the strips that leave the window, then move the view.
+            for array, initial in self.rule.state_arrays():
+                grid = array.reshape(array.shape[:-1] + (self.side, self.side))
+                if dc > 0:
+                    grid[..., r0:r0 + n, c0:c1] = initial
+                elif dc < 0:
+                    grid[..., r0:r0 + n, c1 + n:c0 + n] = initial
+                if dr > 0:
+                    grid[..., r0:r1, c0:c0 + n] = initial
+                elif dr < 0:
+                    grid[..., r1 + n:r0 + n, c0:c0 + n] = initial
+            self.off_col, self.off_row = c1, r1
+            return
+        self._recentre(c1 - m, dc, r1 - m, dr)
+
+    def _recentre(self, dx: int, dc: int, dy: int, dr: int) -> None:
+        # Copy the window back to the buffer's centre: buffer cell (col, row)
+        # takes what was at (col + dx, row + dy), one move along the cell axis.
+        n, m, side = self.n, self.margin, self.side
+        step = dy * side + dx
+        self.recentres += 1
         for array, initial in self.rule.state_arrays():
-            flat = array.reshape(array.shape[:-1] + (n * n,))
+            flat = array.reshape(array.shape[:-1] + (side * side,))
             if step > 0:
                 flat[..., :-step] = flat[..., step:]
             elif step < 0:
                 flat[..., -step:] = flat[..., :step]
-            grid = array.reshape(array.shape[:-1] + (n, n))
-            if dr > 0:
-                grid[..., -dr:, :] = initial
-            elif dr < 0:
-                grid[..., :-dr, :] = initial
+            grid = array.reshape(array.shape[:-1] + (side, side))
+            # Everything outside the window back to the initial state ...
+            grid[..., :m, :] = initial
+            grid[..., m + n:, :] = initial
+            grid[..., m:m + n, :m] = initial
+            grid[..., m:m + n, m + n:] = initial
+            # ... and the cells that entered the window.
             if dc > 0:
-                grid[..., :, -dc:] = initial
+                grid[..., m:m + n, m + n - dc:m + n] = initial
             elif dc < 0:
-                grid[..., :, :-dc] = initial
+                grid[..., m:m + n, m:m - dc] = initial
+            if dr > 0:
+                grid[..., m + n - dr:m + n, m:m + n] = initial
+            elif dr < 0:
+                grid[..., m:m - dr, m:m + n] = initial
+        self.off_col = self.off_row = m
 
     def clear(self) -> None:
         """Every cell back to unknown; the window stays where it is."""
         self.rule.reset()
 
     # -- output -------------------------------------------------------------
+
+    def known(self) -> np.ndarray:
+        """Bool per window cell (published order): touched and not forgotten since."""
+        return self.view(self.rule.known).ravel()
+
+    def belief(self) -> np.ndarray:
+        """Return the rule's belief per window cell, published order (float64, a copy)."""
+        return self.view(self.rule.belief()).ravel()
 
     def occupancy_data(self, out: np.ndarray | None = None) -> np.ndarray:
         """
@@ -159,12 +242,13 @@ class ScrollingGrid:
 
         """
         scratch = self._scratch
-        np.multiply(self.rule.belief(), 50.0, out=scratch)
+        np.multiply(self.view(self.rule.belief()), 50.0, out=scratch)
         scratch += 50.0
         np.rint(scratch, out=scratch)
         np.clip(scratch, 0.0, 100.0, out=scratch)
         data = np.empty(self.n * self.n, np.int8) if out is None else out
-        np.copyto(data, scratch, casting='unsafe')
-        np.logical_not(self.rule.known, out=self._unknown)
-        np.copyto(data, -1, where=self._unknown)
+        grid = data.reshape(self.n, self.n)
+        np.copyto(grid, scratch, casting='unsafe')
+        np.logical_not(self.view(self.rule.known), out=self._unknown)
+        np.copyto(grid, -1, where=self._unknown)
         return data

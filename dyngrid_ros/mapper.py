@@ -84,7 +84,8 @@ class Mapper:
         self.config = config or MapperConfig()
         c = self.config
         self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params)
-        self.sonar = SonarModel(c.sonar, c.resolution, self.grid.n)
+        self.sonar = SonarModel(c.sonar, c.resolution, self.grid.side)
+        self.sonar.set_window(*self.grid.window)
         self.odometry = OdometryHistory(c.odom_tolerance, jump=0.5 * self.grid.size)
         self.on_warning = on_warning or _LOG.warning
         self.counts: Counter[str] = Counter()
@@ -146,6 +147,7 @@ class Mapper:
                 f'more than size/2 = {0.5 * self.grid.size:g} m in one message; grid reset '
                 f'({self.resets} reset(s) so far)')
             self.grid.place(x, y)
+            self.sonar.set_window(*self.grid.window)
             self._centre_stamp = stamp
             outcome = None
         elif outcome is not None:
@@ -153,6 +155,7 @@ class Mapper:
             return outcome
         if not self._placed:
             self.grid.place(x, y)
+            self.sonar.set_window(*self.grid.window)
             self._placed = True
             self._centre_stamp = stamp
         self.counts['odom'] += 1
@@ -209,11 +212,12 @@ class Mapper:
             dr = math.floor(y / res) - grid.centre - grid.origin_row
             if dc or dr:
                 grid.shift(dc, dr)
-        # The sensor's pose in the map frame, relative to the grid's corner.
+                self.sonar.set_window(*grid.window)
+        # The sensor's pose in the map frame, relative to the state buffer's corner.
         px, py, pyaw = self._sensors[int(sensor)]
         c, s = math.cos(yaw), math.sin(yaw)
-        sx = x + c * px - s * py - grid.origin_col * res
-        sy = y + s * px + c * py - grid.origin_row * res
+        sx = x + c * px - s * py - (grid.origin_col - grid.off_col) * res
+        sy = y + s * px + c * py - (grid.origin_row - grid.off_row) * res
         syaw = yaw + pyaw
         footprint = self.sonar.footprint
         if kind == 'echo':
@@ -234,7 +238,8 @@ class Mapper:
         # follows a newer pose (a late reading must not drag it back).
         if stamp >= self._centre_stamp:
             self._centre_stamp = stamp
-            self.grid.centre_on(x, y)
+            if self.grid.centre_on(x, y) != (0, 0):
+                self.sonar.set_window(*self.grid.window)
 
     def _seen(self, stamp: float) -> None:
         if self.last_stamp is None or stamp > self.last_stamp:

@@ -169,6 +169,7 @@ class SonarModel:
         self.resolution = float(resolution)
         self.width = int(width)
         self.height = self.width if height is None else int(height)
+        self.set_window(0, self.width, 0, self.height)
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
         self._w2 = 0.5 * self.arc_width
         self._inv_res = 1.0 / self.resolution
@@ -177,6 +178,16 @@ class SonarModel:
         self._axis = self.params.beam == 'axis'
 
     # -- public -----------------------------------------------------------
+
+    def set_window(self, c0: int, c1: int, r0: int, r1: int) -> None:
+        """
+        Touch only cells with c0 <= column < c1 and r0 <= row < r1.
+
+        The whole grid by default; the scrolling grid sets its window.
+        """
+        if not (0 <= c0 < c1 <= self.width and 0 <= r0 < r1 <= self.height):
+            raise ValueError(f'window {(c0, c1, r0, r1)} is not inside the grid')
+        self._window = (int(c0), int(c1), int(r0), int(r1))
 
     def field_of_view(self, message_fov: float) -> float:
         """Return the full cone angle for a reading whose message says ``message_fov``."""
@@ -232,9 +243,10 @@ class SonarModel:
         flat = tpl.flat[i0:i1]
         within = dist <= far if echo else dist < far
         reach = int(far * inv) + 2
-        clipped = not (reach <= base_c < width - reach and reach <= base_r < self.height - reach)
+        c0, c1, r0, r1 = self._window
+        clipped = not (c0 + reach <= base_c < c1 - reach and r0 + reach <= base_r < r1 - reach)
         if clipped:
-            if not (-reach <= base_c < width + reach and -reach <= base_r < self.height + reach):
+            if not (c0 - reach <= base_c < c1 + reach and r0 - reach <= base_r < r1 + reach):
                 return Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
             self._clip(within, tpl, i0, i1, base_c, base_r, gx, gy, lo, hi, far)
         base = base_r * width + base_c
@@ -254,7 +266,7 @@ class SonarModel:
         extra = -1
         ac = math.floor((x + range_ * math.cos(yaw)) / self.resolution)
         ar = math.floor((y + range_ * math.sin(yaw)) / self.resolution)
-        if 0 <= ac < width and 0 <= ar < self.height:
+        if c0 <= ac < c1 and r0 <= ar < r1:
             extra = ar * width + ac
             k = tpl.pos_k
             dc, dr = ac - base_c + k, ar - base_r + k
@@ -300,20 +312,21 @@ class SonarModel:
                 xs.append(math.cos(axis))
                 ys.append(math.sin(axis))
         reach = far / self.resolution
-        low_c, high_c = gx + min(xs) * reach < 1.0, gx + max(xs) * reach > self.width - 2
+        c0, c1, r0, r1 = self._window
+        low_c, high_c = gx + min(xs) * reach < c0 + 1, gx + max(xs) * reach > c1 - 2
         if low_c or high_c:
             col = tpl.col[i0:i1]
             if low_c:
-                within &= col >= -base_c
+                within &= col >= c0 - base_c
             if high_c:
-                within &= col < self.width - base_c
-        low_r, high_r = gy + min(ys) * reach < 1.0, gy + max(ys) * reach > self.height - 2
+                within &= col < c1 - base_c
+        low_r, high_r = gy + min(ys) * reach < r0 + 1, gy + max(ys) * reach > r1 - 2
         if low_r or high_r:
             row = tpl.row[i0:i1]
             if low_r:
-                within &= row >= -base_r
+                within &= row >= r0 - base_r
             if high_r:
-                within &= row < self.height - base_r
+                within &= row < r1 - base_r
 
     def _template(self, tier: int, fov: float, q: int, far: float) -> _Template:
         # Tiers 0-3 reach 1, 2, 3 and 4 m; tier 4 reaches the longest reading
@@ -361,7 +374,8 @@ class SonarModel:
         res = self.resolution
         c = math.floor((x + range_ * math.cos(yaw)) / res)
         r = math.floor((y + range_ * math.sin(yaw)) / res)
-        if 0 <= c < self.width and 0 <= r < self.height:
+        c0, c1, r0, r1 = self._window
+        if c0 <= c < c1 and r0 <= r < r1:
             return r * self.width + c
         return -1
 
@@ -394,7 +408,8 @@ class SonarModel:
         py = y + t * math.sin(yaw)
         col = np.floor(px / res).astype(np.intp)
         row = np.floor(py / res).astype(np.intp)
-        ok = (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
+        c0, c1, r0, r1 = self._window
+        ok = (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
         flat = (row * self.width + col)[ok]
         cx, cy = (col[ok] + 0.5) * res, (row[ok] + 0.5) * res
         if len(flat):

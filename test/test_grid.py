@@ -13,26 +13,40 @@ import pytest
 RES = 0.05
 
 
-def filled(rule: str, n: int = 40, seed: int = 0) -> ScrollingGrid:
+def filled(rule: str, n: int = 40, seed: int = 0, margin: int | None = None) -> ScrollingGrid:
     """Make a grid where many cells hold some state of ``rule`` and some are unknown."""
-    grid = ScrollingGrid(RES, n * RES, rule)
-    rng = np.random.default_rng(seed)
-    for _ in range(30):
-        cells = np.unique(rng.integers(0, n * n, n * n // 10))
-        grid.rule.update(cells, float(rng.choice([-1.0, 1.0])))
-    assert grid.rule.known.any() and not grid.rule.known.all()
+    grid = ScrollingGrid(RES, n * RES, rule, margin=margin)
+    fill(grid, np.random.default_rng(seed))
+    assert grid.known().any() and not grid.known().all()
     return grid
 
 
+def fill(grid: ScrollingGrid, rng: np.random.Generator, times: int = 30) -> None:
+    n = grid.n
+    for _ in range(times):
+        cells = np.unique(rng.integers(0, n * n, n * n // 10))
+        grid.rule.update(grid.buffer_index(cells), float(rng.choice([-1.0, 1.0])))
+
+
 def state(grid: ScrollingGrid) -> list[np.ndarray]:
-    return [a.copy() for a, _ in grid.rule.state_arrays()]
+    """Copy the window's part of every state array."""
+    return [grid.view(a).copy() for a, _ in grid.rule.state_arrays()]
 
 
-def plain_copy_shift(array: np.ndarray, initial, dc: int, dr: int, n: int) -> np.ndarray:
+def outside_is_initial(grid: ScrollingGrid) -> bool:
+    """Check the buffer's invariant: every cell outside the window is initial."""
+    for array, initial in grid.rule.state_arrays():
+        inside = np.zeros((grid.side, grid.side), bool)
+        inside[grid.off_row:grid.off_row + grid.n, grid.off_col:grid.off_col + grid.n] = True
+        rest = array.reshape(array.shape[:-1] + (grid.side, grid.side))[..., ~inside]
+        if not (rest == initial).all():
+            return False
+    return True
+
+
+def plain_copy_shift(old: np.ndarray, initial, dc: int, dr: int, n: int) -> np.ndarray:
     """Shift by a fresh array and one slice copy (no in-place tricks): the reference."""
-    out = np.full_like(array, initial)
-    old = array.reshape(array.shape[:-1] + (n, n))
-    new = out.reshape(old.shape)
+    new = np.full_like(old, initial)
     # new[row, col] = old[row + dr, col + dc] where both are inside.
     rows_new = slice(max(0, -dr), min(n, n - dr))
     rows_old = slice(max(0, dr), min(n, n + dr))
@@ -40,20 +54,40 @@ def plain_copy_shift(array: np.ndarray, initial, dc: int, dr: int, n: int) -> np
     cols_old = slice(max(0, dc), min(n, n + dc))
     if rows_new.start < rows_new.stop and cols_new.start < cols_new.stop:
         new[..., rows_new, cols_new] = old[..., rows_old, cols_old]
-    return out
+    return new
 
 
 @pytest.mark.parametrize('rule', list(RULES))
+@pytest.mark.parametrize('margin', [0, 2, None])
 @pytest.mark.parametrize('dc, dr', [(1, 0), (0, 1), (-1, 0), (0, -1), (3, -2), (-7, 5),
                                     (39, 0), (0, -39), (40, 0), (-3, 100)])
-def test_shift_equals_a_plain_copy(rule, dc, dr):
-    grid = filled(rule)
+def test_shift_equals_a_plain_copy(rule, margin, dc, dr):
+    grid = filled(rule, margin=margin)
+    grid.shift(1, -1)                      # the window off the buffer's centre
     arrays = state(grid)
     origin = (grid.origin_col, grid.origin_row)
     grid.shift(dc, dr)
     assert (grid.origin_col, grid.origin_row) == (origin[0] + dc, origin[1] + dr)
     for (array, initial), before in zip(grid.rule.state_arrays(), arrays):
-        assert np.array_equal(array, plain_copy_shift(before, initial, dc, dr, grid.n))
+        assert np.array_equal(grid.view(array), plain_copy_shift(before, initial, dc, dr, grid.n))
+    assert outside_is_initial(grid)
+
+
+@pytest.mark.parametrize('rule', ['majority', 'evidence'])
+@given(moves=st.lists(st.tuples(st.integers(-6, 6), st.integers(-6, 6)), max_size=12),
+       seed=st.integers(0, 1000))
+@settings(max_examples=30, deadline=None)
+def test_published_data_of_the_buffered_window_equals_a_plain_copy(rule, moves, seed):
+    buffered = ScrollingGrid(RES, 30 * RES, rule, margin=3)
+    plain = ScrollingGrid(RES, 30 * RES, rule, margin=0)       # copies at every shift
+    rng_a, rng_b = np.random.default_rng(seed), np.random.default_rng(seed)
+    for dc, dr in moves:
+        for grid, rng in ((buffered, rng_a), (plain, rng_b)):
+            fill(grid, rng, times=2)
+            grid.shift(dc, dr)
+        assert np.array_equal(buffered.occupancy_data(), plain.occupancy_data())
+        assert buffered.origin == plain.origin
+        assert outside_is_initial(buffered)
 
 
 @pytest.mark.parametrize('rule', list(RULES))
@@ -69,7 +103,7 @@ def test_shift_by_k_and_back_keeps_the_overlap(rule, dc, dr):
     keep[max(0, dr):min(30, 30 + dr), max(0, dc):min(30, 30 + dc)] = True
     assert np.array_equal(after[keep], before[keep])
     assert (after[~keep] == -1).all()                 # what left and came back is unknown
-    assert not grid.rule.known[~keep.ravel()].any()
+    assert not grid.known()[~keep.ravel()].any()
 
 
 @pytest.mark.parametrize('rule', ['majority', 'differential'])
@@ -101,10 +135,10 @@ def test_centre_on_a_new_cell_shifts_and_keeps_the_world_position_of_cells():
     grid = ScrollingGrid(RES, 2.0, 'majority')
     grid.centre_on(0.01, 0.01)
     cell = grid.index_of(0.33, -0.41)
-    grid.rule.update(np.array([cell]), 1.0)
+    grid.rule.update(np.array([grid.buffer_index(cell)]), 1.0)
     assert grid.centre_on(0.01 + 3 * RES, 0.01 - 2 * RES) == (3, -2)
     moved = grid.index_of(0.33, -0.41)
-    assert moved != cell and grid.rule.known[moved]
+    assert moved != cell and grid.known()[moved]
     assert grid.rule.known.sum() == 1
     assert grid.centre_on(0.01 + 3 * RES, 0.01 - 2 * RES) == (0, 0)
 
@@ -114,8 +148,8 @@ def test_published_data_unknown_is_minus_one_else_rounded_belief(rule):
     grid = filled(rule)
     data = grid.occupancy_data()
     assert data.dtype == np.int8 and data.shape == (grid.n * grid.n,)
-    belief = grid.rule.belief()
-    known = grid.rule.known
+    belief = grid.belief()
+    known = grid.known()
     expected = np.clip(np.array([round(50 * (b + 1)) for b in belief]), 0, 100)
     assert np.array_equal(data[known], expected[known])
     assert (data[~known] == -1).all()
@@ -129,7 +163,7 @@ def test_published_data_is_row_major_with_row_0_at_lowest_y():
     # A point 3 cells right and 5 up from the corner of cell (0, 0).
     index = grid.index_of(ox + 3.5 * RES, oy + 5.5 * RES)
     assert index == 5 * grid.n + 3
-    grid.rule.update(np.array([index]), 1.0)
+    grid.rule.update(np.array([grid.buffer_index(index)]), 1.0)
     data = grid.occupancy_data().reshape(grid.n, grid.n)
     assert data[5, 3] == 70 and (data >= 0).sum() == 1          # b = 2 * 0.7 - 1
 
@@ -137,5 +171,5 @@ def test_published_data_is_row_major_with_row_0_at_lowest_y():
 def test_size_is_rounded_to_whole_cells():
     grid = ScrollingGrid(0.05, 10.0, 'differential')
     assert grid.n == 200 and grid.width == grid.height == 200
-    assert grid.rule.n_cells == 200 * 200
+    assert grid.side == 200 + 2 * grid.margin and grid.rule.n_cells == grid.side ** 2
     assert grid.centre == 100
