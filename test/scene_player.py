@@ -77,6 +77,8 @@ class Player:
     def wait_for_node(self, sensors: list[int], timeout: float = 15.0) -> None:
         """Block until the node subscribes to the publishers this scene uses."""
         pubs = [self.sonars[i] for i in sensors] + [self.odom]
+        if self.clock is not None:
+            pubs.append(self.clock)
         end = time.monotonic() + timeout
         while any(p.get_subscription_count() == 0 for p in pubs):
             if time.monotonic() > end:

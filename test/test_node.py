@@ -454,20 +454,40 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
 
 def test_sim_time(ros_env, listener, tmp_path):
     start, speed = 1000.0, 2.0
-    with mapper_node(ros_env, tmp_path / 'node.log', 'use_sim_time:=true',
-                     'publish_rate:=5.0') as node:
-        with scene(ros_env, tmp_path / 'scene.log', 'obstacle', '--present=10', '--absent=0',
-                   f'--clock-start={start}', f'--clock-speed={speed}', '--period=0.1',
-                   '--tail=1.0') as player:
-            listener.spin_until(lambda: player.poll() is not None, 30)
-            assert player.poll() == 0, (tmp_path / 'scene.log').read_text()
+    node_log = tmp_path / 'node.log'
+    # odom_tolerance in simulated seconds: twice as tight in wall time, so be generous
+    # for a loaded machine.
+    with mapper_node(ros_env, node_log, 'use_sim_time:=true', 'publish_rate:=5.0',
+                     'odom_tolerance:=1.0') as node:
+        # No grid before /clock runs: wait for the node's publisher instead.
+        sub = listener.node.get_subscriptions_info_by_topic
+        assert listener.spin_until(lambda: listener.node.count_publishers('/local_map') > 0
+                                   and sub('/local_map'), 20), node_log.read_text()
+        listener.spin_for(0.5)
+        run_scene(listener, ros_env, tmp_path / 'scene.log', 'obstacle', '--present=10',
+                  '--absent=0', f'--clock-start={start}', f'--clock-speed={speed}',
+                  '--period=0.1', '--tail=1.0')
+        grids = [g for g in listener.grids if g.load_ns > start * 1e9]
+        assert len(grids) >= 4, 'the node did not publish on simulated time'
+        periods = np.diff([g.load_ns for g in grids]) * 1e-9
+        # 5 Hz on the simulated clock, which runs twice as fast as the wall clock.
+        assert np.median(periods) == pytest.approx(0.2, abs=0.03)
+        assert grids[-1].value_at(*sonar_point(3, 1.0)) > OCCUPIED_VALUE, (
+            listener.mapper_status(), [(g.load_ns, g.stamp_ns, (g.cells != -1).sum(), g.origin_x)
+                                       for g in grids])
+
+        # The bag starts again (time goes back): a fresh grid, and mapping goes on.
+        again = 500.0
+        count = len(listener.grids)
+        run_scene(listener, ros_env, tmp_path / 'scene2.log', 'obstacle', '--present=10',
+                  '--absent=0', f'--clock-start={again}', f'--clock-speed={speed}',
+                  '--range=2.0', '--period=0.1', '--tail=1.0')
+        later = [g for g in listener.grids[count:] if again * 1e9 < g.load_ns < start * 1e9]
+        assert len(later) >= 4, 'the node stopped publishing after time went back'
+        assert later[-1].value_at(*sonar_point(3, 2.0)) > OCCUPIED_VALUE
+        assert later[-1].value_at(*sonar_point(3, 1.0)) != -1   # seen free now
         assert node.poll() is None
-    grids = [g for g in listener.grids if g.load_ns > start * 1e9]
-    assert len(grids) >= 4, 'the node did not publish on simulated time'
-    periods = np.diff([g.load_ns for g in grids]) * 1e-9
-    # 5 Hz on the simulated clock, which runs twice as fast as the wall clock.
-    assert np.median(periods) == pytest.approx(0.2, abs=0.03)
-    assert grids[-1].value_at(*sonar_point(3, 1.0)) > OCCUPIED_VALUE
+    assert 'went back in time' in node_log.read_text()
 
 
 def test_namespace(ros_env, tmp_path):
