@@ -11,9 +11,15 @@ second run uses only 5 m echoes, the worst case. The figures:
   cone, update) per second of wall time; ``reading_us_p50`` and
   ``reading_us_p99``: time of one reading; ``readings_per_s_5m`` and
   ``reading_us_p50_5m`` for the 5 m run;
-- ``scroll_us``: one-cell scroll of the window (median);
+- ``scroll_us``: one-cell scroll of the window (median; the window moves in
+  its buffer and a strip of cells is reset), ``scroll_us_max`` the slowest,
+  which copies the window back to the buffer's centre, once every
+  ``recentre_every`` cells;
 - ``forget_us``: one forgetting step over the window (median);
 - ``publish_us``: producing the published int8 grid (median);
+- ``cone_us_p50`` and ``update_us_p50``: where a reading's time goes, the
+  cone model alone and the rule's two updates alone (median over the mix);
+  ``cells_per_reading`` how many cells a reading of the mix touches;
 - ``update_2600_us_p50``: one rule update of 2,600 distinct cells on a
   200 x 200 grid (median); ``forget_200x200_us``: forgetting on that grid.
 """
@@ -40,6 +46,7 @@ TARGETS = {
     'readings_per_s': ('>=', 20000.0),
     'publish_us': ('<=', 500.0),
     'scroll_us': ('<=', 500.0),
+    'scroll_us_max': ('<=', 500.0),
     'update_2600_us_p50': ('<=', 50.0),
     'forget_200x200_us': ('<=', 1000.0),
 }
@@ -99,14 +106,18 @@ def _live(args: argparse.Namespace) -> int:
 # -- the measurements -----------------------------------------------------------
 
 
-def _median_us(fn: Callable[[], Any], repeat: int) -> float:
+def _times_us(fn: Callable[[], Any], repeat: int) -> np.ndarray:
     times = []
     clock = time.perf_counter_ns
     for _ in range(repeat):
         t0 = clock()
         fn()
         times.append(clock() - t0)
-    return float(np.median(times)) / 1000.0
+    return np.array(times) / 1000.0
+
+
+def _median_us(fn: Callable[[], Any], repeat: int) -> float:
+    return float(np.median(_times_us(fn, repeat)))
 
 
 def _scenario(n: int, seed: int, five_metres: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -182,14 +193,17 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
             out['pioneer_core_share'] = 50.0 * float(us.mean()) * 1e-6
     out['cells_per_reading'] = _mean_cells(mapper, readings, seed)
     grid = mapper.grid
-    steps = iter(range(10**9))
-    out['scroll_us'] = _median_us(lambda: grid.shift(1 if next(steps) % 2 else -1, 0), 200)
-    out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1 if next(steps) % 2 else -1),
-                                       200)
+    # One-cell scrolls in one direction: most move the window inside its buffer
+    # and reset a strip; every `margin`-th copies the window back to the centre.
+    scrolls = _times_us(lambda: grid.shift(1, 0), 4 * grid.margin)
+    out['scroll_us'] = float(np.median(scrolls))
+    out['scroll_us_max'] = float(np.max(scrolls))
+    out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1), 4 * grid.margin)
+    out['recentre_every'] = float(grid.margin)
     out['forget_us'] = _median_us(mapper.forget, 50)
     out['publish_us'] = _median_us(mapper.occupancy, 200)
     out['belief_us'] = _median_us(mapper.rule.belief, 200)
-    out['cone_us_p50'] = _cone_us(mapper, readings, seed)
+    out['cone_us_p50'], out['update_us_p50'] = _cone_and_update_us(mapper, readings, seed)
     out.update(_rule_figures(name, seed))
     out['cells'] = float(grid.n * grid.n)
     return {k: round(v, 3) for k, v in out.items()}
@@ -198,7 +212,8 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
 def _mean_cells(mapper: Mapper, n: int, seed: int) -> float:
     """Cells one reading of the mix touches, on average."""
     ranges, _ = _scenario(min(n, 1000), seed, False)
-    sonar, half = mapper.sonar, 0.5 * mapper.grid.size
+    sonar = mapper.sonar
+    half = 0.5 * mapper.grid.side * mapper.grid.resolution
     total = 0
     for i, r in enumerate(ranges):
         echo = r < PIONEER_MAX_RANGE
@@ -208,19 +223,24 @@ def _mean_cells(mapper: Mapper, n: int, seed: int) -> float:
     return total / len(ranges)
 
 
-def _cone_us(mapper: Mapper, n: int, seed: int) -> float:
-    """Median time of the cone model alone (no update) over the mix."""
+def _cone_and_update_us(mapper: Mapper, n: int, seed: int) -> tuple[float, float]:
+    """Median times of the cone model alone and of the two rule updates of a reading."""
     ranges, _ = _scenario(min(n, 2000), seed, False)
-    sonar, half = mapper.sonar, 0.5 * mapper.grid.size
+    sonar, half, rule = mapper.sonar, 0.5 * mapper.grid.side * mapper.grid.resolution, mapper.rule
     clock = time.perf_counter_ns
-    times = []
+    cone, update = [], []
     for i, r in enumerate(ranges):
         echo = r < PIONEER_MAX_RANGE
         t0 = clock()
-        sonar.footprint(half + 0.1, half - 0.07, 0.1 * i, float(r), PIONEER_FOV,
-                        max_range=PIONEER_MAX_RANGE, echo=echo)
-        times.append(clock() - t0)
-    return float(np.median(times)) / 1000.0
+        fp = sonar.footprint(half + 0.1, half - 0.07, 0.1 * i, float(r), PIONEER_FOV,
+                             max_range=PIONEER_MAX_RANGE, echo=echo)
+        t1 = clock()
+        rule.update(fp.empty, fp.empty_obs)
+        rule.update(fp.arc, fp.arc_obs)
+        t2 = clock()
+        cone.append(t1 - t0)
+        update.append(t2 - t1)
+    return float(np.median(cone)) / 1000.0, float(np.median(update)) / 1000.0
 
 
 def _rule_figures(name: str, seed: int) -> dict[str, float]:
@@ -247,6 +267,7 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
                ('reading_us_p99', 'p99 us', '{:>7.1f}'),
                ('readings_per_s_5m', '5m rd/s', '{:>8.0f}'),
                ('scroll_us', 'scroll us', '{:>9.1f}'),
+               ('scroll_us_max', 'max', '{:>6.1f}'),
                ('forget_us', 'forget us', '{:>9.1f}'),
                ('publish_us', 'publish us', '{:>10.1f}'),
                ('update_2600_us_p50', 'upd2600 us', '{:>10.1f}'),

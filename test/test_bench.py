@@ -1,0 +1,43 @@
+"""``dyngrid bench``: the figures are there and sane (no timed assertions)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from dyngrid_ros.cli import main
+from dyngrid_ros.tools.bench import bench_rule
+
+KEYS = ('readings_per_s', 'reading_us_p50', 'reading_us_p99', 'scroll_us', 'forget_us',
+        'publish_us', 'update_2600_us_p50', 'forget_200x200_us')
+
+
+def test_bench_json_has_every_figure_per_rule(capsys):
+    assert main(['bench', '--json', '--rules', 'majority', 'fuzzy', '--readings', '100']) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert list(result) == ['majority', 'fuzzy']
+    for figures in result.values():
+        for key in KEYS:
+            assert math.isfinite(figures[key]) and figures[key] > 0, key
+        assert figures['reading_us_p50'] <= figures['reading_us_p99']
+        assert 100 < figures['cells_per_reading'] < 2700      # a 30 degree cone to 5 m
+
+
+def test_bench_rule_measures_the_whole_pipeline():
+    figures = bench_rule('histogramic', readings=100, rounds=1)
+    # Throughput and per-reading times describe the same runs.
+    assert figures['readings_per_s'] < 1e6 / figures['reading_us_p50'] * 3
+    assert figures['scroll_us'] <= figures['scroll_us_max']
+
+
+def test_bench_refuses_an_unknown_rule_in_one_line(capsys):
+    assert main(['bench', '--rules', 'bayes']) == 2
+    err = capsys.readouterr().err
+    assert 'bayes' in err and len(err.strip().splitlines()) == 1
+
+
+def test_bench_table_names_the_targets(capsys):
+    assert main(['bench', '--rules', 'probabilistic', '--readings', '100']) == 0
+    out = capsys.readouterr().out
+    assert 'probabilistic' in out and 'targets:' in out
+    assert 'all targets met' in out or 'missed:' in out
