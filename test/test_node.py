@@ -21,6 +21,7 @@ import sys
 import time
 from typing import Any, Callable, Iterator, NamedTuple
 
+from dyngrid_ros.config import NODE_PARAMETERS
 from dyngrid_ros.ring import PIONEER_16
 from dyngrid_ros.rules import make_rule
 import numpy as np
@@ -32,7 +33,8 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402, I100
 from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType  # noqa: E402
 from rcl_interfaces.msg import ParameterValue  # noqa: E402
-from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,  # noqa: E402
+                                SetParameters)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy)  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -431,6 +433,12 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
         assert listener.set_parameter('majority.memory', 12).successful
         assert listener.get_parameter('majority.memory') == 12
 
+        # New grid geometry: a fresh grid of the new size.
+        assert listener.set_parameter('size', 6.0).successful
+        grid = listener.wait_grids(2)
+        assert grid.cells.shape == (120, 120)
+        assert (grid.cells == -1).all()
+
         # ~/clear empties the grid.
         run_scene(listener, ros_env, tmp_path / 'scene3.log', 'obstacle', '--present=10',
                   '--absent=0', '--tail=0.3')
@@ -508,6 +516,23 @@ def test_namespace(ros_env, tmp_path):
             assert names['/robot1/local_map'] == ['nav_msgs/msg/OccupancyGrid']
             assert names['/robot1/odom'] == ['nav_msgs/msg/Odometry']
             assert names['/robot1/sonar_0'] == ['sensor_msgs/msg/Range']
+            # Every parameter is declared, with a description and its range.
+            listed = listener.call(ListParameters, '/robot1/dyngrid_mapper/list_parameters',
+                                   ListParameters.Request()).result.names
+            assert set(NODE_PARAMETERS) <= set(listed)
+            names = list(NODE_PARAMETERS)
+            described = listener.call(
+                DescribeParameters, '/robot1/dyngrid_mapper/describe_parameters',
+                DescribeParameters.Request(names=names)).descriptors
+            by_name = dict(zip(names, described))
+            assert all(d.description for d in described)
+            memory = by_name['majority.memory'].integer_range[0]
+            assert (memory.from_value, memory.to_value) == (1, 1000)
+            speed = by_name['differential.speed']
+            assert speed.floating_point_range[0].to_value == 1.0
+            assert '(0.0, 1.0]' in speed.additional_constraints
+            assert by_name['sensor_yaw'].type == ParameterType.PARAMETER_DOUBLE_ARRAY
+            assert by_name['sonar_topics'].type == ParameterType.PARAMETER_STRING_ARRAY
             response = listener.call(Trigger, '/robot1/dyngrid_mapper/clear', Trigger.Request())
             assert response.success
             assert listener.mapper_status()['rule'] == 'differential'
