@@ -174,17 +174,25 @@ class ScrollingGrid:
         c0, r0 = self.off_col, self.off_row
         c1, r1 = c0 + dc, r0 + dr
         if 0 <= c1 <= 2 * m and 0 <= r1 <= 2 * m:
-            # Reset the strips that leave the window, then move the view.
+            # Reset the strips that leave the window and those that enter it
+            # (the latter are initial already, unless a rule's forgetting
+            # touched them), then move the view.
+            lo_c, hi_c = min(c0, c1), max(c0, c1) + n
+            lo_r, hi_r = min(r0, r1), max(r0, r1) + n
             for array, initial in self.rule.state_arrays():
                 grid = array.reshape(array.shape[:-1] + (self.side, self.side))
                 if dc > 0:
-                    grid[..., r0:r0 + n, c0:c1] = initial
+                    grid[..., lo_r:hi_r, c0:c1] = initial
+                    grid[..., lo_r:hi_r, c0 + n:c1 + n] = initial
                 elif dc < 0:
-                    grid[..., r0:r0 + n, c1 + n:c0 + n] = initial
+                    grid[..., lo_r:hi_r, c1:c0] = initial
+                    grid[..., lo_r:hi_r, c1 + n:c0 + n] = initial
                 if dr > 0:
-                    grid[..., r0:r1, c0:c0 + n] = initial
+                    grid[..., r0:r1, lo_c:hi_c] = initial
+                    grid[..., r0 + n:r1 + n, lo_c:hi_c] = initial
                 elif dr < 0:
-                    grid[..., r1 + n:r0 + n, c0:c0 + n] = initial
+                    grid[..., r1:r0, lo_c:hi_c] = initial
+                    grid[..., r1 + n:r0 + n, lo_c:hi_c] = initial
             self.off_col, self.off_row = c1, r1
             return
         self._recentre(c1 - m, dc, r1 - m, dr)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections import Counter
 import logging
 import math
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.grid import ScrollingGrid
@@ -42,6 +42,29 @@ DROPPED = {
 ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order')
 
 _LOG = logging.getLogger('dyngrid_ros.mapper')
+
+
+def _bad_type(stamp: Any, sensor: Any, range_: Any, fov: Any, min_range: Any,
+              max_range: Any) -> str:
+    def number(value: Any) -> bool:
+        try:
+            float(value)
+        except (TypeError, ValueError):
+            return False
+        return True
+
+    try:
+        if not number(sensor) or int(sensor) != sensor:
+            return 'bad_sensor'
+    except (TypeError, ValueError, OverflowError):
+        return 'bad_sensor'
+    if not number(range_):
+        return 'nan'
+    if not number(fov):
+        return 'bad_fov'
+    if not (number(min_range) and number(max_range)):
+        return 'bad_limits'
+    return 'bad_stamp'
 
 
 class GridMessage(NamedTuple):
@@ -137,7 +160,10 @@ class Mapper:
             (``'odom_not_finite'``, ``'odom_out_of_order'``).
 
         """
-        stamp, x, y, yaw = float(stamp), float(x), float(y), float(yaw)
+        try:
+            stamp, x, y, yaw = float(stamp), float(x), float(y), float(yaw)
+        except (TypeError, ValueError):
+            stamp = x = y = yaw = math.nan            # not numbers: refused as not finite
         outcome = self.odometry.add(stamp, x, y, yaw)
         if outcome == 'jump':
             self.counts['odom_jump'] += 1
@@ -171,7 +197,11 @@ class Mapper:
             ``'too_close'`` for an applied reading, else a key of :data:`DROPPED`.
 
         """
-        outcome = self._apply(stamp, sensor, range_, field_of_view, min_range, max_range)
+        try:
+            outcome = self._apply(stamp, sensor, range_, field_of_view, min_range, max_range)
+        except (TypeError, ValueError):
+            # Not numbers at all: say which, without a traceback.
+            outcome = _bad_type(stamp, sensor, range_, field_of_view, min_range, max_range)
         self.counts[outcome] += 1
         return outcome
 
@@ -189,6 +219,7 @@ class Mapper:
             return 'bad_limits'
         if not math.isfinite(stamp):
             return 'bad_stamp'
+        r = float(r)
         if r == -math.inf:
             kind = 'too_close'
         elif r >= max_range * (1.0 - 1e-6):

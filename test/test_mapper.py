@@ -210,10 +210,11 @@ def test_an_odometry_jump_resets_the_grid_with_a_warning():
 def test_bad_odometry_is_refused_and_counted():
     mapper = Mapper(MapperConfig())
     assert mapper.add_odometry(0.0, math.nan, 0.0, 0.0) == 'odom_not_finite'
+    assert mapper.add_odometry(0.0, 'x', None, 0.0) == 'odom_not_finite'
     assert mapper.pose is None
     assert mapper.add_odometry(1.0, 0.0, 0.0, 0.0) is None
     assert mapper.add_odometry(0.5, 0.0, 0.0, 0.0) == 'odom_out_of_order'
-    assert mapper.counts['odom_not_finite'] == 1 and mapper.counts['odom_out_of_order'] == 1
+    assert mapper.counts['odom_not_finite'] == 2 and mapper.counts['odom_out_of_order'] == 1
     assert mapper.pose == (0.0, 0.0, 0.0) and mapper.dropped == 0
 
 
@@ -255,3 +256,20 @@ def test_sonar_options_reach_the_grid(sonar):
 
 def test_every_outcome_is_applied_or_dropped():
     assert not set(APPLIED) & set(DROPPED)
+
+
+@pytest.mark.parametrize('args, outcome', [
+    (('t', 0, 1.0, FOV, 0.1, 5.0), 'bad_stamp'),
+    ((1.0, 'front', 1.0, FOV, 0.1, 5.0), 'bad_sensor'),
+    ((1.0, 1.5, 1.0, FOV, 0.1, 5.0), 'bad_sensor'),
+    ((1.0, 0, None, FOV, 0.1, 5.0), 'nan'),
+    ((1.0, 0, 1.0, 'wide', 0.1, 5.0), 'bad_fov'),
+    ((1.0, 0, 1.0, FOV, None, 5.0), 'bad_limits'),
+])
+def test_values_that_are_not_numbers_are_dropped_not_raised(args, outcome):
+    mapper = Mapper(MapperConfig())
+    mapper.add_odometry(1.0, 0.0, 0.0, 0.0)
+    stamp, sensor, r, fov, lo, hi = args
+    assert mapper.add_range(stamp, sensor, r, field_of_view=fov, min_range=lo,
+                            max_range=hi) == outcome
+    assert mapper.counts[outcome] == 1 and mapper.dropped == 1
