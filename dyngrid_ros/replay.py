@@ -216,9 +216,9 @@ def _span(names: Sequence[str]) -> str:
     return names[0] if len(names) == 1 else f'{names[0]} ... {names[-1]}'
 
 
-def _open(path: Any, plan: TopicPlan) -> Any:
+def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any:
     """Check the bag's topics against ``plan`` and open it for reading."""
-    info = bag_info(path)
+    info = info if info is not None else bag_info(path)
     topics = info['topics']
     plan.check({t: normalize_type(v['type']) for t, v in topics.items()},
                {t: v['count'] for t, v in topics.items()})
@@ -241,18 +241,20 @@ def load_messages(path: Any, plan: TopicPlan) -> list[tuple[str, int, Any]]:
 
 def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
            progress: Callable[[int], None] | None = None,
-           mapper: Mapper | None = None) -> Iterator[MapFrame | TruthFrame]:
+           mapper: Mapper | None = None,
+           info: dict[str, Any] | None = None) -> Iterator[MapFrame | TruthFrame]:
     """
     Replay the bag at ``path`` through a new mapper built from ``config``.
 
     Yields a :class:`MapFrame` for every publish and a :class:`TruthFrame`
-    for every ground-truth message, in time order.
+    for every ground-truth message, in time order. ``info`` is the bag's
+    :func:`~dyngrid_ros.bagio.bag_info`, if already known.
 
     :raises BagError: for a bad bag (:class:`ReplayError`, a subclass, for
         missing topics or topics of the wrong type).
     """
     plan = plan or TopicPlan.from_config(config)
-    with _open(path, plan) as messages:
+    with _open(path, plan, info) as messages:
         yield from replay_messages(messages, config, plan=plan, progress=progress,
                                    mapper=mapper)
 

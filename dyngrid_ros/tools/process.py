@@ -100,8 +100,9 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('bag', help='input rosbag2 directory (MCAP or sqlite3) or ROS 1 bag')
     add_config_arguments(parser)
-    parser.add_argument('--out', required=True, metavar='OUTBAG',
-                        help='output rosbag2 directory (MCAP) with /local_map')
+    parser.add_argument('--out', metavar='OUTBAG',
+                        help='output rosbag2 directory (MCAP) with /local_map (required '
+                             'unless --bench)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing outputs (only once the new ones are complete)')
     parser.add_argument('--metrics', metavar='FILE.json',
@@ -111,7 +112,80 @@ def register(subparsers: Any) -> None:
                              'run (.gif)')
     parser.add_argument('--gif-interval', type=float, default=0.5, metavar='S',
                         help='seconds of bag time between GIF frames (default 0.5)')
+    parser.add_argument('--bench', action='store_true',
+                        help='measure instead: process the bag with --rule (default every '
+                             'rule) into a scratch directory, against only reading and '
+                             'deserialising it with rosbags; print the figures')
+    parser.add_argument('--json', action='store_true', help='with --bench: print JSON')
     parser.set_defaults(func=run)
+
+
+def read_time(bag: str | os.PathLike[str], topics: Sequence[str] | None = None) -> float:
+    """Seconds to read and deserialise the bag's messages (``topics``, or all) with rosbags."""
+    from rosbags.highlevel import AnyReader
+    from dyngrid_ros.bagio import TYPESTORE
+    start = time.perf_counter()
+    with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        for connection, _, rawdata in reader.messages(connections=connections):
+            reader.deserialize(rawdata, connection.msgtype)
+    return time.perf_counter() - start
+
+
+def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequence[str] = (),
+              params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
+              odom_topic: str | None = None) -> dict[str, Any]:
+    """
+    Time ``dyngrid process`` on ``bag`` for each rule against reading the bag alone.
+
+    ``read_s`` opens the bag and reads and deserialises, with rosbags, the
+    topics that the replay reads (sonars and odometry); ``process_s`` is the
+    whole of :func:`process` (open, check, read, map, write the MCAP output)
+    for one rule, as ``dyngrid process`` runs it. The
+    targets: ``realtime_factor`` (bag seconds per wall second) at least 200,
+    ``read_ratio`` (``process_s / read_s``) at most 3.
+    """
+    import shutil
+    import tempfile
+    from dyngrid_ros.replay import TopicPlan
+
+    info = bag_info(bag)
+    results: dict[str, Any] = {'bag': str(bag), 'duration_s': info['duration'],
+                               'messages': info['message_count'], 'rules': {}}
+    base = build_config(rule=rules[0], params=params, params_file=params_file,
+                        sonar_topics=sonar_topics, odom_topic=odom_topic)
+    plan = TopicPlan.from_config(base, truth=None)
+    read_time(bag, plan.topics)  # warm the file cache and the typestore
+    results['read_s'] = min(read_time(bag, plan.topics) for _ in range(3))
+    results['read_all_topics_s'] = read_time(bag)
+    scratch = Path(tempfile.mkdtemp(prefix='dyngrid-bench-'))
+    try:
+        for rule in rules:
+            config = build_config(rule=rule, params=params, params_file=params_file,
+                                  sonar_topics=sonar_topics, odom_topic=odom_topic)
+            start = time.perf_counter()
+            summary = process(bag, config, scratch / rule, info=bag_info(bag))
+            elapsed = time.perf_counter() - start
+            results['rules'][rule] = {
+                'process_s': elapsed, 'maps': summary['frames'],
+                'realtime_factor': info['duration'] / elapsed if elapsed else None,
+                'read_ratio': elapsed / results['read_s'] if results['read_s'] else None}
+            shutil.rmtree(scratch / rule, ignore_errors=True)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return results
+
+
+def _print_bench(results: dict[str, Any]) -> None:
+    print(f'{results["bag"]}: {results["duration_s"]:.0f} s of log, {results["messages"]} '
+          f'messages; reading + deserialising the replayed topics with rosbags: '
+          f'{results["read_s"]:.2f} s (all topics {results["read_all_topics_s"]:.2f} s)')
+    print(f'{"rule":14s} {"process s":>9s} {"x real time":>11s} {"x read time":>11s}  '
+          f'targets: >= 200x real time, <= 3x read time')
+    for rule, r in results['rules'].items():
+        ok = r['realtime_factor'] >= 200 and r['read_ratio'] <= 3
+        print(f'{rule:14s} {r["process_s"]:9.2f} {r["realtime_factor"]:11.0f} '
+              f'{r["read_ratio"]:11.2f}  {"ok" if ok else "MISSED"}')
 
 
 class _Progress:
@@ -163,7 +237,8 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
             metrics: str | os.PathLike[str] | None = None,
             render: str | os.PathLike[str] | None = None, overwrite: bool = False,
             truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
-            progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+            progress: Callable[[int], None] | None = None,
+            info: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     Replay ``bag`` into ``out`` (see the module docstring).
 
@@ -185,14 +260,14 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     out = Path(out)
     if out.exists() and not overwrite:
         raise BagError(f'output {out} exists already (use --overwrite)')
-    info = bag_info(bag)
+    info = info if info is not None else bag_info(bag)
     if info['message_count'] == 0:
         raise BagError(f'bag {bag} is empty (no messages)')
     TopicPlan.from_config(config, truth=None).check(
         {t: normalize_type(v['type']) for t, v in info['topics'].items()},
         {t: v['count'] for t, v in info['topics'].items()})
     truth = None
-    if truth_topic:
+    if truth_topic and (metrics_path is not None or render_path is not None):
         truth = normalize_topic(truth_topic)
         if truth not in info['topics']:
             if metrics_path is not None:
@@ -211,7 +286,8 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
             writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
             writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
             frame_id = config.map_frame
-            for frame in replay(bag, config, plan=plan, progress=progress, mapper=mapper):
+            for frame in replay(bag, config, plan=plan, progress=progress, mapper=mapper,
+                                info=info):
                 if isinstance(frame, MapFrame):
                     g = frame.grid
                     msg = occupancy_grid_msg(frame.header_ns, frame_id, g.origin_x, g.origin_y,
@@ -258,6 +334,22 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.bench:
+        rules = [args.rule] if args.rule else list(RULES)
+        try:
+            results = benchmark(args.bag, rules, params=args.param,
+                                params_file=args.params_file, sonar_topics=args.sonar_topics,
+                                odom_topic=args.odom_topic)
+        except BagError as error:
+            print(f'dyngrid process: error: {error}', file=sys.stderr)
+            return 1
+        if args.json:
+            print(json.dumps(results, indent=2))
+        else:
+            _print_bench(results)
+        return 0
+    if not args.out:
+        raise ParamError('--out OUTBAG is required (unless --bench)')
     config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
     progress = None
@@ -267,7 +359,7 @@ def run(args: argparse.Namespace) -> int:
         summary = process(args.bag, config, args.out, metrics=args.metrics,
                           render=args.render, overwrite=args.overwrite,
                           truth_topic=args.truth_topic, gif_interval=args.gif_interval,
-                          progress=progress)
+                          progress=progress, info=info)
     except BagError as error:
         if progress is not None and progress.enabled:
             sys.stderr.write('\n')
