@@ -109,7 +109,7 @@ class ScrollingGrid:
 
     @property
     def window(self) -> tuple[int, int, int, int]:
-        """The window in buffer cells: (first column, end column, first row, end row)."""
+        """Give the window in buffer cells: (first column, end column, first row, end row)."""
         return self.off_col, self.off_col + self.n, self.off_row, self.off_row + self.n
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:

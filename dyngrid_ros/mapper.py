@@ -129,12 +129,12 @@ class Mapper:
 
     @property
     def applied(self) -> int:
-        """Number of readings that changed the grid."""
+        """Count the readings that changed the grid."""
         return sum(self.counts[k] for k in APPLIED)
 
     @property
     def dropped(self) -> int:
-        """Number of readings dropped, whatever the reason."""
+        """Count the readings dropped, whatever the reason."""
         return sum(self.counts[k] for k in DROPPED)
 
     def dropped_by_reason(self) -> dict[str, int]:
@@ -143,7 +143,7 @@ class Mapper:
 
     @property
     def pose(self) -> Pose | None:
-        """The latest robot pose from odometry, or None."""
+        """Give the latest robot pose from odometry, or None."""
         latest = self.odometry.latest
         return None if latest is None else latest[1]
 
