@@ -412,9 +412,9 @@ class MapperNode(Node):
             self._throttled(
                 outcome,
                 f'dropped a reading from {self.config.sonar_topics[sensor]}: '
-                f'{_WHY.get(outcome, outcome)} (range={msg.range!r}, limits '
-                f'[{msg.min_range!r}, {msg.max_range!r}], field_of_view={msg.field_of_view!r}, '
-                f'stamp={_stamp_seconds(stamp):.3f})')
+                f'{_WHY.get(outcome, outcome)} (range={msg.range:.6g}, limits '
+                f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
+                f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
 
     def _on_odometry(self, msg: Odometry) -> None:
         pose = msg.pose.pose
@@ -458,9 +458,9 @@ class MapperNode(Node):
         p = msg.pose.pose
         self._throttled(
             reason,
-            f'dropped odometry: {_WHY.get(reason, reason)} (position=({p.position.x!r}, '
-            f'{p.position.y!r}), orientation=({p.orientation.x!r}, {p.orientation.y!r}, '
-            f'{p.orientation.z!r}, {p.orientation.w!r}), '
+            f'dropped odometry: {_WHY.get(reason, reason)} (position=({p.position.x:.6g}, '
+            f'{p.position.y:.6g}), orientation=({p.orientation.x:.6g}, '
+            f'{p.orientation.y:.6g}, {p.orientation.z:.6g}, {p.orientation.w:.6g}), '
             f'stamp={_stamp_seconds(msg.header.stamp):.3f})')
 
     def _throttled(self, key: str, text: str) -> None:
