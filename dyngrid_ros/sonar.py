@@ -170,6 +170,8 @@ class SonarModel:
         self.width = int(width)
         self.height = self.width if height is None else int(height)
         self.set_window(0, self.width, 0, self.height)
+        # Farther than this from a sensor inside the grid there are no cells.
+        self._max_reach = math.hypot(self.width + 2, self.height + 2) * self.resolution
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
         self._w2 = 0.5 * self.arc_width
         self._inv_res = 1.0 / self.resolution
@@ -219,12 +221,19 @@ class SonarModel:
             near = far = range_
         if not clear:
             near = -1.0
+        gx, gy = x / self.resolution, y / self.resolution
+        if far > self._max_reach:
+            # No cell of the window is that far: the template need not be longer.
+            c0, c1, r0, r1 = self._window
+            reach = math.hypot(max(abs(gx - c0), abs(c1 - gx)),
+                               max(abs(gy - r0), abs(r1 - gy))) * self.resolution
+            reach += 2.0 * self.resolution
+            far = min(far, reach)        # empty cells stay empty: near is kept
         if self._axis:
             return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
         half = 0.5 * field_of_view
         inv = self._inv_res
         width = self.width
-        gx, gy = x / self.resolution, y / self.resolution
         base_c, base_r = math.floor(gx), math.floor(gy)
         # The template made for this sub-cell position, field of view and reach.
         q = (min(int((gx - base_c) * SUBCELL), SUBCELL - 1) * SUBCELL

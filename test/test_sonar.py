@@ -170,3 +170,14 @@ def test_sensor_far_outside_the_grid_touches_nothing():
 def test_bad_sonar_parameters_are_refused_by_name(name, value):
     with pytest.raises(ParamError, match=f'sonar.{name}'):
         SonarParams(**{name: value})
+
+
+@pytest.mark.parametrize('beam', ['cone', 'axis'])
+@pytest.mark.parametrize('echo', [True, False])
+def test_a_range_far_beyond_the_grid_is_cut_at_the_grid(beam, echo):
+    model = SonarModel(SonarParams(beam=beam), RES, N)
+    huge = model.footprint(3.0, 3.0, 0.2, 1e6, 0.5, max_range=2e6, echo=echo)
+    small = model.footprint(3.0, 3.0, 0.2, 20.0, 0.5, max_range=2e6, echo=echo)
+    assert np.array_equal(np.sort(huge.empty), np.sort(small.empty))
+    assert len(huge.arc) == len(small.arc) == 0
+    assert len(huge.empty) > 0
