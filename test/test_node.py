@@ -39,7 +39,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy)  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-pytestmark = [pytest.mark.slow, pytest.mark.ros]
+pytestmark = [pytest.mark.ros]
+slow = pytest.mark.slow
 
 HERE = Path(__file__).resolve().parent
 PLAYER = HERE / 'scene_player.py'
@@ -267,6 +268,7 @@ def predicted_tsh(rule: str, present: int, theta: float = THETA) -> int | None:
 
 # -- tests -------------------------------------------------------------------
 
+@slow
 @pytest.mark.parametrize('rule', ['differential', 'histogramic'])
 def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
     r, present = 1.0, 10
@@ -306,6 +308,7 @@ def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
     assert abs(needed - tsh) <= 1, f'hole after {needed} readings, {rule} predicts {tsh}'
 
 
+@slow
 def test_grid_follows_the_robot(ros_env, listener, tmp_path):
     x0, y0, vx, vy, drive = 0.02, 0.03, 0.5, 0.25, 2.0
     res = 0.05
@@ -351,6 +354,7 @@ def test_grid_follows_the_robot(ros_env, listener, tmp_path):
     assert (known_first - known_last == [moved[1], moved[0]]).all()
 
 
+@slow
 def test_malformed_input_is_counted_and_survived(ros_env, listener, tmp_path):
     repeat = 3
     with mapper_node(ros_env, tmp_path / 'node.log') as node:
@@ -395,6 +399,7 @@ def test_malformed_input_is_counted_and_survived(ros_env, listener, tmp_path):
     assert len(warnings) < 20
 
 
+@slow
 def test_parameters_at_run_time(ros_env, listener, tmp_path):
     node_log = tmp_path / 'node.log'
     with mapper_node(ros_env, node_log, 'publish_rate:=10.0') as node:
@@ -460,6 +465,7 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
     assert 'fresh grid' in log and "rule='majority'" in log
 
 
+@slow
 def test_sim_time(ros_env, listener, tmp_path):
     start, speed = 1000.0, 2.0
     node_log = tmp_path / 'node.log'
@@ -498,6 +504,7 @@ def test_sim_time(ros_env, listener, tmp_path):
     assert 'went back in time' in node_log.read_text()
 
 
+@slow
 def test_namespace(ros_env, tmp_path):
     listener = Listener('/robot1')
     log = tmp_path / 'node.log'
@@ -543,6 +550,7 @@ def test_namespace(ros_env, tmp_path):
         listener.close()
 
 
+@slow
 @pytest.mark.parametrize('param, words', [
     ('rule:=bogus', ['rule', 'bogus', 'majority']),
     ('majority.noise_th:=20', ['majority.noise_th', '20', 'saturation_th']),
@@ -558,6 +566,7 @@ def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
     assert 'Traceback' not in result.stderr
 
 
+@slow
 def test_live_bench_runs(ros_env, tmp_path):
     # A short run of `dyngrid bench --live`: the figures are there and consistent.
     dyngrid = Path(sys.executable).parent / 'dyngrid'
@@ -576,3 +585,109 @@ def test_live_bench_runs(ros_env, tmp_path):
     assert 0 < figures['node_rss_mb'] <= figures['node_rss_peak_mb']
     assert figures['node_cpu_percent'] > 0
     assert set(figures['targets']) == {'no_drop', 'latency_p99', 'rss'}
+
+
+# -- the node in this process (no other process, no traffic) ---------------------
+
+@pytest.fixture
+def context() -> Iterator[Any]:
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_set_parameters_in_process(context):
+    from dyngrid_ros.node import MapperNode
+    from rclpy.parameter import Parameter
+
+    node = MapperNode(context=context, parameter_overrides=[Parameter('rule', value='majority')])
+    try:
+        assert node.config.rule == 'majority'
+        result = node.set_parameters([Parameter('majority.noise_th', value=20)])[0]
+        assert not result.successful
+        assert result.reason.startswith('majority.noise_th=20, majority.saturation_th=8')
+        assert node.get_parameter('majority.noise_th').value == 2
+        # One at a time this change is refused (memory 5 < saturation_th 8); atomically not.
+        assert not node.set_parameters([Parameter('majority.memory', value=5)])[0].successful
+        result = node.set_parameters_atomically([Parameter('majority.memory', value=5),
+                                                 Parameter('majority.saturation_th', value=4)])
+        assert result.successful, result.reason
+        assert (node.config.rule_params.memory, node.config.rule_params.saturation_th) == (5, 4)
+        assert node.mapper.config is node.config
+        result = node.set_parameters([Parameter('sonar.beam', value='pencil')])[0]
+        assert not result.successful and "sonar.beam='pencil'" in result.reason
+        result = node.set_parameters([Parameter('sensor_x', value=[0.0, 0.1])])[0]
+        assert not result.successful and 'sensor_x' in result.reason
+        assert node.set_parameters([Parameter('publish_rate', value=2.5)])[0].successful
+        assert node.config.publish_rate == 2.5
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('override, words', [
+    (('size', -1.0), ['size=-1.0', 'out of range']),
+    (('differential.speed', 1.5), ['differential.speed=1.5', '(0.0, 1.0]']),
+    (('majority.memory', 2000), ['majority.memory=2000', '[1, 1000]']),
+    (('resolution', 1), ['resolution=1', 'wrong type', 'double']),
+    (('sonar.beam', 'pencil'), ["sonar.beam='pencil'", "'cone'"]),
+])
+def test_bad_value_at_start_up_in_process(override, words, context):
+    from dyngrid_ros.node import MapperNode, StartupError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(StartupError) as error:
+        name, value = override
+        MapperNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+    text = str(error.value)
+    assert '\n' not in text
+    assert all(w in text for w in words), text
+
+
+def test_malformed_messages_in_process(context):
+    from dyngrid_ros.node import MapperNode
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+
+    node = MapperNode(context=context)
+    try:
+        now = time.time_ns()
+
+        def odom(q: tuple[float, float, float, float], x: float = 0.0) -> Odometry:
+            msg = Odometry()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 10**9)
+            msg.pose.pose.position.x = x
+            o = msg.pose.pose.orientation
+            o.x, o.y, o.z, o.w = q
+            return msg
+
+        def reading(r: float, fov: float = 0.5) -> Range:
+            msg = Range(range=r, field_of_view=fov, min_range=0.1, max_range=5.0)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now + 1000, 10**9)
+            return msg
+
+        node._on_range(3, reading(1.0))
+        node._on_odometry(odom((0.0, 0.0, 0.0, 0.0)))
+        node._on_odometry(odom((0.0, 0.0, math.nan, 1.0)))
+        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=math.nan))
+        assert node.mapper.pose is None
+        # Not normalised: normalised, and its yaw kept (90 degrees here).
+        node._on_odometry(odom((0.0, 0.0, 2.0, 2.0)))
+        assert node.mapper.pose.yaw == pytest.approx(math.pi / 2)
+        for r, fov in ((math.nan, 0.5), (1.0, 0.0), (1.0, -1.0), (0.01, 0.5), (1.0, 0.5)):
+            node._on_range(3, reading(r, fov))
+        counts = node.mapper.counts
+        assert (counts['no_odometry'], counts['nan'], counts['bad_fov'], counts['below_min'],
+                counts['echo']) == (1, 1, 2, 1, 1)
+        values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+        assert values['odometry.bad_quaternion'] == '2'
+        assert values['odometry.not_finite'] == '1'
+        assert values['odometry.normalised'] == '1'
+        assert values['readings applied'] == '1' and values['readings dropped'] == '5'
+        sensors = node.diagnostics().status[1:]
+        assert len(sensors) == 16
+        assert sensors[3].level == sensors[3].OK and sensors[0].level == sensors[0].WARN
+    finally:
+        node.destroy_node()
