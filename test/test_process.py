@@ -236,3 +236,16 @@ def test_an_interrupt_leaves_nothing_behind(tmp_path, tmp_path_factory):
     with pytest.raises(BagError, match='must end in'):
         process(bag, MapperConfig(), tmp_path / 'out', render=tmp_path / 'r.jpg')
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_prints_the_figures_as_json(capsys, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    status, stdout, err = _run(capsys, 'process', str(bag), '--bench', '--rule', 'majority',
+                               '--json')
+    assert status == 0, err
+    figures = json.loads(stdout)
+    assert figures['duration_s'] == pytest.approx(20.0, abs=0.1) and figures['read_s'] > 0
+    majority = figures['rules']['majority']
+    assert majority['maps'] == 199 or majority['maps'] == 200
+    assert majority['realtime_factor'] == pytest.approx(
+        figures['duration_s'] / majority['process_s'])

@@ -31,6 +31,8 @@ __all__ = ['MAP_TOPIC', 'build_config', 'parse_param', 'process', 'register', 'r
 
 #: The output topic, as the node publishes it (in the root namespace).
 MAP_TOPIC = '/local_map'
+#: The most frames a GIF of a whole run gets.
+MAX_GIF_FRAMES = 300
 
 
 def parse_param(text: str) -> tuple[str, Any]:
@@ -111,7 +113,8 @@ def register(subparsers: Any) -> None:
                         help='the final map beside the ground truth (.png) or the whole '
                              'run (.gif)')
     parser.add_argument('--gif-interval', type=float, default=0.5, metavar='S',
-                        help='seconds of bag time between GIF frames (default 0.5)')
+                        help='seconds of bag time between GIF frames (default 0.5; longer '
+                             f'on long bags, at most {MAX_GIF_FRAMES} frames)')
     parser.add_argument('--bench', action='store_true',
                         help='measure instead: process the bag with --rule (default every '
                              'rule) into a scratch directory, against only reading and '
@@ -277,7 +280,9 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     plan = TopicPlan.from_config(config, truth=truth)
     scorer = SceneScorer() if metrics_path is not None else None
     gif = render_path is not None and render_path.suffix.lower() == '.gif'
-    recorder = FrameRecorder(gif_interval if gif else float('inf')) if render_path else None
+    # At most MAX_GIF_FRAMES frames: a long bag gets a longer interval.
+    interval = max(gif_interval, info['duration'] / MAX_GIF_FRAMES) if gif else float('inf')
+    recorder = FrameRecorder(interval) if render_path else None
     mapper = Mapper(config)
     frames = 0
     temps: list[tuple[Path, Path]] = []
