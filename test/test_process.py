@@ -20,6 +20,7 @@ from scene_bags import scene_bag
 
 
 def _run(capsys, *argv: str) -> tuple[int, str, str]:
+    capsys.readouterr()  # drop what came before (e.g. simulating a scene)
     status = main(list(argv))
     out, err = capsys.readouterr()
     return status, out, err
