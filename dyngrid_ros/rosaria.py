@@ -1,0 +1,526 @@
+"""
+RosAria sonar clouds as per-transducer range readings (no ROS import).
+
+RosAria (the ROS 1 driver of the Pioneers) publishes the sonar ring as one
+``sensor_msgs/PointCloud`` per cycle on ``/RosAria/sonar`` (and the same
+points as a ``sensor_msgs/PointCloud2`` on ``/RosAria/sonar_pointcloud2``):
+the echo positions in the robot's frame, one point per transducer in ring
+order, each ARIA's ``getLocalX/Y`` (the transducer's position plus the range
+along its acoustic axis), all stamped with the odometry's stamp.
+
+:class:`CloudConverter` inverts that. For transducer ``i`` of the ring
+(:data:`~dyngrid_ros.ring.PIONEER_16` by default, SPEC §6) with point ``p``:
+
+- ``p`` at the origin (within :data:`ORIGIN_TOLERANCE`): no reading from that
+  transducer (RosAria does this for a missing rear array): skipped, counted
+  ``no_reading``;
+- a coordinate that is not finite: skipped, counted ``not_finite``;
+- otherwise the range is the planar distance from the transducer to ``p``
+  (``z`` is ignored: the ring is planar). If ``p`` lies more than
+  ``tolerance`` off the transducer's acoustic axis, the point does not belong
+  to that transducer (a cloud in another order, or another robot's ring):
+  skipped, counted ``off_axis``. Points closer than :data:`AXIS_MIN_DISTANCE`
+  to the transducer have no meaningful bearing and are not checked (the
+  mapper drops them as below its minimum range);
+- a range at the driver's maximum (``max_range``, 5 m on a Pioneer, within
+  :data:`MAX_RANGE_SLACK`) or beyond is "no echo" and becomes ``+inf``, as
+  REP 117 wants; counted ``no_echo``. The others are ``echo``.
+
+A cloud whose number of points is not the ring's is dropped whole and counted
+``wrong_size``: with a point missing, which point belongs to which transducer
+cannot be told. A cloud whose layout cannot be read (a PointCloud2 without
+float ``x``/``y``/``z`` fields, or with too few data bytes) raises
+:class:`CloudError`. :meth:`CloudStats.check` turns a log where most clouds or
+most points were dropped into a :class:`CloudError` too, so a geometry that
+does not match the driver's gives an error rather than a map made of the few
+points that happen to fit.
+
+Why 10° as the default ``tolerance``: ARIA computes each point along the
+transducer's axis, so a matching ring gives bearings off by float32 rounding
+only (far below 0.1°), and a few degrees of slack absorb a ring measured a
+centimetre differently. Neighbouring Pioneer transducers point 20° apart (40°
+at the sides), so a point within 10° of its own axis is closer to it than to
+its neighbour's: a cloud shifted by one transducer, or in reverse order, is
+off by 20° or more and is caught.
+
+:func:`expand_clouds` turns a bag's message stream into the one the mapper
+reads from Range topics: the same function serves ``dyngrid convert`` (which
+writes its output) and the replay of ``dyngrid process`` (which feeds it to
+the mapper), so both give identical readings.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+import math
+import os
+from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Sequence
+
+from dyngrid_ros.bagio import (bag_info, BagError, normalize_topic, normalize_type, range_msg,
+                               read_messages)
+from dyngrid_ros.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
+                              SensorPose)
+import numpy as np
+
+__all__ = [
+    'AXIS_MIN_DISTANCE', 'AXIS_TOLERANCE', 'CLOUD_TYPES', 'CloudConverter', 'CloudError',
+    'CloudReadings', 'CloudStats', 'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC',
+    'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'SONAR_FORMATS',
+    'SonarLog', 'cloud_points', 'detect_sonar_format', 'expand_clouds', 'range_topic_names',
+    'read_sonar_log',
+]
+
+POINT_CLOUD = 'sensor_msgs/msg/PointCloud'
+POINT_CLOUD2 = 'sensor_msgs/msg/PointCloud2'
+RANGE = 'sensor_msgs/msg/Range'
+ODOMETRY = 'nav_msgs/msg/Odometry'
+#: The message types a sonar cloud may come as.
+CLOUD_TYPES = (POINT_CLOUD, POINT_CLOUD2)
+#: ``--sonar-format`` choices.
+SONAR_FORMATS = ('auto', 'range', 'pointcloud')
+
+#: RosAria's topics.
+DEFAULT_CLOUD_TOPIC = '/RosAria/sonar'
+DEFAULT_ODOM_TOPIC = '/RosAria/pose'
+
+#: Default largest angle (rad) between a point and its transducer's axis.
+AXIS_TOLERANCE = math.radians(10.0)
+#: A point this close (m) to the robot's origin is "no reading".
+ORIGIN_TOLERANCE = 1e-3
+#: A range within this (m) of the maximum counts as the maximum (no echo).
+MAX_RANGE_SLACK = 1e-3
+#: Points closer (m) than this to their transducer are not checked for bearing.
+AXIS_MIN_DISTANCE = 0.01
+#: :meth:`CloudStats.check` fails when more than this share was dropped.
+DROP_LIMIT = 0.5
+
+# Per-transducer status codes of CloudReadings.status.
+ECHO, NO_ECHO, NO_READING, OFF_AXIS, NOT_FINITE = range(5)
+STATUS_NAMES = ('echo', 'no_echo', 'no_reading', 'off_axis', 'not_finite')
+
+_FLOAT_TYPES = {7: 'f4', 8: 'f8'}          # sensor_msgs/PointField FLOAT32, FLOAT64
+
+
+class CloudError(BagError):
+    """A sonar cloud (or a log of them) cannot be turned into ranges; one line."""
+
+
+# --------------------------------------------------------------------------- clouds
+
+
+def cloud_points(msg: Any) -> np.ndarray:
+    """
+    Return the points of a PointCloud or PointCloud2 as a float64 (N, 3) array.
+
+    PointCloud2: the ``x``, ``y`` and ``z`` fields must be FLOAT32 or FLOAT64;
+    any ``point_step``, field offsets, row padding (``row_step``) and byte
+    order are read, with numpy on the data bytes.
+
+    :raises CloudError: for a message that is neither, or a PointCloud2 whose
+        layout does not hold its points.
+    """
+    if hasattr(msg, 'points'):
+        points = msg.points
+        out = np.empty((len(points), 3), dtype=np.float64)
+        for i, p in enumerate(points):
+            out[i, 0], out[i, 1], out[i, 2] = p.x, p.y, p.z
+        return out
+    if hasattr(msg, 'fields') and hasattr(msg, 'data'):
+        return _cloud2_points(msg)
+    kind = getattr(msg, '__msgtype__', type(msg).__name__)
+    raise CloudError(f'sonar message of type {kind} is not a PointCloud or PointCloud2')
+
+
+def _cloud2_points(msg: Any) -> np.ndarray:
+    width, height = int(msg.width), int(msg.height)
+    step, row_step = int(msg.point_step), int(msg.row_step)
+    order = '>' if msg.is_bigendian else '<'
+    fields = {f.name: f for f in msg.fields}
+    names, formats, offsets = [], [], []
+    for name in 'xyz':
+        f = fields.get(name)
+        if f is None:
+            have = ', '.join(fields) or 'none'
+            raise CloudError(f'PointCloud2 has no field {name!r} (fields: {have})')
+        if int(f.datatype) not in _FLOAT_TYPES:
+            raise CloudError(f'PointCloud2 field {name!r} has datatype {int(f.datatype)}, '
+                             f'expected FLOAT32 (7) or FLOAT64 (8)')
+        fmt = order + _FLOAT_TYPES[int(f.datatype)]
+        if int(f.offset) < 0 or int(f.offset) + np.dtype(fmt).itemsize > step:
+            raise CloudError(f'PointCloud2 field {name!r} at offset {int(f.offset)} does not '
+                             f'fit in point_step {step}')
+        names.append(name)
+        formats.append(fmt)
+        offsets.append(int(f.offset))
+    n = width * height
+    if n == 0:
+        return np.empty((0, 3), dtype=np.float64)
+    if row_step < width * step:
+        raise CloudError(f'PointCloud2 row_step {row_step} is less than width {width} x '
+                         f'point_step {step}')
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    need = (height - 1) * row_step + width * step
+    if data.size < need:
+        raise CloudError(f'PointCloud2 has {data.size} data bytes, {height} x {width} points '
+                         f'need {need}')
+    rows = np.lib.stride_tricks.as_strided(data, shape=(height, width * step),
+                                           strides=(row_step, 1))
+    packed = np.ascontiguousarray(rows).reshape(-1)
+    dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                      'itemsize': step})
+    records = np.frombuffer(packed.tobytes(), dtype=dtype, count=n)
+    return np.stack([records['x'], records['y'], records['z']], axis=1).astype(np.float64)
+
+
+# --------------------------------------------------------------------------- conversion
+
+
+class CloudReadings(NamedTuple):
+    """
+    The ranges of one cloud.
+
+    :ivar ranges: float64 per transducer: the range (m), ``+inf`` for no
+        echo, NaN where skipped.
+    :ivar status: int8 per transducer, an index into :data:`STATUS_NAMES`.
+    :ivar off_axis: Angle (rad) between each point and its transducer's axis
+        (0 where not measured).
+
+    """
+
+    ranges: np.ndarray
+    status: np.ndarray
+    off_axis: np.ndarray
+
+    def usable(self) -> np.ndarray:
+        """Give the indices of the transducers with a reading (echo or no echo)."""
+        return np.flatnonzero(self.status <= NO_ECHO)
+
+
+@dataclass
+class CloudStats:
+    """
+    Counts of what became of the clouds and their points.
+
+    ``echo``, ``no_echo`` are the readings made; ``no_reading``, ``off_axis``
+    and ``not_finite`` the points skipped; ``wrong_size`` the clouds dropped
+    whole (their points are not counted in ``points``).
+    """
+
+    clouds: int = 0
+    wrong_size: int = 0
+    points: int = 0
+    echo: int = 0
+    no_echo: int = 0
+    no_reading: int = 0
+    off_axis: int = 0
+    not_finite: int = 0
+    sizes: Counter = field(default_factory=Counter)
+    worst_off_axis: float = 0.0
+
+    @property
+    def readings(self) -> int:
+        """Range readings made (echo and no echo)."""
+        return self.echo + self.no_echo
+
+    def dropped(self) -> dict[str, int]:
+        """Clouds and points dropped, by reason (only the reasons that occurred)."""
+        reasons = {'cloud_wrong_size': self.wrong_size, 'no_reading': self.no_reading,
+                   'off_axis': self.off_axis, 'not_finite': self.not_finite}
+        return {k: v for k, v in reasons.items() if v}
+
+    def as_dict(self) -> dict[str, Any]:
+        return {'clouds': self.clouds, 'wrong_size': self.wrong_size, 'points': self.points,
+                'echo': self.echo, 'no_echo': self.no_echo, 'no_reading': self.no_reading,
+                'off_axis': self.off_axis, 'not_finite': self.not_finite,
+                'sizes': {str(k): v for k, v in sorted(self.sizes.items())},
+                'worst_off_axis_deg': math.degrees(self.worst_off_axis)}
+
+    def summary(self) -> str:
+        """One line: clouds, readings and drops."""
+        drops = ', '.join(f'{k} {v}' for k, v in self.dropped().items()) or 'none'
+        return (f'{self.clouds} clouds -> {self.readings} readings ({self.echo} echo, '
+                f'{self.no_echo} no echo); dropped {drops}')
+
+    def check(self, topic: str = 'the sonar topic', ring_size: int | None = None) -> None:
+        """
+        Fail when the log does not fit the ring.
+
+        :raises CloudError: when there was no cloud, when more than half of
+            the clouds had the wrong number of points, when more than half of
+            the points with a reading were off their transducer's axis, or
+            when no reading was made at all.
+        """
+        if self.clouds == 0:
+            raise CloudError(f'no sonar clouds on {topic}')
+        ring = f'the ring has {ring_size} transducers' if ring_size else 'the ring'
+        if self.wrong_size > DROP_LIMIT * self.clouds:
+            sizes = ', '.join(f'{v} with {k} points' for k, v in sorted(self.sizes.items()))
+            raise CloudError(f'{self.wrong_size} of {self.clouds} clouds on {topic} have the '
+                             f'wrong number of points ({sizes}); {ring} (give its geometry '
+                             f'with sensor_x/sensor_y/sensor_yaw)')
+        with_reading = self.points - self.no_reading - self.not_finite
+        if with_reading and self.off_axis > DROP_LIMIT * with_reading:
+            raise CloudError(f'{self.off_axis} of {with_reading} points on {topic} are off '
+                             f"their transducer's axis by more than the tolerance (worst "
+                             f"{math.degrees(self.worst_off_axis):.1f} deg): the cloud's "
+                             f"order or the ring geometry does not match the driver's")
+        if self.readings == 0:
+            raise CloudError(f'no sonar readings in {self.clouds} clouds on {topic} '
+                             f'(dropped: {self.summary()})')
+
+
+class CloudConverter:
+    """
+    Turn RosAria sonar clouds into per-transducer ranges (see the module docstring).
+
+    :param ring: The transducers in the cloud's order.
+    :param max_range: The driver's maximum range (m): at or beyond it, no echo.
+    :param min_range: Written into the Range messages (m).
+    :param field_of_view: Written into the Range messages (rad).
+    :param tolerance: Largest angle (rad) between a point and its transducer's
+        acoustic axis.
+    :raises ValueError: for a bad option.
+    """
+
+    def __init__(self, ring: Sequence[SensorPose] = PIONEER_16, *,
+                 max_range: float = PIONEER_MAX_RANGE, min_range: float = PIONEER_MIN_RANGE,
+                 field_of_view: float = PIONEER_FOV,
+                 tolerance: float = AXIS_TOLERANCE) -> None:
+        if not ring:
+            raise ValueError('the ring has no transducers')
+        if not (math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f'max range {max_range} is not allowed: expected a number > 0')
+        if not (math.isfinite(min_range) and 0 <= min_range < max_range):
+            raise ValueError(f'min range {min_range} is not allowed: expected 0 <= min range '
+                             f'< max range {max_range:g}')
+        if not (0 < field_of_view < 2 * math.pi):
+            raise ValueError(f'field of view {field_of_view} is not allowed: expected a '
+                             f'number in (0, 2 pi) rad')
+        if not (0 < tolerance <= math.pi):
+            raise ValueError(f'axis tolerance {tolerance} is not allowed: expected a number '
+                             f'in (0, pi] rad')
+        self.ring = tuple(SensorPose(*map(float, s)) for s in ring)
+        self.max_range = float(max_range)
+        self.min_range = float(min_range)
+        self.field_of_view = float(field_of_view)
+        self.tolerance = float(tolerance)
+        self.stats = CloudStats()
+        self._pos = np.array([(s.x, s.y) for s in self.ring], dtype=np.float64)
+        self._axis = np.array([(math.cos(s.yaw), math.sin(s.yaw)) for s in self.ring])
+        self._frames = [f'sonar_{i}' for i in range(len(self.ring))]
+
+    def readings(self, points: np.ndarray) -> CloudReadings | None:
+        """
+        Convert one cloud's points (N, 3) and count them in :attr:`stats`.
+
+        :returns: The readings, or None when the cloud has the wrong number of
+            points (counted ``wrong_size``).
+        """
+        stats = self.stats
+        stats.clouds += 1
+        n = len(self.ring)
+        stats.sizes[len(points)] += 1
+        if len(points) != n:
+            stats.wrong_size += 1
+            return None
+        stats.points += n
+        xy = np.asarray(points, dtype=np.float64)[:, :2]
+        finite = np.isfinite(np.asarray(points, dtype=np.float64)).all(axis=1)
+        status = np.full(n, ECHO, dtype=np.int8)
+        status[~finite] = NOT_FINITE
+        with np.errstate(invalid='ignore'):
+            origin = finite & (np.hypot(xy[:, 0], xy[:, 1]) < ORIGIN_TOLERANCE)
+            status[origin] = NO_READING
+            v = np.where(finite[:, None], xy, 0.0) - self._pos
+            ranges = np.hypot(v[:, 0], v[:, 1])
+            along = (v * self._axis).sum(axis=1)
+            across = v[:, 1] * self._axis[:, 0] - v[:, 0] * self._axis[:, 1]
+            angle = np.abs(np.arctan2(across, along))
+        check = (status == ECHO) & (ranges >= AXIS_MIN_DISTANCE)
+        angle = np.where(check, angle, 0.0)
+        status[check & (angle > self.tolerance)] = OFF_AXIS
+        no_echo = (status == ECHO) & (ranges >= self.max_range - MAX_RANGE_SLACK)
+        status[no_echo] = NO_ECHO
+        ranges = np.where(status == ECHO, ranges, np.nan)
+        ranges[status == NO_ECHO] = math.inf
+        counts = np.bincount(status, minlength=len(STATUS_NAMES))
+        stats.echo += int(counts[ECHO])
+        stats.no_echo += int(counts[NO_ECHO])
+        stats.no_reading += int(counts[NO_READING])
+        stats.off_axis += int(counts[OFF_AXIS])
+        stats.not_finite += int(counts[NOT_FINITE])
+        if check.any():
+            stats.worst_off_axis = max(stats.worst_off_axis, float(angle.max()))
+        return CloudReadings(ranges, status, angle)
+
+    def convert(self, msg: Any) -> CloudReadings | None:
+        """Convert a PointCloud or PointCloud2 message (see :meth:`readings`)."""
+        return self.readings(cloud_points(msg))
+
+    def range_messages(self, msg: Any) -> list[tuple[int, Any]]:
+        """
+        Convert a cloud message into ``(transducer, sensor_msgs/msg/Range)`` pairs.
+
+        The Range messages carry the cloud's header stamp, frame ``sonar_<i>``,
+        the converter's field of view and limits, ``+inf`` for no echo.
+        """
+        result = self.convert(msg)
+        if result is None:
+            return []
+        stamp = msg.header.stamp
+        stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        fov, rmin, rmax = self.field_of_view, self.min_range, self.max_range
+        return [(int(i), range_msg(stamp_ns, self._frames[i], float(result.ranges[i]), fov,
+                                   rmin, rmax))
+                for i in result.usable()]
+
+
+# --------------------------------------------------------------------------- streams
+
+
+def range_topic_names(n: int, prefix: str = '/sonar_') -> list[str]:
+    """``/sonar_0`` ... ``/sonar_<n-1>``: the node's Range topics."""
+    return [f'{prefix}{i}' for i in range(n)]
+
+
+def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
+                  converter: CloudConverter, range_topics: Sequence[str], *,
+                  check: bool = True) -> Iterator[tuple[str, int, Any]]:
+    """
+    Replace every cloud on ``cloud_topic`` by its Range messages.
+
+    Yields ``(topic, log_time_ns, msg)`` in the input's order: other messages
+    unchanged, each cloud as one Range message per usable transducer, in ring
+    order, on ``range_topics[i]``, at the cloud's log time (an MCAP bag
+    written from this stream reads back in this order: rosbags and rosbag2
+    keep the write order of messages logged at the same time). A cloud that
+    yields nothing (wrong size, no usable point) leaves no trace.
+
+    :param check: Call :meth:`CloudStats.check` at the end.
+    :raises CloudError: for an unreadable cloud, or (``check``) a log that does
+        not fit the ring.
+    """
+    cloud_topic = normalize_topic(cloud_topic)
+    if len(range_topics) != len(converter.ring):
+        raise ValueError(f'{len(range_topics)} range topics for a ring of '
+                         f'{len(converter.ring)} transducers')
+    topics = [normalize_topic(t) for t in range_topics]
+    for topic, log_ns, msg in messages:
+        if topic != cloud_topic:
+            yield topic, log_ns, msg
+            continue
+        try:
+            pairs = converter.range_messages(msg)
+        except CloudError as error:
+            raise CloudError(f'{cloud_topic} at t={log_ns * 1e-9:.3f} s: {error}') from None
+        for sensor, rmsg in pairs:
+            yield topics[sensor], log_ns, rmsg
+    if check:
+        converter.stats.check(cloud_topic, len(converter.ring))
+
+
+def detect_sonar_format(topic_types: Mapping[str, str], *, cloud_topic: str,
+                        range_topics: Sequence[str], requested: str = 'auto') -> str:
+    """
+    Tell how the sonar arrives in a bag: ``'range'`` or ``'pointcloud'``.
+
+    ``auto`` takes the Range topics when any is in the bag, else the cloud
+    topic when it carries a PointCloud or PointCloud2.
+
+    :param topic_types: The bag's topic -> message type.
+    :raises CloudError: when the requested format's topics are missing or have
+        the wrong type, naming what the bag has.
+    """
+    if requested not in SONAR_FORMATS:
+        raise CloudError(f'--sonar-format {requested!r} is not allowed: expected one of '
+                         f'{", ".join(SONAR_FORMATS)}')
+    types = {normalize_topic(t): normalize_type(v) for t, v in topic_types.items()}
+    cloud = normalize_topic(cloud_topic)
+    have_ranges = any(normalize_topic(t) in types for t in range_topics)
+    cloud_type = types.get(cloud)
+    if requested == 'range' or (requested == 'auto' and have_ranges):
+        return 'range'
+    if cloud_type in CLOUD_TYPES:
+        return 'pointcloud'
+    if cloud_type is not None:
+        raise CloudError(f'sonar topic {cloud} has type {cloud_type}, expected '
+                         f'{" or ".join(CLOUD_TYPES)}')
+    clouds = sorted(t for t, v in types.items() if v in CLOUD_TYPES)
+    hint = f' (clouds in the bag: {", ".join(clouds)}; use --sonar-topic)' if clouds else ''
+    first = normalize_topic(range_topics[0]) if range_topics else '/sonar_0'
+    what = (f'no sonar topic {cloud}' if requested == 'pointcloud'
+            else f'no sonar: neither Range topics ({first} ...) nor a cloud on {cloud}')
+    raise CloudError(f'bag has {what}{hint}')
+
+
+class SonarLog(NamedTuple):
+    """
+    An open sonar log, as :func:`read_sonar_log` yields it.
+
+    :ivar sonar_format: ``'range'`` or ``'pointcloud'`` (as detected).
+    :ivar messages: ``(topic, log_time_ns, msg)``, clouds already turned into
+        Range messages on the range topics.
+    :ivar converter: The converter (its ``stats``), None for Range input.
+
+    """
+
+    sonar_format: str
+    messages: Iterator[tuple[str, int, Any]]
+    converter: CloudConverter | None
+
+
+@contextmanager
+def read_sonar_log(path: str | os.PathLike[str], *, range_topics: Sequence[str],
+                   odom_topic: str, cloud_topic: str = DEFAULT_CLOUD_TOPIC,
+                   sonar_format: str = 'auto', converter: CloudConverter | None = None,
+                   optional: Mapping[str, str] | None = None,
+                   check: bool = True) -> Iterator[SonarLog]:
+    """
+    Open a bag whose sonar comes as Range topics or as a RosAria cloud.
+
+    With Range input the ``range_topics`` present are read as they are; with
+    a cloud, its Range messages go out on ``range_topics`` (one per
+    transducer of the converter's ring). Odometry (``nav_msgs/Odometry`` on
+    ``odom_topic``) is required; ``optional`` topics (e.g. the ground truth)
+    are read when present. Messages keep their order and log times.
+
+    :param converter: For cloud input (a default Pioneer one when None).
+    :raises BagError: for a bad bag, missing topics or wrong types
+        (:class:`CloudError` for a bad cloud or a log that does not fit the ring).
+    """
+    info = bag_info(path)
+    if info['message_count'] == 0:
+        raise BagError(f'bag {path} is empty (no messages)')
+    types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
+    fmt = detect_sonar_format(types, cloud_topic=cloud_topic, range_topics=range_topics,
+                              requested=sonar_format)
+    odom = normalize_topic(odom_topic)
+    if odom not in types:
+        have = ', '.join(sorted(types)) or 'none'
+        raise BagError(f'bag {path} has no odometry topic {odom} (topics: {have}; use '
+                       f'--odom-topic)')
+    extra = dict(optional or {})
+    if fmt == 'pointcloud':
+        converter = converter or CloudConverter()
+        if len(range_topics) != len(converter.ring):
+            raise ValueError(f'{len(range_topics)} range topics for a ring of '
+                             f'{len(converter.ring)} transducers')
+        cloud = normalize_topic(cloud_topic)
+        required = {odom: ODOMETRY, cloud: types[cloud]}
+    else:
+        converter = None
+        cloud = ''
+        required = {odom: ODOMETRY}
+        extra.update({t: RANGE for t in range_topics})
+        if not any(normalize_topic(t) in types for t in range_topics):
+            first = normalize_topic(range_topics[0]) if range_topics else '/sonar_0'
+            raise BagError(f'bag {path} has none of the {len(range_topics)} Range topics '
+                           f'({first} ...)')
+    with read_messages(path, required, optional=extra) as messages:
+        if converter is not None:
+            stream = expand_clouds(messages, cloud, converter, range_topics, check=check)
+        else:
+            stream = messages
+        yield SonarLog(fmt, stream, converter)
