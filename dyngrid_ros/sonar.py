@@ -15,6 +15,11 @@ distance with one comparison. The sensor position is rounded to the nearest of
 those sub-cell positions, at most ``resolution / (2 * SUBCELL)`` away, which
 is far below the accuracy of a sonar cone. Templates come in a few radii so
 that short readings only scan a short template.
+
+The ``tapered`` evidence profile gives a cell at angle theta from the axis
+and distance d the strength
+``|o| = max(0.05, (1 - (theta / a)**2) * (1 - d / (2 max_range)))``; the cell
+on the axis at distance r that is added to a narrow cone gets |o| = 1.
 """
 
 from __future__ import annotations
