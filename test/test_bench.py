@@ -27,7 +27,7 @@ def test_bench_rule_measures_the_whole_pipeline():
     figures = bench_rule('histogramic', readings=100, rounds=1)
     # Throughput and per-reading times describe the same runs.
     assert figures['readings_per_s'] < 1e6 / figures['reading_us_p50'] * 3
-    assert figures['scroll_us'] <= figures['scroll_us_max']
+    assert figures['recentre_every'] >= 1 and figures['recentre_us'] > 0
 
 
 def test_bench_refuses_an_unknown_rule_in_one_line(capsys):

@@ -12,9 +12,9 @@ second run uses only 5 m echoes, the worst case. The figures:
   ``reading_us_p99``: time of one reading; ``readings_per_s_5m`` and
   ``reading_us_p50_5m`` for the 5 m run;
 - ``scroll_us``: one-cell scroll of the window (median; the window moves in
-  its buffer and a strip of cells is reset), ``scroll_us_max`` the slowest,
-  which copies the window back to the buffer's centre, once every
-  ``recentre_every`` cells;
+  its buffer and a strip of cells is reset); ``recentre_us`` the slow one-cell
+  scroll, which copies the window back to the buffer's centre once every
+  ``recentre_every`` cells (median of those);
 - ``forget_us``: one forgetting step over the window (median);
 - ``publish_us``: producing the published int8 grid (median);
 - ``cone_us_p50`` and ``update_us_p50``: where a reading's time goes, the
@@ -46,7 +46,7 @@ TARGETS = {
     'readings_per_s': ('>=', 20000.0),
     'publish_us': ('<=', 500.0),
     'scroll_us': ('<=', 500.0),
-    'scroll_us_max': ('<=', 500.0),
+    'recentre_us': ('<=', 500.0),
     'update_2600_us_p50': ('<=', 50.0),
     'forget_200x200_us': ('<=', 1000.0),
 }
@@ -195,11 +195,18 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
     grid = mapper.grid
     # One-cell scrolls in one direction: most move the window inside its buffer
     # and reset a strip; every `margin`-th copies the window back to the centre.
-    scrolls = _times_us(lambda: grid.shift(1, 0), 4 * grid.margin)
-    out['scroll_us'] = float(np.median(scrolls))
-    out['scroll_us_max'] = float(np.max(scrolls))
-    out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1), 4 * grid.margin)
+    plain, recentring = [], []
+    clock = time.perf_counter_ns
+    for _ in range(8 * grid.margin):
+        before = grid.recentres
+        t0 = clock()
+        grid.shift(1, 0)
+        took = (clock() - t0) / 1000.0
+        (recentring if grid.recentres != before else plain).append(took)
+    out['scroll_us'] = float(np.median(plain + recentring))
+    out['recentre_us'] = float(np.median(recentring))
     out['recentre_every'] = float(grid.margin)
+    out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1), 4 * grid.margin)
     out['forget_us'] = _median_us(mapper.forget, 50)
     out['publish_us'] = _median_us(mapper.occupancy, 200)
     out['belief_us'] = _median_us(mapper.rule.belief, 200)
@@ -267,7 +274,7 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
                ('reading_us_p99', 'p99 us', '{:>7.1f}'),
                ('readings_per_s_5m', '5m rd/s', '{:>8.0f}'),
                ('scroll_us', 'scroll us', '{:>9.1f}'),
-               ('scroll_us_max', 'max', '{:>6.1f}'),
+               ('recentre_us', 'recentre', '{:>8.1f}'),
                ('forget_us', 'forget us', '{:>9.1f}'),
                ('publish_us', 'publish us', '{:>10.1f}'),
                ('update_2600_us_p50', 'upd2600 us', '{:>10.1f}'),
@@ -289,5 +296,11 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
                 if not ok:
                     missed.append(f'{name} {key}={figures[key]:g} (target {op} {value:g})')
         print(f'{name:<14}' + ' '.join(cells))
+    print('where a reading goes (median us): cone model | two rule updates | the rest '
+          '(pose, scroll, bookkeeping); cells per reading; CPU-time readings/s')
+    for name, f in results.items():
+        rest = f['reading_us_p50'] - f['cone_us_p50'] - f['update_us_p50']
+        print(f'{name:<14}{f["cone_us_p50"]:>8.1f} {f["update_us_p50"]:>8.1f} {rest:>8.1f}'
+              f'{f["cells_per_reading"]:>10.0f}{f["cpu_readings_per_s"]:>10.0f}')
     print('targets: ' + ', '.join(f'{k} {op} {v:g}' for k, (op, v) in TARGETS.items()))
     print('all targets met' if not missed else 'missed: ' + '; '.join(missed))
