@@ -13,8 +13,11 @@ odometry at 50 Hz). It measures:
   that includes it, p50 / p99 / max. Every reading gets a unique stamp; the
   node stamps each grid with the newest reading it applied
   (``header.stamp``), so a reading is taken as included in the first grid
-  whose stamp is at least its own (readings arrive in stamp order on each
-  topic; across topics the node's order may differ by a reading or two);
+  whose stamp is at least its own. Readings arrive in stamp order on each
+  topic, but the two readings of a pair (published microseconds apart on two
+  topics) may be applied in either order; the node counts those applied after
+  a newer one (``readings_applied_after_a_newer_one``), and only if a grid
+  went out between the two is that reading's latency understated;
 - the node's CPU use (share of one core, from ``/proc/<pid>/stat``) and
   resident memory (``VmRSS`` at the end and its peak ``VmHWM``, from
   ``/proc/<pid>/status``);
@@ -377,6 +380,8 @@ def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
         'dropped_by_reason': dict(Counter(dropped)),
         'readings_lost_in_transport': int(len(stamps) - counted),
         'readings_never_in_a_grid': int((measured & (first_recv < 0)).sum()),
+        'readings_applied_after_a_newer_one': int(
+            final.get('readings applied after a newer one', 0)),
         'grids_received': len(grids),
         'publish_period_ms': round(period_ms, 3),
         'latency_ms_p50': _round(p50),
@@ -420,6 +425,8 @@ def _print(f: dict[str, Any]) -> None:
         f"  dropped by the node      {f['readings_dropped_by_node']} ({reasons})",
         f"  lost in transport        {f['readings_lost_in_transport']}",
         f"  never in a grid          {f['readings_never_in_a_grid']}",
+        f"  applied out of order     {f['readings_applied_after_a_newer_one']} "
+        '(their latency is read from a grid stamped with a newer reading)',
         f"  grids received           {f['grids_received']} "
         f"(period {f['publish_period_ms']:g} ms)",
         f"  latency p50 / p99 / max  {f['latency_ms_p50']} / {f['latency_ms_p99']} / "

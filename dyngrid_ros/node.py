@@ -408,6 +408,9 @@ class MapperNode(Node):
             newest = self._newest
             if newest is None or (stamp.sec, stamp.nanosec) > (newest.sec, newest.nanosec):
                 self._newest = stamp
+            elif (stamp.sec, stamp.nanosec) < (newest.sec, newest.nanosec):
+                # Applied after a newer reading: the grid's stamp understates what it holds.
+                self._node_counts['applied_late'] += 1
         elif outcome != 'error':
             self._throttled(
                 outcome,
@@ -547,6 +550,7 @@ class MapperNode(Node):
             ('publish time max (ms)', self._publish_stats.peak_ms()),
             ('forgetting time mean (ms)', self._forget_stats.mean_ms()),
             ('grids published', self._published),
+            ('readings applied after a newer one', self._node_counts.get('applied_late', 0)),
             ('last applied reading stamp',
              'none' if newest is None else f'{newest.sec}.{newest.nanosec:09d}'),
         ]
