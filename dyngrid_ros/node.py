@@ -195,11 +195,15 @@ class MapperNode(Node):
 
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self._declare_parameters()
         try:
+            self._declare_parameters()
             self.config = MapperConfig.from_parameters(self._parameter_values())
         except ParamError as error:
+            self.destroy_node()
             raise StartupError(str(error)) from None
+        except StartupError:
+            self.destroy_node()
+            raise
         self._warn_unknown_overrides()
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         self._pending: MapperConfig | None = None
@@ -350,8 +354,8 @@ class MapperNode(Node):
 
     def _grid_words(self) -> str:
         c = self.config
-        cells = int(round(c.size / c.resolution))
-        return f'{cells}x{cells} cells of {c.resolution:g} m in {c.map_frame!r}'
+        n = c.cells_per_side
+        return f'{n}x{n} cells of {c.resolution:g} m in {c.map_frame!r}'
 
     # -- plumbing ---------------------------------------------------------
 
