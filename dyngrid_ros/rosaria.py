@@ -364,16 +364,20 @@ class CloudConverter:
         Convert a cloud message into ``(transducer, sensor_msgs/msg/Range)`` pairs.
 
         The Range messages carry the cloud's header stamp, frame ``sonar_<i>``,
-        the converter's field of view and limits, ``+inf`` for no echo.
+        the converter's field of view and limits, ``+inf`` for no echo, all
+        rounded to float32 as the message's fields are.
         """
         result = self.convert(msg)
         if result is None:
             return []
         stamp = msg.header.stamp
         stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-        fov, rmin, rmax = self.field_of_view, self.min_range, self.max_range
-        return [(int(i), range_msg(stamp_ns, self._frames[i], float(result.ranges[i]), fov,
-                                   rmin, rmax))
+        # Range's fields are float32: round here, so that these messages equal
+        # what a bag written from them (or DDS) gives back.
+        limits = (self.field_of_view, self.min_range, self.max_range)
+        fov, rmin, rmax = (float(np.float32(v)) for v in limits)
+        ranges = result.ranges.astype(np.float32)
+        return [(int(i), range_msg(stamp_ns, self._frames[i], float(ranges[i]), fov, rmin, rmax))
                 for i in result.usable()]
 
 

@@ -60,7 +60,8 @@ def test_full_ring_and_range_messages():
     for i, msg in pairs:
         assert msg.header.stamp.sec == 5 and msg.header.stamp.nanosec == 7
         assert msg.header.frame_id == f'sonar_{i}'
-        assert (msg.field_of_view, msg.min_range, msg.max_range) == (0.3, 0.12, MAX_RANGE)
+        assert (msg.field_of_view, msg.min_range, msg.max_range) == (
+            np.float32(0.3), np.float32(0.12), MAX_RANGE)
         assert msg.radiation_type == msg.ULTRASOUND
         if math.isinf(truth[i]):
             assert msg.range == math.inf
