@@ -9,6 +9,7 @@ from dyngrid_ros.mapper import APPLIED, DROPPED, GridMessage, Mapper
 from dyngrid_ros.ring import PIONEER_16, SensorPose
 from dyngrid_ros.rules import RULES
 from dyngrid_ros.sonar import SonarParams
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -273,3 +274,43 @@ def test_values_that_are_not_numbers_are_dropped_not_raised(args, outcome):
     assert mapper.add_range(stamp, sensor, r, field_of_view=fov, min_range=lo,
                             max_range=hi) == outcome
     assert mapper.counts[outcome] == 1 and mapper.dropped == 1
+
+
+events = st.lists(st.one_of(
+    st.tuples(st.just('odom'), st.floats(-0.5, 0.5), st.floats(-3, 3), st.floats(-3, 3),
+              st.floats(-10, 10)),
+    st.tuples(st.just('range'), st.floats(-0.5, 0.5), st.integers(-1, 16),
+              st.one_of(st.floats(0.0, 6.0), st.sampled_from([math.inf, -math.inf, math.nan])),
+              st.floats(0.0, 1.0)),
+    st.tuples(st.just('forget'), st.just(0.0), st.just(0), st.just(0.0), st.just(0.0))),
+    max_size=40)
+
+
+@pytest.mark.parametrize('rule', ['differential', 'majority', 'evidence'])
+@settings(max_examples=40, deadline=None)
+@given(script=events)
+def test_any_sequence_of_inputs_keeps_a_valid_grid_and_counts_every_reading(rule, script):
+    mapper = Mapper(MapperConfig(rule=rule, size=4.0))
+    t, readings, odometry = 0.0, 0, 0
+    for kind, dt, a, b, c in script:
+        t += dt
+        if kind == 'odom':
+            odometry += 1
+            mapper.add_odometry(t, a, b, c)
+        elif kind == 'range':
+            readings += 1
+            outcome = mapper.add_range(t, a, b, field_of_view=c, min_range=0.1, max_range=5.0)
+            assert outcome in APPLIED or outcome in DROPPED
+        else:
+            mapper.forget()
+    grid = mapper.occupancy()
+    assert grid.data.dtype == np.int8 and len(grid.data) == grid.width * grid.height == 80 * 80
+    assert ((grid.data == -1) | ((grid.data >= 0) & (grid.data <= 100))).all()
+    assert mapper.applied + mapper.dropped == readings
+    odometry_outcomes = [k for k in mapper.counts if k.startswith('odom') and k != 'odom_jump']
+    assert sum(mapper.counts[k] for k in odometry_outcomes) == odometry
+    assert mapper.counts['odom_jump'] == mapper.resets
+    if mapper.pose is not None:
+        # The published window is centred on the latest pose.
+        x, y, _ = mapper.pose
+        assert mapper.grid.index_of(x, y) == mapper.grid.centre * (mapper.grid.n + 1)
