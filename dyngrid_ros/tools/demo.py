@@ -44,11 +44,12 @@ def register(subparsers: Any) -> None:
                'final map beside the ground truth, compare the six rules offline.')
     parser.add_argument('--out', default='out', metavar='DIR',
                         help='directory for everything (default out)')
-    parser.add_argument('--duration', type=float, default=60.0, metavar='S',
-                        help='seconds of the simulated scene (default 60)')
+    parser.add_argument('--duration', type=float, default=120.0, metavar='S',
+                        help='seconds of the simulated scene (default 120: the person '
+                             'crosses, the door opens and closes)')
     parser.add_argument('--seed', type=int, default=1, help='simulation seed (default 1)')
-    parser.add_argument('--rate', type=float, default=2.0, metavar='X',
-                        help='speed of the live replay (default 2: twice real time)')
+    parser.add_argument('--rate', type=float, default=3.0, metavar='X',
+                        help='speed of the live replay (default 3: three times real time)')
     parser.set_defaults(func=run)
 
 
@@ -229,9 +230,9 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:
         paper_comparison = None
     if paper_comparison is not None:
-        result = paper_comparison(dynamics_dir)
-        _say(f'[5/5] single-cell dynamics of the paper: {dynamics_dir}'
-             + (f' ({result})' if isinstance(result, (str, os.PathLike)) else ''))
+        written = paper_comparison(dynamics_dir)
+        count = f' ({len(written)} files)' if isinstance(written, (list, tuple)) else ''
+        _say(f'[5/5] single-cell dynamics of the paper: {dynamics_dir}{count}')
     else:
         _say('[5/5] single-cell dynamics: not available (dyngrid_ros.tools.dynamics)')
     _say(f'done in {time.monotonic() - start:.0f} s; everything is in {out}/: '
