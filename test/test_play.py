@@ -22,7 +22,6 @@ import numpy as np
 import pytest
 from scene_bags import scene_bag
 
-pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
 BIN = Path(sys.executable).parent
 
@@ -47,6 +46,20 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait(timeout=5)
 
 
+def test_play_refuses_bad_bags_and_topics_in_one_line(capsys, tmp_path, tmp_path_factory):
+    from dyngrid_ros.cli import main
+    bag = scene_bag(tmp_path_factory, 'static')
+    capsys.readouterr()
+    for argv, word in (([str(tmp_path / 'nope')], 'not found'),
+                       ([str(bag), '--topics', '/sonar_0', '/nope'], '/nope'),
+                       ([str(bag), '--rate', '0'], '--rate')):
+        assert main(['play', *argv, '--wait', '0']) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith('dyngrid play: error:') and word in err[0]
+
+
+@pytest.mark.slow
+@pytest.mark.ros
 @pytest.mark.parametrize('rule', ['majority'])
 def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
                                                        tmp_path_factory):
