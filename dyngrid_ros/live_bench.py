@@ -44,6 +44,8 @@ import threading
 import time
 from typing import Any, Sequence
 
+from dyngrid_ros.params import ParamError
+from dyngrid_ros.rules import rule_class
 import numpy as np
 
 __all__ = ['build_parser', 'main', 'measure', 'run', 'TARGET_RSS_MB']
@@ -105,6 +107,11 @@ def _run(options: argparse.Namespace) -> int:
             print(f'dyngrid bench --live: error: --{name.replace("_", "-")}={value} is not '
                   'allowed: expected a positive number', file=sys.stderr)
             return 2
+    try:
+        rule_class(options.rule)
+    except ParamError as error:
+        print(f'dyngrid bench --live: error: {error}', file=sys.stderr)
+        return 2
     if options.warmup < 0:
         print(f'dyngrid bench --live: error: --warmup={options.warmup} is not allowed: '
               'expected >= 0', file=sys.stderr)
