@@ -67,7 +67,8 @@ import numpy as np
 __all__ = [
     'AXIS_MIN_DISTANCE', 'AXIS_TOLERANCE', 'CLOUD_TYPES', 'CloudConverter', 'CloudError',
     'CloudReadings', 'CloudStats', 'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC',
-    'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'SONAR_FORMATS',
+    'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'RangeReading',
+    'SONAR_FORMATS',
     'SonarLog', 'cloud_points', 'detect_sonar_format', 'expand_clouds', 'range_topic_names',
     'read_sonar_log',
 ]
@@ -175,6 +176,17 @@ def _cloud2_points(msg: Any) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- conversion
+
+
+class RangeReading(NamedTuple):
+    """One transducer's reading from a cloud, as a ``sensor_msgs/Range`` would carry it."""
+
+    sensor: int
+    stamp_ns: int
+    range_: float
+    field_of_view: float
+    min_range: float
+    max_range: float
 
 
 class CloudReadings(NamedTuple):
@@ -310,6 +322,9 @@ class CloudConverter:
         self._pos = np.array([(s.x, s.y) for s in self.ring], dtype=np.float64)
         self._axis = np.array([(math.cos(s.yaw), math.sin(s.yaw)) for s in self.ring])
         self._frames = [f'sonar_{i}' for i in range(len(self.ring))]
+        # Range's fields are float32: rounded once, as a bag or DDS gives them back.
+        self._limits = tuple(float(np.float32(v)) for v in (self.field_of_view,
+                                                            self.min_range, self.max_range))
 
     def readings(self, points: np.ndarray) -> CloudReadings | None:
         """
@@ -359,26 +374,34 @@ class CloudConverter:
         """Convert a PointCloud or PointCloud2 message (see :meth:`readings`)."""
         return self.readings(cloud_points(msg))
 
-    def range_messages(self, msg: Any) -> list[tuple[int, Any]]:
+    def range_readings(self, msg: Any) -> list[RangeReading]:
         """
-        Convert a cloud message into ``(transducer, sensor_msgs/msg/Range)`` pairs.
+        Convert a cloud message into the Range readings of its usable transducers.
 
-        The Range messages carry the cloud's header stamp, frame ``sonar_<i>``,
-        the converter's field of view and limits, ``+inf`` for no echo, all
-        rounded to float32 as the message's fields are.
+        The values are what a ``sensor_msgs/Range`` carries (float32), so the
+        live node, the offline replay and a converted bag all apply the same
+        numbers. Works on rosbags and rclpy messages alike.
         """
         result = self.convert(msg)
         if result is None:
             return []
         stamp = msg.header.stamp
         stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-        # Range's fields are float32: round here, so that these messages equal
-        # what a bag written from them (or DDS) gives back.
-        limits = (self.field_of_view, self.min_range, self.max_range)
-        fov, rmin, rmax = (float(np.float32(v)) for v in limits)
+        fov, rmin, rmax = self._limits
         ranges = result.ranges.astype(np.float32)
-        return [(int(i), range_msg(stamp_ns, self._frames[i], float(ranges[i]), fov, rmin, rmax))
+        return [RangeReading(int(i), stamp_ns, float(ranges[i]), fov, rmin, rmax)
                 for i in result.usable()]
+
+    def range_messages(self, msg: Any) -> list[tuple[int, Any]]:
+        """
+        Convert a cloud message into ``(transducer, sensor_msgs/msg/Range)`` pairs.
+
+        The Range messages carry the cloud's header stamp, frame ``sonar_<i>``
+        and the values of :meth:`range_readings` (``+inf`` for no echo).
+        """
+        return [(r.sensor, range_msg(r.stamp_ns, self._frames[r.sensor], r.range_,
+                                     r.field_of_view, r.min_range, r.max_range))
+                for r in self.range_readings(msg)]
 
 
 # --------------------------------------------------------------------------- streams
