@@ -309,6 +309,27 @@ def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
 
 
 @slow
+def test_forgetting_timer_returns_cells_to_unknown(ros_env, listener, tmp_path):
+    # Fast forgetting: e halves every 0.1 s, so a cell is unknown again (|e| < 1e-3)
+    # about a second after its last reading.
+    node_log = tmp_path / 'node.log'
+    with mapper_node(ros_env, node_log, 'differential.forgetting:=0.5',
+                     'forgetting_period:=0.1', 'publish_rate:=20.0') as node:
+        wait_node_up(listener, node, node_log)
+        sent = run_scene(listener, ros_env, tmp_path / 'scene.log', 'obstacle', '--present=5',
+                         '--absent=0', '--period=0.1', '--tail=2.0')
+        assert node.poll() is None
+    last = max(m['stamp_ns'] for m in sent if m['kind'] == 'range')
+    echo = sonar_point(3, 1.0)
+    after = [g.value_at(*echo) for g in listener.grids if g.stamp_ns >= last]
+    assert after[0] > 50, 'the echo was not in the grid'
+    assert after[-1] == -1, 'forgetting did not return the cell to unknown'
+    known = [v for v in after if v != -1]
+    assert all(b <= a for a, b in zip(known, known[1:])), 'belief did not decay'
+    assert len(known) >= 5, 'forgot too fast for a 0.1 s timer'
+
+
+@slow
 def test_grid_follows_the_robot(ros_env, listener, tmp_path):
     x0, y0, vx, vy, drive = 0.02, 0.03, 0.5, 0.25, 2.0
     res = 0.05
