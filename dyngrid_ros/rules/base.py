@@ -94,6 +94,10 @@ class Rule(ABC):
         """
         if len(cells) == 0:
             return
+        if not isinstance(obs, np.ndarray):
+            # One value for all cells: rules test ``isinstance(obs, float)``,
+            # which costs far less than ``np.ndim`` on the hot path.
+            obs = float(obs)
         self._update(cells, obs)
         self.known[cells] = True
 
@@ -138,6 +142,6 @@ class Rule(ABC):
 
 def sign_of(obs: float | np.ndarray) -> float | np.ndarray:
     """+1 for surface evidence, -1 for emptiness evidence."""
-    if np.ndim(obs) == 0:
+    if not isinstance(obs, np.ndarray):
         return 1.0 if obs > 0 else -1.0
     return np.where(obs > 0, 1.0, -1.0)

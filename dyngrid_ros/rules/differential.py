@@ -42,15 +42,22 @@ class Differential(Rule):
         n = p.seq_length
         run = self.run[cells]
         e = self.e[cells]
-        if np.ndim(obs) == 0:
+        if isinstance(obs, float):
+            # seq = |run| / n; the sign of run equals the sign of obs, so
+            # obs |run| = |obs| run.
             if obs > 0:
-                run = np.where(run > 0, np.minimum(run + 1, n), 1)
+                run = np.maximum(run, 0)                        # a contradiction restarts
+                run += 1
+                np.minimum(run, n, out=run)
                 sat = 1.0 - e                                   # eq. 2, |E_max - e|
             else:
-                run = np.where(run < 0, np.maximum(run - 1, -n), -1)
+                run = np.minimum(run, 0)
+                run -= 1
+                np.maximum(run, -n, out=run)
                 sat = 1.0 + e                                   # |E_min - e|
-            sat *= np.abs(run)
-            e += sat * (obs * p.speed / n)                      # eq. 1, seq = |run| / n
+            sat *= run
+            sat *= abs(obs) * p.speed / n
+            e += sat                                            # eq. 1
         else:
             obs = np.asarray(obs, dtype=np.float64)
             positive = obs > 0
@@ -59,7 +66,8 @@ class Differential(Rule):
             run = np.where(positive, length, -length).astype(np.int16)
             sat = np.where(positive, 1.0 - e, 1.0 + e)          # eq. 2
             e += obs * sat * length * (p.speed / n)             # eq. 1
-        np.clip(e, -1.0, 1.0, out=e)
+        np.minimum(e, 1.0, out=e)
+        np.maximum(e, -1.0, out=e)
         self.e[cells] = e
         self.run[cells] = run
 

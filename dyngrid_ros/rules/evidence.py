@@ -41,7 +41,7 @@ class Evidence(Rule):
         p = self.params
         m_e = self.m_empty[cells]
         m_f = self.m_full[cells]
-        if np.ndim(obs) == 0:
+        if isinstance(obs, float):
             # One of the reading's masses is 0: eq. 7 and its twin simplify.
             if obs > 0:
                 new_f, new_e = self._combine(m_f, m_e, p.m_occ * abs(obs))
@@ -61,8 +61,10 @@ class Evidence(Rule):
             keep = 1.0 - o
             new_e = (m_e * keep + o_e * (1.0 - m_f)) / k
             new_f = (m_f * keep + o_f * (1.0 - m_e)) / k
-        np.clip(new_e, p.delta, 1.0 - p.delta, out=new_e)
-        np.clip(new_f, p.delta, 1.0 - p.delta, out=new_f)
+        # Clamp to [delta, 1 - delta]; minimum and maximum cost half of np.clip.
+        for mass in (new_e, new_f):
+            np.minimum(mass, 1.0 - p.delta, out=mass)
+            np.maximum(mass, p.delta, out=mass)
         self.m_empty[cells] = new_e
         self.m_full[cells] = new_f
 
@@ -78,12 +80,16 @@ class Evidence(Rule):
         :returns: The new (m_for, m_against).
 
         """
-        k = 1.0 - o * m_against                                # eq. 7's denominator
-        new_against = m_against * (1.0 - o)
-        new_against /= k
-        new_for = m_for * (1.0 - o)
-        new_for += o * (1.0 - m_against)
-        new_for /= k
+        # With k = 1 - o m_against (eq. 7's denominator) and t = (1 - o) / k:
+        # m_against' = m_against t, and m_for' = (m_for (1 - o) + o (1 - m_against)) / k
+        # = 1 - (1 - m_for) t, since o (1 - m_against) = k - (1 - o).
+        t = m_against * -o
+        t += 1.0
+        np.divide(1.0 - o, t, out=t)
+        new_against = m_against * t
+        new_for = m_for - 1.0
+        new_for *= t
+        new_for += 1.0
         return new_for, new_against
 
     @property

@@ -60,7 +60,7 @@ class Fuzzy(Rule):
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
-        if np.ndim(obs) == 0:
+        if isinstance(obs, float):
             if obs > 0:
                 grows, other, k = self.mu_occupied, self.mu_empty, p.k_occ * abs(obs)
             else:

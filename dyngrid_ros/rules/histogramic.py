@@ -35,11 +35,19 @@ class Histogramic(Rule):
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
-        if np.ndim(obs) == 0:
-            delta = p.increment if obs > 0 else -p.decrement
+        cv = self.cv[cells]
+        if isinstance(obs, float):
+            # One sign for all cells: only one end of the range can be crossed.
+            if obs > 0:
+                cv += p.increment                                       # eq. 11
+                np.minimum(cv, p.cv_max, out=cv)
+            else:
+                cv -= p.decrement
+                np.maximum(cv, 0, out=cv)
         else:
-            delta = np.where(obs > 0, p.increment, -p.decrement)
-        self.cv[cells] = np.clip(self.cv[cells] + delta, 0, p.cv_max)     # eq. 11
+            cv += np.where(obs > 0, p.increment, -p.decrement)
+            np.clip(cv, 0, p.cv_max, out=cv)
+        self.cv[cells] = cv
 
     @property
     def forgets(self) -> bool:

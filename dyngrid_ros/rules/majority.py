@@ -59,7 +59,7 @@ class Majority(Rule):
         head[head == self.params.memory] = 0
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
-        if np.ndim(obs) == 0:
+        if isinstance(obs, float):
             vote = 1 if obs > 0 else -1
         else:
             vote = np.where(np.asarray(obs) > 0, 1, -1).astype(np.int8)

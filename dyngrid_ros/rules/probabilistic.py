@@ -54,7 +54,7 @@ class Probabilistic(Rule):
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
-        if np.ndim(obs) == 0 and abs(obs) == 1.0:
+        if isinstance(obs, float) and abs(obs) == 1.0:
             step = self._l_occ if obs > 0 else self._l_free
         else:
             obs = np.asarray(obs, dtype=np.float64)
@@ -66,7 +66,9 @@ class Probabilistic(Rule):
             step = np.clip(step, -self._l_max, self._l_max)
         value = self.log_odds[cells]
         value += step                                         # eq. 5
-        np.clip(value, -self._l_max, self._l_max, out=value)  # p in [delta, 1 - delta]
+        # p in [delta, 1 - delta]; minimum and maximum cost half of np.clip.
+        np.minimum(value, self._l_max, out=value)
+        np.maximum(value, -self._l_max, out=value)
         self.log_odds[cells] = value
 
     @property
