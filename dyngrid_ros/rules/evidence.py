@@ -44,9 +44,19 @@ class Evidence(Rule):
         if isinstance(obs, float):
             # One of the reading's masses is 0: eq. 7 and its twin simplify.
             if obs > 0:
-                new_f, new_e = self._combine(m_f, m_e, p.m_occ * abs(obs))
+                o, m_for, m_against = p.m_occ * abs(obs), m_f, m_e
             else:
-                new_e, new_f = self._combine(m_e, m_f, p.m_emp * abs(obs))
+                o, m_for, m_against = p.m_emp * abs(obs), m_e, m_f
+            self._combine(m_for, m_against, o)
+            if o >= p.delta:
+                # The supported mass only grows and stays >= o, the other only
+                # shrinks: each can cross one end of [delta, 1 - delta] only.
+                np.minimum(m_for, 1.0 - p.delta, out=m_for)
+                np.maximum(m_against, p.delta, out=m_against)
+                self.m_empty[cells] = m_e
+                self.m_full[cells] = m_f
+                return
+            new_e, new_f = m_e, m_f
         else:
             obs = np.asarray(obs, dtype=np.float64)
             positive = obs > 0
@@ -69,16 +79,15 @@ class Evidence(Rule):
         self.m_full[cells] = new_f
 
     @staticmethod
-    def _combine(m_for: np.ndarray, m_against: np.ndarray,
-                 o: float) -> tuple[np.ndarray, np.ndarray]:
+    def _combine(m_for: np.ndarray, m_against: np.ndarray, o: float) -> None:
         """
-        Dempster's rule for a reading with mass ``o`` on one label and 0 on the other.
+        Apply Dempster's rule in place for a reading with mass ``o`` on one label.
+
+        The reading's mass on the other label is 0.
 
         :param m_for: Stored mass of the label the reading supports.
         :param m_against: Stored mass of the other label.
         :param o: The reading's mass on the supported label.
-        :returns: The new (m_for, m_against).
-
         """
         # With k = 1 - o m_against (eq. 7's denominator) and t = (1 - o) / k:
         # m_against' = m_against t, and m_for' = (m_for (1 - o) + o (1 - m_against)) / k
@@ -86,11 +95,10 @@ class Evidence(Rule):
         t = m_against * -o
         t += 1.0
         np.divide(1.0 - o, t, out=t)
-        new_against = m_against * t
-        new_for = m_for - 1.0
-        new_for *= t
-        new_for += 1.0
-        return new_for, new_against
+        m_against *= t
+        m_for -= 1.0
+        m_for *= t
+        m_for += 1.0
 
     @property
     def forgets(self) -> bool:
