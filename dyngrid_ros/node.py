@@ -59,9 +59,11 @@ DIAGNOSTICS_PERIOD = 1.0
 #: Odometry stamped this much (s) after the node's clock is dropped: accepting it
 #: would make every later message look out of order.
 FUTURE_LIMIT = 10.0
-#: Odometry this much (s) older than the last one means time went back (a bag
-#: replayed in a loop, a restarted simulator): the node starts afresh.
+#: Odometry this much (s) older than the last one, :data:`TIME_JUMP_CONFIRM`
+#: messages in a row, means time went back (a bag replayed in a loop, a restarted
+#: simulator): the node starts afresh. A single such message is dropped.
 TIME_JUMP_BACK = 1.0
+TIME_JUMP_CONFIRM = 3
 
 #: Why a message was dropped, for the warnings.
 _WHY = dict(DROPPED, **{
@@ -208,6 +210,8 @@ class MapperNode(Node):
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         self._pending: MapperConfig | None = None
         self._fresh_grids = 0
+        self._time_jumps = 0
+        self._back_in_time: list[float] = []
 
         # Bookkeeping for diagnostics and throttled warnings.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -322,6 +326,7 @@ class MapperNode(Node):
             why = ('new rule or grid geometry' if old.needs_fresh_grid(config)
                    else 'pipeline rebuilt for the new sonar, ring or odometry parameters')
             self._fresh_mapper(keep_odometry=True)
+            self._fresh_grids += 1
             self.get_logger().info(
                 f'{changed}: started a fresh grid ({why}; rule {config.rule}, '
                 f'{self._grid_words()})')
@@ -347,7 +352,6 @@ class MapperNode(Node):
             fresh.odometry = history
             fresh.add_odometry(latest[0], *latest[1])
         self.mapper = fresh
-        self._fresh_grids += 1
 
     def _pipeline_warning(self, text: str) -> None:
         self.get_logger().warning(text)
@@ -443,13 +447,17 @@ class MapperNode(Node):
             return
         try:
             reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
-            latest = self.mapper.odometry.latest
-            if (reason == 'odom_out_of_order' and latest is not None
-                    and latest[0] - stamp > TIME_JUMP_BACK):
+            if reason is None:
+                self._back_in_time.clear()
+            elif reason == 'odom_out_of_order' and self._went_back(stamp):
+                back = self.mapper.odometry.latest[0] - self._back_in_time[0]
                 self.get_logger().warning(
-                    f'odometry went back in time by {latest[0] - stamp:.3f} s (a bag replayed '
-                    'in a loop, or a restarted clock): started a fresh grid')
+                    f'odometry went back in time by {back:.3f} s '
+                    f'({TIME_JUMP_CONFIRM} messages in a row: a bag replayed in a loop, or a '
+                    'restarted clock): started a fresh grid')
+                self._back_in_time.clear()
                 self._fresh_mapper(keep_odometry=False)
+                self._time_jumps += 1
                 self._newest = None
                 reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
         except Exception as error:  # noqa: B902 - bad input must never stop the node
@@ -458,6 +466,18 @@ class MapperNode(Node):
             return
         if reason is not None:
             self._drop_odometry(reason, msg, counted=True)
+
+    def _went_back(self, stamp: float) -> bool:
+        """Whether odometry at ``stamp`` confirms that time went back (see TIME_JUMP_BACK)."""
+        latest = self.mapper.odometry.latest
+        streak = self._back_in_time
+        if latest is None or latest[0] - stamp <= TIME_JUMP_BACK:
+            streak.clear()
+            return False
+        if streak and stamp < streak[-1]:
+            streak.clear()
+        streak.append(stamp)
+        return len(streak) >= TIME_JUMP_CONFIRM
 
     def _drop_odometry(self, reason: str, msg: Odometry, *, counted: bool = False) -> None:
         if not counted:
@@ -548,6 +568,7 @@ class MapperNode(Node):
         values += [
             ('grid resets by odometry jumps', mapper.resets),
             ('fresh grids by parameter changes', self._fresh_grids),
+            ('fresh grids by time going back', self._time_jumps),
             ('update time per reading mean (ms)', self._update_stats.mean_ms()),
             ('update time per reading max (ms)', self._update_stats.peak_ms()),
             ('publish time mean (ms)', self._publish_stats.mean_ms()),

@@ -224,6 +224,8 @@ def malformed(p: Player) -> None:
             0.0, 0.0, 0.0, q=(0.0, 0.0, math.nan, 1.0), log=True, phase='odom_nan_quaternion')),
         ('odom_zero_quaternion', lambda: p.send_odometry(
             0.0, 0.0, 0.0, q=(0.0, 0.0, 0.0, 0.0), log=True, phase='odom_zero_quaternion')),
+        ('odom_far_past', lambda: p.send_odometry(
+            0.0, 0.0, 0.0, stamp_ns=now() - 1000 * 10**9, log=True, phase='odom_far_past')),
         ('odom_far_future', lambda: p.send_odometry(
             0.0, 0.0, 0.0, stamp_ns=now() + 1000 * 10**9, log=True, phase='odom_far_future')),
         ('odom_unnormalised', lambda: p.send_odometry(

@@ -406,6 +406,9 @@ def test_malformed_input_is_counted_and_survived(ros_env, listener, tmp_path):
     assert count('odometry.bad_quaternion') >= 2 * repeat
     assert count('odometry.normalised') >= repeat
     assert count('odometry.future') >= repeat
+    assert count('odometry.out_of_order') >= repeat
+    # A stray old stamp is not a bag loop: the grid was kept.
+    assert count('fresh grids by time going back') == 0
     # Over-range, +inf and -inf are valid readings (SPEC §5), so are the last ones.
     valid = [m for m in sent if m['kind'] == 'range' and m['phase'] in (
         'valid', 'valid_after', 'above_max', 'plus_inf', 'minus_inf')]
@@ -707,6 +710,16 @@ def test_malformed_messages_in_process(context):
         assert values['odometry.not_finite'] == '1'
         assert values['odometry.normalised'] == '1'
         assert values['readings applied'] == '1' and values['readings dropped'] == '5'
+        # One odometry from the past is dropped; three in a row are time going back.
+        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.5))
+        now -= 100 * 10**9
+        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0)))
+        assert node.mapper.pose.x == 0.5 and node._time_jumps == 0
+        for _ in range(2):
+            now += 10**8
+            node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.25))
+        assert node.mapper.pose.x == 0.25 and node._time_jumps == 1
+        assert node.mapper.counts['odom_out_of_order'] == 3   # the third confirmed it
         sensors = node.diagnostics().status[1:]
         assert len(sensors) == 16
         assert sensors[3].level == sensors[3].OK and sensors[0].level == sensors[0].WARN
