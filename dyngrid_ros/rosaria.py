@@ -60,17 +60,18 @@ from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Sequence
 
 from dyngrid_ros.bagio import (bag_info, BagError, normalize_topic, normalize_type, range_msg,
                                read_messages)
+from dyngrid_ros.params import ParamError, ParamSpec
 from dyngrid_ros.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
                               SensorPose)
 import numpy as np
 
 __all__ = [
-    'AXIS_MIN_DISTANCE', 'AXIS_TOLERANCE', 'CLOUD_TYPES', 'CloudConverter', 'CloudError',
-    'CloudReadings', 'CloudStats', 'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC',
-    'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'RangeReading',
-    'SONAR_FORMATS',
-    'SonarLog', 'cloud_points', 'detect_sonar_format', 'expand_clouds', 'range_topic_names',
-    'read_sonar_log',
+    'AXIS_MIN_DISTANCE', 'AXIS_TOLERANCE', 'CLOUD_NODE_PARAMETERS', 'CLOUD_TYPES',
+    'CloudConverter', 'CloudError', 'CloudOptions', 'CloudReadings', 'CloudStats',
+    'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC', 'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE',
+    'POINT_CLOUD', 'POINT_CLOUD2', 'RangeReading', 'SONAR_FORMATS', 'SonarLog',
+    'cloud_converter_from_parameters', 'cloud_points', 'detect_sonar_format', 'expand_clouds',
+    'range_topic_names', 'read_sonar_log',
 ]
 
 POINT_CLOUD = 'sensor_msgs/msg/PointCloud'
@@ -402,6 +403,77 @@ class CloudConverter:
         return [(r.sensor, range_msg(r.stamp_ns, self._frames[r.sensor], r.range_,
                                      r.field_of_view, r.min_range, r.max_range))
                 for r in self.range_readings(msg)]
+
+
+@dataclass(frozen=True)
+class CloudOptions:
+    """
+    How the tools read the sonar of a bag (``--sonar-format``, ``--sonar-topic``, ...).
+
+    :ivar sonar_format: ``auto``, ``range`` or ``pointcloud``.
+    :ivar cloud_topic: The RosAria cloud topic.
+    :ivar odom_fallback: Odometry topic to use with a cloud when the bag lacks
+        the configured one.
+    :ivar max_range: The driver's maximum range (m).
+    :ivar tolerance: Largest angle (rad) off a transducer's axis.
+
+    """
+
+    sonar_format: str = 'auto'
+    cloud_topic: str = DEFAULT_CLOUD_TOPIC
+    odom_fallback: str = DEFAULT_ODOM_TOPIC
+    max_range: float = PIONEER_MAX_RANGE
+    tolerance: float = AXIS_TOLERANCE
+
+    def converter(self, ring: Sequence[SensorPose], field_of_view: float = 0.0
+                  ) -> CloudConverter:
+        """
+        Build the converter for ``ring`` (``field_of_view`` 0: a Pioneer 3's 30°).
+
+        :raises CloudError: for a bad option (one line).
+        """
+        try:
+            return CloudConverter(ring, max_range=self.max_range,
+                                  field_of_view=field_of_view or PIONEER_FOV,
+                                  tolerance=self.tolerance)
+        except ValueError as error:
+            raise CloudError(str(error)) from None
+
+
+#: The node's parameters for a sonar cloud input, beside the pipeline's
+#: ``NODE_PARAMETERS``: name -> (type, default, ParamSpec).
+CLOUD_NODE_PARAMETERS: dict[str, tuple[type, Any, ParamSpec]] = {
+    'sonar_cloud_topic': (str, '', ParamSpec(
+        'a RosAria-style sonar cloud topic (one point per transducer, in ring order, in the '
+        'robot frame) read instead of sonar_topics; empty: the Range topics')),
+    'sonar_cloud_type': (str, 'PointCloud', ParamSpec(
+        'message type of sonar_cloud_topic (sensor_msgs/PointCloud as RosAria publishes it, '
+        'or sensor_msgs/PointCloud2)', choices=('PointCloud', 'PointCloud2'))),
+    'sonar_max_range': (float, PIONEER_MAX_RANGE, ParamSpec(
+        "the driver's maximum range (m): a cloud point at it is no echo (+inf)", low=0.0,
+        high=100.0, low_open=True)),
+    'sonar_cloud_tolerance': (float, AXIS_TOLERANCE, ParamSpec(
+        "largest angle (rad) between a cloud point and its transducer's axis; farther off, "
+        'the point is dropped (off_axis)', low=0.0, high=math.pi, low_open=True)),
+}
+
+
+def cloud_converter_from_parameters(values: Mapping[str, Any], ring: Sequence[SensorPose],
+                                    field_of_view: float = 0.0) -> CloudConverter:
+    """
+    Build the converter of the node's cloud parameters (the defaults where missing).
+
+    :raises ParamError: naming a bad parameter (one line).
+    """
+    checked = {}
+    for name, (kind, default, spec) in CLOUD_NODE_PARAMETERS.items():
+        checked[name] = spec.check(name, values.get(name, default), kind)
+    try:
+        return CloudConverter(ring, max_range=checked['sonar_max_range'],
+                              field_of_view=field_of_view or PIONEER_FOV,
+                              tolerance=checked['sonar_cloud_tolerance'])
+    except ValueError as error:
+        raise ParamError(str(error)) from None
 
 
 # --------------------------------------------------------------------------- streams
