@@ -14,6 +14,16 @@ only when the offset would leave the buffer is the window copied back to its
 centre (one move of every state array along its cell axis, whatever the
 rule keeps there). Every buffer cell outside the window is always in the
 rule's initial state, so cells that enter the window are unknown.
+
+A grid made with ``incremental=True`` keeps its published values (SPEC §2)
+per buffer cell and recomputes, at :meth:`ScrollingGrid.occupancy_data`, only
+the cells reported changed since the last call (:meth:`ScrollingGrid.touched`;
+:meth:`ScrollingGrid.invalidate` for a change of every cell, e.g. a forgetting
+step). The rule's belief is evaluated on those cells only, by calling its
+``belief`` on a stand-in whose state arrays hold those cells alone; a rule
+whose belief cannot be evaluated so (not cell by cell) is recomputed whole.
+Shifts, clears and resets keep the published values in step by themselves.
+Whoever changes the rule's state of such a grid must report it.
 """
 
 from __future__ import annotations
@@ -26,6 +36,9 @@ from dyngrid_ros.rules import make_rule, Rule
 import numpy as np
 
 __all__ = ['ScrollingGrid', 'cells_per_side', 'margin_for']
+
+#: Fraction of the buffer's cells from which pending changes are recomputed whole.
+_WHOLE_FRACTION = 0.25
 
 
 def cells_per_side(size: float, resolution: float) -> int:
@@ -48,6 +61,8 @@ class ScrollingGrid:
     :param rule_params: The rule's parameters when ``rule`` is a name.
     :param margin: Margin ``m`` of the buffer in cells (0 copies at every shift);
         default :func:`margin_for`.
+    :param incremental: Keep the published values and recompute only the cells
+        reported by :meth:`touched` (see the module docstring).
 
     :ivar n: Cells per side of the window (its width and height).
     :ivar margin: The margin m.
@@ -62,7 +77,7 @@ class ScrollingGrid:
 
     def __init__(self, resolution: float, size: float, rule: str | Rule = 'differential',
                  rule_params: ParamSet | Mapping[str, Any] | None = None, *,
-                 margin: int | None = None) -> None:
+                 margin: int | None = None, incremental: bool = False) -> None:
         if not (math.isfinite(resolution) and resolution > 0):
             raise ParamError(f'resolution={resolution!r} is out of range: expected a number > 0')
         self.resolution = float(resolution)
@@ -82,9 +97,17 @@ class ScrollingGrid:
         self.origin_row = -self.centre
         self.off_col = self.off_row = self.margin
         self.recentres = 0
-        self._data = np.empty(self.n * self.n, np.int8)
         self._scratch = np.empty((self.n, self.n), np.float64)
         self._unknown = np.empty((self.n, self.n), bool)
+        self.incremental = bool(incremental)
+        # The published value of every buffer cell (outside the window: -1, as
+        # its state is initial), valid except for the cells in _pending.
+        self._pub = np.full(cells, -1, np.int8)
+        self._pending: list[np.ndarray] = []
+        self._pending_count = 0
+        self._pending_limit = int(_WHOLE_FRACTION * cells)
+        self._stale = True
+        self._by_cells = True
 
     # -- geometry -----------------------------------------------------------
 
@@ -151,7 +174,7 @@ class ScrollingGrid:
 
     def place(self, x: float, y: float) -> None:
         """Clear everything and put map point (x, y) in the centre cell."""
-        self.rule.reset()
+        self._reset_all()
         c, r = self.cell_of(x, y)
         self.origin_col = c - self.centre
         self.origin_row = r - self.centre
@@ -168,7 +191,7 @@ class ScrollingGrid:
         self.origin_col += dc
         self.origin_row += dr
         if abs(dc) >= n or abs(dr) >= n:
-            self.rule.reset()
+            self._reset_all()
             self.off_col = self.off_row = m
             return
         c0, r0 = self.off_col, self.off_row
@@ -179,7 +202,7 @@ class ScrollingGrid:
             # touched them), then move the view.
             lo_c, hi_c = min(c0, c1), max(c0, c1) + n
             lo_r, hi_r = min(r0, r1), max(r0, r1) + n
-            for array, initial in self.rule.state_arrays():
+            for array, initial in self._moving_arrays():
                 grid = array.reshape(array.shape[:-1] + (self.side, self.side))
                 if dc > 0:
                     grid[..., lo_r:hi_r, c0:c1] = initial
@@ -203,7 +226,11 @@ class ScrollingGrid:
         n, m, side = self.n, self.margin, self.side
         step = dy * side + dx
         self.recentres += 1
-        for array, initial in self.rule.state_arrays():
+        if self._pending:
+            # The pending cells move with the state (those that leave are reset).
+            cells = np.concatenate(self._pending) - step
+            self._pending = [cells[(cells >= 0) & (cells < side * side)]]
+        for array, initial in self._moving_arrays():
             flat = array.reshape(array.shape[:-1] + (side * side,))
             if step > 0:
                 flat[..., :-step] = flat[..., step:]
@@ -228,7 +255,43 @@ class ScrollingGrid:
 
     def clear(self) -> None:
         """Every cell back to unknown; the window stays where it is."""
+        self._reset_all()
+
+    def _reset_all(self) -> None:
+        # Every cell initial, so every published value is -1 (unknown).
         self.rule.reset()
+        self._pub.fill(-1)
+        self._pending = []
+        self._pending_count = 0
+        self._stale = False
+
+    def _moving_arrays(self) -> list[tuple[np.ndarray, Any]]:
+        # The arrays a shift moves: the rule's state, and the published values.
+        arrays = self.rule.state_arrays()
+        if self.incremental:
+            arrays.append((self._pub, -1))
+        return arrays
+
+    # -- change tracking (incremental grids) -------------------------------
+
+    def touched(self, cells: np.ndarray) -> None:
+        """
+        Report that the rule's state of ``cells`` (rule cell indices) changed.
+
+        The array is kept until the next :meth:`occupancy_data`: do not change it.
+        """
+        if self._stale or not self.incremental or not len(cells):
+            return
+        self._pending.append(cells)
+        self._pending_count += len(cells)
+        if self._pending_count > self._pending_limit:
+            self.invalidate()
+
+    def invalidate(self) -> None:
+        """Report that any cell's state may have changed (all are recomputed)."""
+        self._stale = True
+        self._pending = []
+        self._pending_count = 0
 
     # -- output -------------------------------------------------------------
 
@@ -249,14 +312,89 @@ class ScrollingGrid:
         :param out: An int8 array of ``n * n`` to fill; a fresh one when None.
 
         """
+        data = np.empty(self.n * self.n, np.int8) if out is None else out
+        if not self.incremental:
+            return self._whole_window(data)
+        self._refresh()
+        np.copyto(data.reshape(self.n, self.n), self.view(self._pub))
+        return data
+
+    def _whole_window(self, data: np.ndarray) -> np.ndarray:
         scratch = self._scratch
         np.multiply(self.view(self.rule.belief()), 50.0, out=scratch)
         scratch += 50.0
         np.rint(scratch, out=scratch)
         np.clip(scratch, 0.0, 100.0, out=scratch)
-        data = np.empty(self.n * self.n, np.int8) if out is None else out
         grid = data.reshape(self.n, self.n)
         np.copyto(grid, scratch, casting='unsafe')
         np.logical_not(self.view(self.rule.known), out=self._unknown)
         np.copyto(grid, -1, where=self._unknown)
         return data
+
+    def _refresh(self) -> None:
+        # Bring the published values of the pending (or all) cells up to date.
+        if self._stale:
+            self._pending = []
+            self._pending_count = 0
+            self._stale = False
+            self._pub[:] = _published(self.rule.belief(), self.rule.known)
+            return
+        if not self._pending:
+            return
+        pending = self._pending
+        cells = pending[0] if len(pending) == 1 else np.concatenate(pending)
+        self._pending = []
+        self._pending_count = 0
+        belief = self._belief_at(cells) if self._by_cells else None
+        if belief is None:
+            self._pub[:] = _published(self.rule.belief(), self.rule.known)
+        else:
+            self._pub[cells] = _published(belief, self.rule.known[cells])
+
+    def _belief_at(self, cells: np.ndarray) -> np.ndarray | None:
+        # The rule's belief at `cells` alone, or None (for good) if its belief
+        # is not a function of each cell's state.
+        rule = self.rule
+        state_ids = {id(a) for a, _ in rule.state_arrays()}
+        try:
+            if 'belief' in vars(rule):
+                raise TypeError('belief replaced on the instance')
+            belief = type(rule).belief(_CellsOf(rule, cells, state_ids))
+            belief = np.asarray(belief, dtype=np.float64)
+            if belief.shape == cells.shape:
+                return belief
+        except Exception:  # noqa: B902 - any failure: the rule is not cell by cell
+            pass
+        self._by_cells = False
+        return None
+
+
+def _published(belief: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Compute the published values (int8) of cells with ``belief`` and ``known`` (SPEC §2)."""
+    value = belief * 50.0
+    value += 50.0
+    np.rint(value, out=value)
+    np.minimum(value, 100.0, out=value)
+    np.maximum(value, 0.0, out=value)
+    data = value.astype(np.int8)
+    data[~known] = -1
+    return data
+
+
+class _CellsOf:
+    """
+    A stand-in for a rule whose state arrays hold only some cells.
+
+    Any attribute of the rule that is one of its state arrays is read at those
+    cells (along the last axis); every other attribute is the rule's own.
+    """
+
+    def __init__(self, rule: Rule, cells: np.ndarray, state_ids: set[int]) -> None:
+        self.__dict__.update(_rule=rule, _cells=cells, _ids=state_ids, n_cells=len(cells))
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._rule, name)
+        if isinstance(value, np.ndarray) and id(value) in self._ids:
+            value = value[..., self._cells]
+        self.__dict__[name] = value
+        return value

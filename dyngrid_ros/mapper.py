@@ -100,13 +100,19 @@ class Mapper:
     :ivar resets: Number of grid resets caused by odometry jumps.
     :ivar last_stamp: Newest stamp of accepted odometry or an applied reading.
 
+    The grid's published values are recomputed only where readings, forgetting,
+    shifts and clears changed the state (``ScrollingGrid(incremental=True)``):
+    code that changes :attr:`rule`'s state directly must then call
+    ``mapper.grid.invalidate()``.
+
     """
 
     def __init__(self, config: MapperConfig | None = None, *,
                  on_warning: Callable[[str], None] | None = None) -> None:
         self.config = config or MapperConfig()
         c = self.config
-        self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params)
+        # The grid recomputes at a publish only the cells changed since the last.
+        self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params, incremental=True)
         self.sonar = SonarModel(c.sonar, c.resolution, self.grid.side)
         self.sonar.set_window(*self.grid.window)
         self.odometry = OdometryHistory(c.odom_tolerance, jump=0.5 * self.grid.size)
@@ -260,6 +266,8 @@ class Mapper:
         rule = grid.rule
         rule.update(cells.empty, cells.empty_obs)
         rule.update(cells.arc, cells.arc_obs)
+        grid.touched(cells.empty)
+        grid.touched(cells.arc)
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
         return kind
@@ -280,7 +288,10 @@ class Mapper:
 
     def forget(self) -> None:
         """Run one forgetting step of the rule over every cell."""
-        self.grid.rule.forget()
+        rule = self.grid.rule
+        rule.forget()
+        if rule.forgets:
+            self.grid.invalidate()
 
     def clear(self) -> None:
         """Every cell back to unknown (odometry and counts are kept)."""

@@ -90,6 +90,77 @@ def test_published_data_of_the_buffered_window_equals_a_plain_copy(rule, moves, 
         assert outside_is_initial(buffered)
 
 
+def incremental_twin(rule: str, margin: int = 3, n: int = 30):
+    """Make the same grid twice: published values kept (recomputed where changed), and not."""
+    return (ScrollingGrid(RES, n * RES, rule, margin=margin, incremental=True),
+            ScrollingGrid(RES, n * RES, rule, margin=margin))
+
+
+steps = st.lists(st.one_of(
+    st.tuples(st.just('update'), st.integers(0, 10**6), st.sampled_from([-1.0, 1.0, 0.4, -0.7])),
+    st.tuples(st.just('shift'), st.integers(-8, 8), st.integers(-8, 8)),
+    st.tuples(st.just('forget'), st.just(0), st.just(0)),
+    st.tuples(st.just('clear'), st.just(0), st.just(0)),
+    st.tuples(st.just('place'), st.integers(-50, 50), st.integers(-50, 50)),
+    st.tuples(st.just('publish'), st.just(0), st.just(0))), max_size=30)
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@given(script=steps)
+@settings(max_examples=25, deadline=None)
+def test_incremental_published_data_equals_recomputing_everything(rule, script):
+    kept, whole = incremental_twin(rule)
+    n = kept.n
+    for kind, a, b in script:
+        for grid in (kept, whole):
+            if kind == 'update':
+                rng = np.random.default_rng(a)
+                # Window cells, and a few cells of the margin (as the cone's clipping allows).
+                cells = grid.buffer_index(np.unique(rng.integers(0, n * n, rng.integers(1, 200))))
+                obs = b if a % 3 else np.full(len(cells), b) * rng.uniform(0.1, 1.0, len(cells))
+                grid.rule.update(cells, obs)
+                grid.touched(cells)
+            elif kind == 'shift':
+                grid.shift(a, b)
+            elif kind == 'forget':
+                grid.rule.forget()
+                grid.invalidate()
+            elif kind == 'clear':
+                grid.clear()
+            elif kind == 'place':
+                grid.place(a * RES, b * RES)
+        if kind == 'publish' or kind == 'shift':
+            assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
+    assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
+    assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())   # nothing changed
+
+
+def test_incremental_grid_recomputes_whole_when_the_belief_needs_every_cell():
+    from dyngrid_ros.rules.fuzzy import Fuzzy
+
+    class Buffered(Fuzzy):
+        """A belief written into a buffer of every cell (not a state array)."""
+
+        def belief(self):
+            if not hasattr(self, '_out'):
+                self._out = np.empty(self.n_cells)
+            return np.subtract(self.mu_occupied, self.mu_empty, out=self._out)
+
+    side = 30 + 2 * 3
+    kept = ScrollingGrid(RES, 30 * RES, Buffered(side * side), margin=3, incremental=True)
+    whole = ScrollingGrid(RES, 30 * RES, Buffered(side * side), margin=3)
+    for grid in (kept, whole):
+        fill(grid, np.random.default_rng(3), times=5)
+        grid.invalidate()
+    assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
+    for grid in (kept, whole):
+        cells = grid.buffer_index(np.arange(0, grid.n * grid.n, 7))
+        grid.rule.update(cells, 1.0)
+        grid.touched(cells)
+    assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
+    assert not kept._by_cells
+
+
 @pytest.mark.parametrize('rule', list(RULES))
 @given(dc=st.integers(-12, 12), dr=st.integers(-12, 12))
 @settings(max_examples=25, deadline=None)

@@ -282,11 +282,18 @@ events = st.lists(st.one_of(
     st.tuples(st.just('range'), st.floats(-0.5, 0.5), st.integers(-1, 16),
               st.one_of(st.floats(0.0, 6.0), st.sampled_from([math.inf, -math.inf, math.nan])),
               st.floats(0.0, 1.0)),
-    st.tuples(st.just('forget'), st.just(0.0), st.just(0), st.just(0.0), st.just(0.0))),
+    st.tuples(st.just('forget'), st.just(0.0), st.just(0), st.just(0.0), st.just(0.0)),
+    st.tuples(st.just('publish'), st.just(0.0), st.just(0), st.just(0.0), st.just(0.0))),
     max_size=40)
 
 
-@pytest.mark.parametrize('rule', ['differential', 'majority', 'evidence'])
+def recomputed(mapper: Mapper) -> np.ndarray:
+    """Compute the published values afresh from the rule's belief (SPEC §2)."""
+    value = np.clip(np.rint(50.0 * (mapper.grid.belief() + 1.0)), 0, 100).astype(np.int8)
+    return np.where(mapper.grid.known(), value, np.int8(-1))
+
+
+@pytest.mark.parametrize('rule', ['differential', 'majority', 'evidence', 'probabilistic'])
 @settings(max_examples=40, deadline=None)
 @given(script=events)
 def test_any_sequence_of_inputs_keeps_a_valid_grid_and_counts_every_reading(rule, script):
@@ -301,9 +308,13 @@ def test_any_sequence_of_inputs_keeps_a_valid_grid_and_counts_every_reading(rule
             readings += 1
             outcome = mapper.add_range(t, a, b, field_of_view=c, min_range=0.1, max_range=5.0)
             assert outcome in APPLIED or outcome in DROPPED
+        elif kind == 'publish':
+            # Only the cells changed since the last publish are recomputed.
+            assert np.array_equal(mapper.occupancy().data, recomputed(mapper))
         else:
             mapper.forget()
     grid = mapper.occupancy()
+    assert np.array_equal(grid.data, recomputed(mapper))
     assert grid.data.dtype == np.int8 and len(grid.data) == grid.width * grid.height == 80 * 80
     assert ((grid.data == -1) | ((grid.data >= 0) & (grid.data <= 100))).all()
     assert mapper.applied + mapper.dropped == readings
