@@ -108,6 +108,8 @@ class ScrollingGrid:
         self._pending_limit = int(_WHOLE_FRACTION * cells)
         self._stale = True
         self._by_cells = True
+        self._lookup: _Lookup | None = None
+        self._lookup_tried = False
 
     # -- geometry -----------------------------------------------------------
 
@@ -337,7 +339,7 @@ class ScrollingGrid:
             self._pending = []
             self._pending_count = 0
             self._stale = False
-            self._pub[:] = _published(self.rule.belief(), self.rule.known)
+            self._pub[:] = self._values(None)
             return
         if not self._pending:
             return
@@ -345,23 +347,48 @@ class ScrollingGrid:
         cells = pending[0] if len(pending) == 1 else np.concatenate(pending)
         self._pending = []
         self._pending_count = 0
-        belief = self._belief_at(cells) if self._by_cells else None
-        if belief is None:
-            self._pub[:] = _published(self.rule.belief(), self.rule.known)
+        values = self._values(cells)
+        if values is None:
+            self._pub[:] = self._values(None)
         else:
-            self._pub[cells] = _published(belief, self.rule.known[cells])
+            self._pub[cells] = values
+
+    def _values(self, cells: np.ndarray | None) -> np.ndarray | None:
+        # Published values of `cells` (None: every buffer cell); None when the
+        # rule's belief cannot be evaluated on some cells only.
+        rule = self.rule
+        lookup = self._lookup
+        if lookup is not None:
+            state = lookup.array
+            values = lookup.published(state if cells is None else state[cells])
+            if values is not None:
+                known = rule.known if cells is None else rule.known[cells]
+                np.copyto(values, -1, where=~known)
+                return values
+            self._lookup = None
+        if cells is None:
+            return _published(rule.belief(), rule.known)
+        if not self._by_cells:
+            return None
+        belief = self._belief_at(cells)
+        if belief is None:
+            return None
+        return _published(belief, rule.known[cells])
 
     def _belief_at(self, cells: np.ndarray) -> np.ndarray | None:
         # The rule's belief at `cells` alone, or None (for good) if its belief
         # is not a function of each cell's state.
         rule = self.rule
-        state_ids = {id(a) for a, _ in rule.state_arrays()}
+        state = {id(a): a for a, _ in rule.state_arrays()}
         try:
             if 'belief' in vars(rule):
                 raise TypeError('belief replaced on the instance')
-            belief = type(rule).belief(_CellsOf(rule, cells, state_ids))
-            belief = np.asarray(belief, dtype=np.float64)
+            stand_in = _CellsOf(rule, cells, state)
+            belief = np.asarray(type(rule).belief(stand_in), dtype=np.float64)
             if belief.shape == cells.shape:
+                if self._lookup is None and not self._lookup_tried:
+                    self._lookup_tried = True
+                    self._lookup = _Lookup.make(self, stand_in.read)
                 return belief
         except Exception:  # noqa: B902 - any failure: the rule is not cell by cell
             pass
@@ -386,15 +413,96 @@ class _CellsOf:
     A stand-in for a rule whose state arrays hold only some cells.
 
     Any attribute of the rule that is one of its state arrays is read at those
-    cells (along the last axis); every other attribute is the rule's own.
+    cells (along the last axis), or replaced by the array given for it in
+    ``values`` (keyed by the id of the state array); every other attribute is
+    the rule's own. :attr:`read` lists the names read, with the arrays read.
     """
 
-    def __init__(self, rule: Rule, cells: np.ndarray, state_ids: set[int]) -> None:
-        self.__dict__.update(_rule=rule, _cells=cells, _ids=state_ids, n_cells=len(cells))
+    def __init__(self, rule: Rule, cells: np.ndarray | None, state: dict[int, np.ndarray],
+                 values: dict[int, np.ndarray] | None = None, n_cells: int = 0) -> None:
+        self.__dict__.update(_rule=rule, _cells=cells, _state=state, _values=values or {},
+                             n_cells=n_cells if cells is None else len(cells), read={})
 
     def __getattr__(self, name: str) -> Any:
         value = getattr(self._rule, name)
-        if isinstance(value, np.ndarray) and id(value) in self._ids:
-            value = value[..., self._cells]
+        if isinstance(value, np.ndarray) and id(value) in self._state:
+            self.read[name] = value
+            given = self._values.get(id(value))
+            value = value[..., self._cells] if given is None else given
+        else:
+            self.read[name] = None
         self.__dict__[name] = value
         return value
+
+
+class _Lookup:
+    """
+    Published values by table, for a rule whose belief is a function of one integer array.
+
+    :ivar array: The rule's state array (one value per cell) the table is indexed by.
+    """
+
+    #: The most entries a table may have.
+    MAX_ENTRIES = 1 << 16
+
+    def __init__(self, grid: ScrollingGrid, name: str, array: np.ndarray) -> None:
+        self.grid, self.name, self.array = grid, name, array
+        self.wide = array.dtype.itemsize > 2
+        # Narrow arrays: a table of every value, indexed by the value's bits
+        # (as unsigned); wider ones: a table of lo .. lo + len - 1, grown as needed.
+        self.lo = 0
+        self.table = np.empty(0, np.int8)
+        if not self.wide:
+            size = 1 << (8 * array.dtype.itemsize)
+            self.unsigned = np.dtype(f'u{array.dtype.itemsize}')
+            self.table = self._evaluate(np.arange(size, dtype=self.unsigned).view(array.dtype))
+
+    @classmethod
+    def make(cls, grid: ScrollingGrid, read: dict[str, np.ndarray | None]) -> _Lookup | None:
+        """Build the table if the belief read only ``params`` and one integer array per cell."""
+        rule = grid.rule
+        arrays = [(n, a) for n, a in read.items() if a is not None and a is not rule.known]
+        others = [n for n, a in read.items() if a is None and n != 'params']
+        if len(arrays) != 1 or others:
+            return None
+        name, array = arrays[0]
+        if array.ndim != 1 or array.dtype.kind not in 'iu' or not array.flags.c_contiguous:
+            return None
+        try:
+            lookup = cls(grid, name, array)
+            # Check the table against the belief once, on the state there is now.
+            expected = _published(rule.belief(), rule.known)
+            values = lookup.published(array)
+        except Exception:  # noqa: B902 - the rule's belief is not a table of this array
+            return None
+        if values is None:
+            return None
+        np.copyto(values, -1, where=~rule.known)
+        return lookup if np.array_equal(values, expected) else None
+
+    def _evaluate(self, codes: np.ndarray) -> np.ndarray:
+        rule = self.grid.rule
+        state = {id(a): a for a, _ in rule.state_arrays()}
+        known = np.ones(len(codes), bool)
+        stand_in = _CellsOf(rule, None, state, {id(self.array): codes, id(rule.known): known},
+                            n_cells=len(codes))
+        belief = np.asarray(type(rule).belief(stand_in), dtype=np.float64)
+        if belief.shape != codes.shape or set(stand_in.read) - {self.name, 'known', 'params'}:
+            raise ValueError('belief is not a table of one array')
+        return _published(belief, known)
+
+    def published(self, values: np.ndarray) -> np.ndarray | None:
+        """Give the published values of cells holding ``values`` (as if known), or None."""
+        if not self.wide:
+            return self.table.take(values.view(self.unsigned))
+        if not len(values):
+            return np.empty(0, np.int8)
+        lo, hi = int(values.min()), int(values.max())
+        if lo < self.lo or hi >= self.lo + len(self.table):
+            lo, hi = min(lo, self.lo) if len(self.table) else lo, max(
+                hi, self.lo + len(self.table) - 1)
+            if hi - lo + 1 > self.MAX_ENTRIES:
+                return None
+            self.table = self._evaluate(np.arange(lo, hi + 1).astype(self.array.dtype))
+            self.lo = lo
+        return self.table.take(values.astype(np.intp) - self.lo)

@@ -135,6 +135,23 @@ def test_incremental_published_data_equals_recomputing_everything(rule, script):
     assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())   # nothing changed
 
 
+@pytest.mark.parametrize('rule, table', [('majority', 'total'), ('histogramic', 'cv'),
+                                         ('fuzzy', None), ('probabilistic', None)])
+def test_integer_state_rules_publish_through_a_table_of_their_belief(rule, table):
+    kept, whole = incremental_twin(rule, n=40)
+    rng = np.random.default_rng(5)
+    for step in range(40):
+        cells = kept.buffer_index(np.unique(rng.integers(0, 1600, 300)))
+        for grid in (kept, whole):
+            grid.rule.update(cells, 1.0 if step % 3 else -1.0)
+            grid.touched(cells)
+            if step % 7 == 6:
+                grid.rule.forget()
+                grid.invalidate()
+        assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
+    assert (kept._lookup and kept._lookup.name) == table
+
+
 def test_incremental_grid_recomputes_whole_when_the_belief_needs_every_cell():
     from dyngrid_ros.rules.fuzzy import Fuzzy
 
