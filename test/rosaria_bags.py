@@ -113,7 +113,7 @@ def write_rosaria_bag(path: Path, *, duration: float = 4.0, rate: float = 10.0,
                       start: tuple[float, float, float] = (2.0, -1.0, 0.3),
                       speed: float = 0.3, turn: float = 0.2, rear: bool = False,
                       cloud2: bool = False, padded: bool = False,
-                      t0_ns: int = 1_700_000_000_000_000_000,
+                      t0_ns: int = 1_700_000_000_000_000_000, cloud_delay_ns: int = 1_000_000,
                       tamper: Callable[[int, np.ndarray], np.ndarray | None] | None = None
                       ) -> RosAriaLog:
     """
@@ -123,7 +123,8 @@ def write_rosaria_bag(path: Path, *, duration: float = 4.0, rate: float = 10.0,
     are the axis distances to the walls, at most 5 m (then the point is at
     5 m: no echo). Without ``rear`` the rear array is missing (points at the
     origin). ``tamper(k, points)`` may change (or return None to keep) the
-    points of cloud ``k``. Also writes unrelated topics a real log has.
+    points of cloud ``k``. Each cloud is logged ``cloud_delay_ns`` after its
+    odometry. Also writes unrelated topics a real log has.
     """
     path = Path(path)
     x, y, yaw = start
@@ -151,7 +152,7 @@ def write_rosaria_bag(path: Path, *, duration: float = 4.0, rate: float = 10.0,
                 pts = pts if changed is None else changed
             msg = (point_cloud2(stamp, pts, k, padded=padded) if cloud2
                    else point_cloud(stamp, pts, k))
-            writer.write(sonar, stamp + 1_000_000,
+            writer.write(sonar, stamp + cloud_delay_ns,
                          ROS1.serialize_ros1(msg, CLOUD2 if cloud2 else CLOUD))
             writer.write(volts, stamp + 2_000_000, ROS1.serialize_ros1(
                 T['std_msgs/msg/Float64'](data=12.5), 'std_msgs/msg/Float64'))
