@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from dyngrid_ros.bagio import bag_info, BagError, normalize_type, read_messages
+from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.mapper import APPLIED, Mapper
 import numpy as np
@@ -225,7 +225,22 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
     optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
-    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
+    # Ranges and odometry come as the few fields the mapper takes (see replay_messages).
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional, fields=FIELDS)
+
+
+def _range_fields(msg: Any) -> tuple[int, float, float, float, float]:
+    # As bagio.range_fields reads them from the bytes.
+    return (_stamp_ns(msg.header), float(msg.range), float(msg.field_of_view),
+            float(msg.min_range), float(msg.max_range))
+
+
+def _odometry_fields(msg: Any) -> tuple[int, float, float, float, float, float, float]:
+    # As bagio.odometry_fields reads them from the bytes.
+    p = msg.pose.pose
+    q = p.orientation
+    return (_stamp_ns(msg.header), float(p.position.x), float(p.position.y), float(q.x),
+            float(q.y), float(q.z), float(q.w))
 
 
 def load_messages(path: Any, plan: TopicPlan) -> list[tuple[str, int, Any]]:
@@ -266,6 +281,10 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     """
     Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
 
+    ``msg`` is a message, or for a range or odometry what
+    :func:`~dyngrid_ros.bagio.range_fields` or
+    :func:`~dyngrid_ros.bagio.odometry_fields` read from its bytes.
+
     :param progress: Called with the log time of every 1000th message.
     :param mapper: The mapper to feed (a new one from ``config`` by default);
         after the generator is exhausted it holds the final state and counts.
@@ -288,6 +307,8 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     n_range = n_odom = 0
     count = 0
     last_ns = 0
+    add_range = mapper.add_range
+    applied = frozenset(APPLIED)
     for topic, log_ns, msg in messages:
         if topic not in checked:
             want = plan.expected_type(topic)
@@ -314,21 +335,21 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         last_ns = log_ns
         sensor = sonars.get(topic)
         if sensor is not None:
-            stamp = _stamp_ns(msg.header)
-            outcome = mapper.add_range(stamp * 1e-9, sensor, float(msg.range),
-                                       field_of_view=float(msg.field_of_view),
-                                       min_range=float(msg.min_range),
-                                       max_range=float(msg.max_range))
-            if outcome in APPLIED and (newest is None or stamp > newest):
+            if msg.__class__ is not tuple:
+                msg = _range_fields(msg)
+            stamp, range_, fov, min_range, max_range = msg
+            outcome = add_range(stamp * 1e-9, sensor, range_, field_of_view=fov,
+                                min_range=min_range, max_range=max_range)
+            if outcome in applied and (newest is None or stamp > newest):
                 newest = stamp
             n_range += 1
         elif topic == odom_topic:
-            p = msg.pose.pose
-            q = p.orientation
-            yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
-            if mapper.add_odometry(_stamp_ns(msg.header) * 1e-9, float(p.position.x),
-                                   float(p.position.y), yaw) is None:
-                pose = (float(p.position.x), float(p.position.y), yaw)
+            if msg.__class__ is not tuple:
+                msg = _odometry_fields(msg)
+            stamp, x, y, qx, qy, qz, qw = msg
+            yaw = yaw_from_quaternion(qx, qy, qz, qw)
+            if mapper.add_odometry(stamp * 1e-9, x, y, yaw) is None:
+                pose = (x, y, yaw)
             n_odom += 1
         elif topic == truth_topic:
             yield TruthFrame(log_ns, truth_grid(msg), pose)
