@@ -360,10 +360,12 @@ class ScrollingGrid:
         lookup = self._lookup
         if lookup is not None:
             state = lookup.array
-            values = lookup.published(state if cells is None else state[cells])
+            values = lookup.published(state if cells is None else state.take(cells))
             if values is not None:
-                known = rule.known if cells is None else rule.known[cells]
-                np.copyto(values, -1, where=~known)
+                known = rule.known if cells is None else rule.known.take(cells)
+                values += 1                     # unknown cells -1, as in _published
+                values *= known
+                values -= 1
                 return values
             self._lookup = None
         if cells is None:
@@ -373,7 +375,7 @@ class ScrollingGrid:
         belief = self._belief_at(cells)
         if belief is None:
             return None
-        return _published(belief, rule.known[cells])
+        return _published(belief, rule.known.take(cells))
 
     def _belief_at(self, cells: np.ndarray) -> np.ndarray | None:
         # The rule's belief at `cells` alone, or None (for good) if its belief
@@ -403,8 +405,11 @@ def _published(belief: np.ndarray, known: np.ndarray) -> np.ndarray:
     np.rint(value, out=value)
     np.minimum(value, 100.0, out=value)
     np.maximum(value, 0.0, out=value)
+    # Unknown cells -1: value + 1 (exact, whole numbers) times known, minus 1.
+    value += 1.0
+    value *= known
     data = value.astype(np.int8)
-    data[~known] = -1
+    data -= 1
     return data
 
 
@@ -428,7 +433,7 @@ class _CellsOf:
         if isinstance(value, np.ndarray) and id(value) in self._state:
             self.read[name] = value
             given = self._values.get(id(value))
-            value = value[..., self._cells] if given is None else given
+            value = value.take(self._cells, axis=-1) if given is None else given
         else:
             self.read[name] = None
         self.__dict__[name] = value
