@@ -21,6 +21,7 @@ Topic names are compared with a leading ``/`` added where missing (``odom`` and
 from __future__ import annotations
 
 from contextlib import contextmanager
+import functools
 import math
 import os
 from pathlib import Path
@@ -40,7 +41,8 @@ from rosbags.typesys import get_typestore, Stores
 __all__ = [
     'BagError', 'BagWriter', 'FIELDS', 'MAP_QOS', 'OCCUPANCY_GRID', 'ODOMETRY', 'RANGE',
     'SENSOR_QOS', 'TYPESTORE', 'bag_info', 'grid_data_array', 'normalize_topic',
-    'normalize_type', 'ns_to_stamp', 'occupancy_grid_msg', 'odometry_fields', 'odometry_msg',
+    'normalize_type', 'ns_to_stamp', 'occupancy_grid_cdr', 'occupancy_grid_msg',
+    'odometry_fields', 'odometry_msg',
     'range_fields', 'range_msg', 'read_messages', 'stamp_to_ns',
 ]
 
@@ -166,6 +168,44 @@ def occupancy_grid_msg(stamp_ns: int, frame: str, origin_x: float, origin_y: flo
     info = _MapMetaData(map_load_time=ns_to_stamp(stamp_ns), resolution=float(resolution),
                         width=int(width), height=int(height), origin=origin)
     return _OccupancyGrid(header=_header(stamp_ns, frame), info=info, data=data.copy())
+
+
+def occupancy_grid_cdr(stamp_ns: int, frame: str, origin_x: float, origin_y: float,
+                       resolution: float, width: int, height: int, data_int8: Any, *,
+                       map_load_ns: int | None = None) -> bytes:
+    """
+    Serialise a ``nav_msgs/msg/OccupancyGrid`` straight to CDR (little endian).
+
+    The bytes are those of ``TYPESTORE.serialize_cdr(occupancy_grid_msg(...))``
+    with ``info.map_load_time`` at ``map_load_ns`` (``stamp_ns`` when None),
+    without building the message.
+
+    :raises ValueError: if the data does not hold ``width * height`` values.
+    """
+    data = np.ascontiguousarray(data_int8, dtype=np.int8).reshape(-1)
+    if data.size != int(width) * int(height):
+        raise ValueError(f'occupancy grid data has {data.size} values, expected '
+                         f'{int(width) * int(height)} ({width} x {height})')
+    name = frame.encode() + b'\x00'
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    load_sec, load_nanosec = (sec, nanosec) if map_load_ns is None else divmod(
+        int(map_load_ns), 1_000_000_000)
+    # After the header's frame_id: MapMetaData at a multiple of 4, its origin
+    # (float64) at a multiple of 8, then the data's length and bytes.
+    info = 12 + len(name)
+    pad4 = -info % 4
+    origin = info + pad4 + 20
+    pad8 = -origin % 8
+    head = _GRID_HEAD.pack(sec, nanosec, len(name))
+    meta = _GRID_META.pack(load_sec, load_nanosec, float(resolution), int(width), int(height))
+    pose = _GRID_POSE.pack(float(origin_x), float(origin_y), 0.0, 0.0, 0.0, 0.0, 1.0, data.size)
+    return b''.join((b'\x00\x01\x00\x00', head, name, b'\x00' * pad4, meta, b'\x00' * pad8,
+                     pose, data.tobytes()))
+
+
+_GRID_HEAD = struct.Struct('<iII')
+_GRID_META = struct.Struct('<iIfII')
+_GRID_POSE = struct.Struct('<7dI')
 
 
 # --------------------------------------------------------------------------- reading
@@ -532,6 +572,8 @@ class BagWriter:
             for key, value in self.custom_data.items():
                 writer.set_custom_data(str(key), str(value))
             writer.open()
+            if self.compression:
+                _fast_chunks(writer)
         except (OSError, WriterError) as error:
             shutil.rmtree(tmp, ignore_errors=True)
             raise BagError(f'cannot write bag {self.path}: {_one_line(error)}') from None
@@ -624,6 +666,26 @@ class BagWriter:
             os.replace(self.path, old)
         os.replace(tmp / self.path.name, self.path)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+#: The zstd level of the chunks: level 1 compresses grids and sonar logs faster than
+#: rosbags' default (3) and about as small.
+ZSTD_LEVEL = 1
+
+
+def _fast_chunks(writer: Writer) -> None:
+    # rosbags' MCAP storage compresses each chunk with `compressor(bytes)`;
+    # give it zstd at ZSTD_LEVEL (kept as is if rosbags works otherwise).
+    storage = getattr(writer, 'storage', None)
+    if getattr(storage, 'compression', None) != 'zstd' or not hasattr(storage, 'compressor'):
+        return
+    try:
+        from rosbags.rosbag2.storage_mcap import zstd
+        compress = zstd.compress
+        compress(b'', level=ZSTD_LEVEL)
+    except Exception:  # noqa: B902 - an unexpected rosbags: keep its compressor
+        return
+    storage.compressor = functools.partial(compress, level=ZSTD_LEVEL)
 
 
 def grid_data_array(msg: Any) -> np.ndarray:

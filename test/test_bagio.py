@@ -7,10 +7,10 @@ from pathlib import Path
 import re
 
 from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, FIELDS, MAP_QOS,
-                               normalize_topic, normalize_type, OCCUPANCY_GRID,
-                               occupancy_grid_msg, ODOMETRY, odometry_fields, odometry_msg, RANGE,
-                               range_fields, range_msg, read_messages, SENSOR_QOS, stamp_to_ns,
-                               TYPESTORE)
+                               normalize_topic, normalize_type, ns_to_stamp, OCCUPANCY_GRID,
+                               occupancy_grid_cdr, occupancy_grid_msg, ODOMETRY, odometry_fields,
+                               odometry_msg, RANGE, range_fields, range_msg, read_messages,
+                               SENSOR_QOS, stamp_to_ns, TYPESTORE)
 from hypothesis import given, settings, strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -437,3 +437,19 @@ def test_read_messages_with_fields_gives_the_same_values(tmp_path):
             assert values[:3] == (stamp_to_ns(msg.header.stamp), p.position.x, p.position.y)
         else:
             assert values.__msgtype__ == msg.__msgtype__
+
+
+@given(frame=frame_ids, width=st.integers(0, 9), height=st.integers(0, 7),
+       stamp=st.integers(0, 2**31 * 10**9 - 1), load=st.integers(0, 2**31 * 10**9 - 1),
+       origin=st.tuples(numbers, numbers), resolution=st.floats(0.0625, 10.0, width=32))
+@settings(max_examples=100, deadline=None)
+def test_grid_serialised_directly_is_the_serialised_message(frame, width, height, stamp, load,
+                                                            origin, resolution):
+    data = np.arange(width * height, dtype=np.int64) % 102 - 1
+    msg = occupancy_grid_msg(stamp, frame, origin[0], origin[1], resolution, width, height, data)
+    msg.info.map_load_time = ns_to_stamp(load)
+    expected = bytes(TYPESTORE.serialize_cdr(msg, OCCUPANCY_GRID))
+    assert occupancy_grid_cdr(stamp, frame, origin[0], origin[1], resolution, width, height,
+                              data, map_load_ns=load) == expected
+    with pytest.raises(ValueError, match='values, expected'):
+        occupancy_grid_cdr(stamp, frame, 0.0, 0.0, 0.05, width + 1, height + 1, data)

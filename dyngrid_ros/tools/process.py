@@ -21,7 +21,7 @@ import time
 from typing import Any, Callable, Sequence
 
 from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, normalize_topic, normalize_type,
-                               ns_to_stamp, OCCUPANCY_GRID, occupancy_grid_msg)
+                               OCCUPANCY_GRID, occupancy_grid_cdr)
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.params import ParamError
 from dyngrid_ros.rules import RULES
@@ -295,10 +295,11 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
                                 info=info):
                 if isinstance(frame, MapFrame):
                     g = frame.grid
-                    msg = occupancy_grid_msg(frame.header_ns, frame_id, g.origin_x, g.origin_y,
-                                             g.resolution, g.width, g.height, g.data)
-                    msg.info.map_load_time = ns_to_stamp(frame.stamp_ns)
-                    writer.write(MAP_TOPIC, frame.stamp_ns, msg)
+                    # Serialised directly: the bytes of occupancy_grid_msg's message.
+                    cdr = occupancy_grid_cdr(frame.header_ns, frame_id, g.origin_x, g.origin_y,
+                                             g.resolution, g.width, g.height, g.data,
+                                             map_load_ns=frame.stamp_ns)
+                    writer.write_raw(MAP_TOPIC, frame.stamp_ns, cdr)
                     frames += 1
                 if scorer is not None:
                     scorer.add(frame)
