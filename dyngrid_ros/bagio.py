@@ -27,6 +27,7 @@ import os
 from pathlib import Path
 import shutil
 import struct
+import threading
 from typing import Any, Callable, Iterator, Mapping, Sequence
 import uuid
 
@@ -441,7 +442,7 @@ def read_messages(path: str | os.PathLike[str], topics: Mapping[str, str] | None
         topic or a topic of the wrong type, also while iterating.
     """
     path = Path(path)
-    reader = _open_reader(path)
+    reader = _take_kept(path) or _open_reader(path)
     try:
         if reader.message_count == 0:
             raise BagError(f'bag {path} is empty (no messages)')
@@ -493,6 +494,7 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     path = Path(path)
     reader = _open_reader(path)
+    kept = False
     try:
         count = reader.message_count
         topics = {name: {'type': info.msgtype, 'count': info.msgcount}
@@ -504,19 +506,70 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         for sub in reader.readers:
             metadata = getattr(getattr(sub, 'storage', None), 'metadata', None)
             custom.update(getattr(metadata, 'custom', None) or {})
+        kept = _keep(path, reader)
     except BagError:
         raise
     except Exception as error:  # noqa: B902
         raise BagError(f'cannot read bag {path}: truncated or corrupt '
                        f'({_one_line(error)})') from None
     finally:
-        try:
-            reader.close()
-        except Exception:  # noqa: B902
-            pass
+        if not kept:
+            _close(reader)
     return {'path': str(path), 'topics': topics, 'message_count': count,
             'start_ns': start, 'end_ns': end, 'start': start * 1e-9, 'end': end * 1e-9,
             'duration': (end - start) * 1e-9, 'custom_data': custom}
+
+
+# The reader bag_info opened last stays open for a read_messages of the same,
+# unchanged bag (opening one parses its metadata: tens of milliseconds).
+_KEPT: list[tuple[tuple, AnyReader]] = []
+_KEPT_LOCK = threading.Lock()
+
+
+def _signature(path: Path) -> tuple | None:
+    """Identify a bag's files as they are now (None if they cannot be listed)."""
+    try:
+        files = sorted(path.iterdir()) if path.is_dir() else [path]
+        stats = [(f.name, f.stat()) for f in files]
+        return (str(path.resolve()),) + tuple(
+            (name, st.st_ino, st.st_size, st.st_mtime_ns) for name, st in stats)
+    except OSError:
+        return None
+
+
+def _close(reader: AnyReader) -> None:
+    try:
+        reader.close()
+    except Exception:  # noqa: B902 - closing a broken bag must not hide the real error
+        pass
+
+
+def _keep(path: Path, reader: AnyReader) -> bool:
+    """Keep ``reader`` open for the next :func:`read_messages` of ``path``."""
+    key = _signature(path)
+    if key is None:
+        return False
+    with _KEPT_LOCK:
+        old = _KEPT[:]
+        _KEPT[:] = [(key, reader)]
+    for _, other in old:
+        _close(other)
+    return True
+
+
+def _take_kept(path: Path) -> AnyReader | None:
+    """Give the reader kept for ``path`` if its files did not change since; else None."""
+    with _KEPT_LOCK:
+        if not _KEPT:
+            return None
+        (key, reader), = _KEPT
+        if key[0] != str(path.resolve()):
+            return None
+        _KEPT.clear()
+    if key != _signature(path):
+        _close(reader)                    # the bag changed since: open it afresh
+        return None
+    return reader
 
 
 # --------------------------------------------------------------------------- writing

@@ -38,7 +38,7 @@ import numpy as np
 __all__ = ['ScrollingGrid', 'cells_per_side', 'margin_for']
 
 #: Fraction of the buffer's cells from which pending changes are recomputed whole.
-_WHOLE_FRACTION = 0.25
+_WHOLE_FRACTION = 0.5
 
 
 def cells_per_side(size: float, resolution: float) -> int:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import re
+import shutil
 
 from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, FIELDS, MAP_QOS,
                                normalize_topic, normalize_type, ns_to_stamp, OCCUPANCY_GRID,
@@ -453,3 +454,23 @@ def test_grid_serialised_directly_is_the_serialised_message(frame, width, height
                               data, map_load_ns=load) == expected
     with pytest.raises(ValueError, match='values, expected'):
         occupancy_grid_cdr(stamp, frame, 0.0, 0.0, 0.05, width + 1, height + 1, data)
+
+
+def test_a_bag_changed_after_bag_info_is_read_afresh(tmp_path):
+    path = tmp_path / 'bag'
+    messages = _messages()
+    _write(path, messages)
+    assert bag_info(path)['message_count'] == len(messages)
+    with read_messages(path) as read:                 # the reader bag_info opened
+        assert len(list(read)) == len(messages)
+    bag_info(path)
+    shutil.rmtree(path)
+    _write(path, messages[:7])
+    with read_messages(path) as read:
+        assert len(list(read)) == 7
+    bag_info(path)
+    mcap = next(path.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[:len(mcap.read_bytes()) // 2])
+    with pytest.raises(BagError, match='truncated or corrupt'):
+        with read_messages(path) as read:
+            list(read)
