@@ -462,18 +462,103 @@ def read_messages(path: str | os.PathLike[str], topics: Mapping[str, str] | None
             pass
 
 
+_RECORD = struct.Struct('<BQ')
+_MESSAGE = struct.Struct('<HIQQ')
+
+
+def _mcap_messages(reader: AnyReader, connections: list[Any]) -> Iterator[tuple] | None:
+    """
+    Read as ``reader.messages(connections=connections)`` does, straight from the MCAP chunks.
+
+    The same ``(connection, log_time, rawdata)`` in the same order (by log
+    time, stably within a chunk, chunk by chunk), with less work per message.
+    Only for one rosbag2 directory with one indexed MCAP file whose chunks do
+    not overlap in time; None for anything else (then use ``reader.messages``).
+    """
+    try:
+        from rosbags.rosbag2 import Reader as Reader2
+        from rosbags.rosbag2.storage_mcap import decompress, McapReader
+        if len(reader.readers) != 1 or not isinstance(reader.readers[0], Reader2):
+            return None
+        storage = reader.readers[0].storage
+        storages = getattr(storage, 'storages', None)
+        metadata = getattr(storage, 'metadata', None)
+        if (not storages or len(storages) != 1 or not isinstance(storages[0], McapReader)
+                or getattr(metadata, 'compression_mode', 'message') == 'message'):
+            return None
+        mcap = storages[0]
+        if not mcap.chunks or mcap.bio is None:
+            return None
+        # Channel id -> connection, matched as rosbags' DirectoryReader matches them.
+        channels: dict[int, Any] = {}
+        for x in mcap.connections:
+            for y in connections:
+                if (y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
+                        and (not x.digest or not y.digest or y.digest == x.digest)):
+                    channels[x.id] = y
+                    break
+        chunks = sorted((c for c in mcap.chunks
+                         if any(c.channel_count.get(cid, 0) for cid in channels)),
+                        key=lambda c: c.chunk_start_offset)
+        for before, after in zip(chunks, chunks[1:]):
+            if after.message_start_time < before.message_end_time:
+                return None             # overlapping chunks: rosbags merges them
+    except Exception:  # noqa: B902 - rosbags' internals are not as expected
+        return None
+    return _chunk_messages(mcap.bio, chunks, channels, decompress)
+
+
+def _chunk_messages(bio: Any, chunks: list[Any], channels: dict[int, Any],
+                    decompress: Callable[..., bytes]) -> Iterator[tuple]:
+    record, message = _RECORD.unpack_from, _MESSAGE.unpack_from
+    for chunk in chunks:
+        # The chunk record: opcode and length (9 bytes), start and end time,
+        # uncompressed size (24), crc (4), compression (4 + n), size (8), data.
+        bio.seek(chunk.chunk_start_offset + 9 + 24)
+        (crc,) = struct.unpack('<I', bio.read(4))
+        bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
+        data = bio.read(chunk.compressed_size)
+        if len(data) != chunk.compressed_size:
+            raise BagError('chunk shorter than its index says')
+        raw = decompress(data, chunk.compression, chunk.uncompressed_size, crc)
+        start, stop = chunk.message_start_time, chunk.message_end_time + 1
+        found = []
+        pos, size = 0, len(raw)
+        while pos < size:
+            op, length = record(raw, pos)
+            body = pos + 9
+            pos = body + length
+            if pos > size:
+                raise BagError('record longer than its chunk')
+            if op == 0x05:
+                channel, _, log_time, _ = message(raw, body)
+                connection = channels.get(channel)
+                if connection is not None and start <= log_time < stop:
+                    found.append((log_time, connection, raw[body + 22:pos]))
+        found.sort(key=_first)
+        for log_time, connection, rawdata in found:
+            yield connection, log_time, rawdata
+
+
+def _first(item: tuple) -> Any:
+    return item[0]
+
+
 def _iterate(reader: AnyReader, path: Path, connections: list[Any],
              decoders: dict[int, _Decoder], decode: dict[int, Callable[[Any], Any]],
              raw: bool) -> Iterator[tuple]:
     if not connections:
         return
     try:
+        source = _mcap_messages(reader, connections)
+        if source is None:
+            source = reader.messages(connections=connections)
         if raw:
-            for connection, log_time, rawdata in reader.messages(connections=connections):
+            for connection, log_time, rawdata in source:
                 key = id(connection)
                 yield connection.topic, log_time, decoders[key].msgtype, decode[key](rawdata)
         else:
-            for connection, log_time, rawdata in reader.messages(connections=connections):
+            for connection, log_time, rawdata in source:
                 yield connection.topic, log_time, decode[id(connection)](rawdata)
     except (GeneratorExit, KeyboardInterrupt, BagError):
         raise

@@ -474,3 +474,50 @@ def test_a_bag_changed_after_bag_info_is_read_afresh(tmp_path):
     with pytest.raises(BagError, match='truncated or corrupt'):
         with read_messages(path) as read:
             list(read)
+
+
+@pytest.mark.parametrize('order', ['sorted', 'shuffled', 'reversed'])
+def test_reading_the_chunks_directly_gives_what_rosbags_gives(tmp_path, order):
+    from rosbags.highlevel import AnyReader
+    from dyngrid_ros.bagio import _mcap_messages
+    # Grids of 200 kB: several chunks; out of order within and across chunks too.
+    rng = np.random.default_rng(4)
+    messages = []
+    for k in range(40):
+        t = T0 + k * 10_000_000
+        messages.append(('/odom', t, odometry_msg(t, 0.1 * k, 0.0, 0.0, 0.0, 0.0)))
+        if k % 3 == 0:
+            messages.append(('/ground_truth', t + 1, occupancy_grid_msg(
+                t, 'odom', 0.0, 0.0, 0.05, 500, 400, rng.integers(-1, 101, 200_000))))
+        messages.append(('/sonar_0', t, range_msg(t, 'sonar_0', 1.0 + k, 0.5, 0.1, 5.0)))
+    if order == 'sorted':
+        messages.sort(key=lambda m: m[1])
+    elif order == 'shuffled':
+        messages = [messages[i] for i in rng.permutation(len(messages))]
+    elif order == 'reversed':
+        messages = messages[::-1]
+    _write(tmp_path / 'bag', messages)
+    with AnyReader([tmp_path / 'bag'], default_typestore=TYPESTORE) as reader:
+        for topics in ({'/odom', '/sonar_0', '/ground_truth'}, {'/sonar_0'}):
+            selected = [c for c in reader.connections if c.topic in topics]
+            expected = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(selected)]
+            direct = _mcap_messages(reader, selected)
+            if order == 'sorted':
+                assert direct is not None
+            if direct is not None:
+                assert [(c.topic, t, bytes(d)) for c, t, d in direct] == expected
+    with read_messages(tmp_path / 'bag', fields=FIELDS) as read:
+        assert [t for _, t, _ in read] == sorted(t for _, t, _ in messages)
+
+
+def test_one_chunk_out_of_order_is_read_directly_in_rosbags_order(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from dyngrid_ros.bagio import _mcap_messages
+    messages = _messages()
+    rng = np.random.default_rng(2)
+    _write(tmp_path / 'bag', [messages[i] for i in rng.permutation(len(messages))])
+    with AnyReader([tmp_path / 'bag'], default_typestore=TYPESTORE) as reader:
+        expected = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(reader.connections)]
+        direct = _mcap_messages(reader, reader.connections)
+        assert direct is not None
+        assert [(c.topic, t, bytes(d)) for c, t, d in direct] == expected
