@@ -201,7 +201,7 @@ def occupancy_grid_cdr(stamp_ns: int, frame: str, origin_x: float, origin_y: flo
     meta = _GRID_META.pack(load_sec, load_nanosec, float(resolution), int(width), int(height))
     pose = _GRID_POSE.pack(float(origin_x), float(origin_y), 0.0, 0.0, 0.0, 0.0, 1.0, data.size)
     return b''.join((b'\x00\x01\x00\x00', head, name, b'\x00' * pad4, meta, b'\x00' * pad8,
-                     pose, data.tobytes()))
+                     pose, memoryview(data).cast('B')))
 
 
 _GRID_HEAD = struct.Struct('<iII')
