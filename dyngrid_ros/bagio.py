@@ -519,7 +519,7 @@ def _chunk_messages(bio: Any, chunks: list[Any], channels: dict[int, Any],
         bio.seek(chunk.chunk_start_offset + 9 + 40 + len(chunk.compression))
         data = bio.read(chunk.compressed_size)
         if len(data) != chunk.compressed_size:
-            raise BagError('chunk shorter than its index says')
+            raise ValueError('chunk shorter than its index says')
         raw = decompress(data, chunk.compression, chunk.uncompressed_size, crc)
         start, stop = chunk.message_start_time, chunk.message_end_time + 1
         found = []
@@ -529,7 +529,7 @@ def _chunk_messages(bio: Any, chunks: list[Any], channels: dict[int, Any],
             body = pos + 9
             pos = body + length
             if pos > size:
-                raise BagError('record longer than its chunk')
+                raise ValueError('record longer than its chunk')
             if op == 0x05:
                 channel, _, log_time, _ = message(raw, body)
                 connection = channels.get(channel)
