@@ -9,7 +9,10 @@
 3. Draw the last live map beside the ground truth: ``DIR/demo_map.png``, and
    say how well it agrees with the offline replay of the same bag.
 4. Compare all six rules offline on the scene: the table on stdout,
-   ``DIR/compare.json`` and ``DIR/compare.png``.
+   ``DIR/compare.json`` and ``DIR/compare.png``; then once more with
+   ``sonar.clear_on_max_reading:=false``, the trade-off that matters most on
+   sonar (no-echo readings at grazing incidence wipe walls from the map):
+   ``DIR/compare_no_clear.json``.
 5. The single-cell dynamics of the paper's figures, ``DIR/dynamics``.
 
 Every child process runs on a private ``ROS_DOMAIN_ID`` (unless one is set)
@@ -171,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
     from dyngrid_ros.config import MapperConfig
     from dyngrid_ros.render import Snapshot, render_png
     from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    from dyngrid_ros.rules import RULES
     from dyngrid_ros.tools.compare import compare, format_table, plot_comparison, \
         results_json, write_json
     import numpy as np
@@ -217,12 +221,31 @@ def run(args: argparse.Namespace) -> int:
          f'to the offline replay)')
 
     _say(f'[4/5] comparison of all rules on {bag} (offline, bag time):')
-    results = compare(bag, ['probabilistic', 'evidence', 'fuzzy', 'histogramic',
-                            'differential', 'majority'])
+    results = compare(bag, list(RULES))
     print(format_table(results), flush=True)
     json_path = write_json(out / 'compare.json', results_json(bag, results))
     plot_path = plot_comparison(out / 'compare.png', results, title=f'{bag.name}')
     _say(f'      {json_path}, {plot_path}')
+    _say('      the same with sonar.clear_on_max_reading:=false (no-echo readings ignored '
+         'instead of clearing their cone):')
+    no_clear = compare(bag, list(results), params=['sonar.clear_on_max_reading=false'])
+    print(format_table(no_clear), flush=True)
+    _say(f'      {write_json(out / "compare_no_clear.json", results_json(bag, no_clear))}')
+    quiet = MapperConfig.from_parameters({'rule': RULE, 'sonar.clear_on_max_reading': False})
+    final = None
+    for frame in replay(bag, quiet, plan=TopicPlan.from_config(quiet)):
+        if isinstance(frame, MapFrame):
+            final = frame
+    if final is not None:
+        grid = final.grid
+        data = np.asarray(grid.data, dtype=np.int8).reshape(grid.height, grid.width)
+        x0, y0, res = grid.origin_x, grid.origin_y, grid.resolution
+        second = render_png(
+            out / 'demo_map_no_clear.png',
+            Snapshot(0.0, data, (x0, x0 + grid.width * res, y0, y0 + grid.height * res),
+                     final.pose, truth_part),
+            title=f'offline {RULE} map, sonar.clear_on_max_reading:=false')
+        _say(f'      {second}')
 
     dynamics_dir = out / 'dynamics'
     try:
