@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 import functools
+import inspect
 import math
 import os
 from pathlib import Path
@@ -503,6 +504,15 @@ def _mcap_messages(reader: AnyReader, connections: list[Any]) -> Iterator[tuple]
         for before, after in zip(chunks, chunks[1:]):
             if after.message_start_time < before.message_end_time:
                 return None             # overlapping chunks: rosbags merges them
+        # What _chunk_messages uses, so that a different rosbags is not taken
+        # for a corrupt bag halfway through.
+        for chunk in chunks:
+            if not (isinstance(chunk.compression, str) and chunk.compressed_size >= 0
+                    and chunk.uncompressed_size >= 0):
+                return None
+        if list(inspect.signature(decompress).parameters) != ['data', 'compression', 'size',
+                                                              'crc']:
+            return None
     except Exception:  # noqa: B902 - rosbags' internals are not as expected
         return None
     return _chunk_messages(mcap.bio, chunks, channels, decompress)
