@@ -110,6 +110,7 @@ class ScrollingGrid:
         self._by_cells = True
         self._lookup: _Lookup | None = None
         self._lookup_tried = False
+        self._whole_scratch: np.ndarray | None = None
 
     # -- geometry -----------------------------------------------------------
 
@@ -339,7 +340,7 @@ class ScrollingGrid:
             self._pending = []
             self._pending_count = 0
             self._stale = False
-            self._pub[:] = self._values(None)
+            self._whole()
             return
         if not self._pending:
             return
@@ -349,33 +350,48 @@ class ScrollingGrid:
         self._pending_count = 0
         values = self._values(cells)
         if values is None:
-            self._pub[:] = self._values(None)
+            self._whole()
         else:
             self._pub[cells] = values
 
-    def _values(self, cells: np.ndarray | None) -> np.ndarray | None:
-        # Published values of `cells` (None: every buffer cell); None when the
-        # rule's belief cannot be evaluated on some cells only.
+    def _whole(self) -> None:
+        # Recompute the published value of every buffer cell, into _pub.
         rule = self.rule
-        lookup = self._lookup
+        lookup = self._table()
         if lookup is not None:
-            state = lookup.array
-            values = lookup.published(state if cells is None else state.take(cells))
+            values = lookup.published(lookup.array)
             if values is not None:
-                known = rule.known if cells is None else rule.known.take(cells)
-                values += 1                     # unknown cells -1, as in _published
-                values *= known
-                values -= 1
-                return values
+                _unknown_to_minus_one(values, rule.known)
+                self._pub[:] = values
+                return
             self._lookup = None
-        if cells is None:
-            return _published(rule.belief(), rule.known)
+        if self._whole_scratch is None:
+            self._whole_scratch = np.empty(len(self._pub), np.float64)
+        _published(rule.belief(), rule.known, self._whole_scratch, self._pub)
+
+    def _values(self, cells: np.ndarray) -> np.ndarray | None:
+        # Published values of `cells`; None when the rule's belief cannot be
+        # evaluated on some cells only.
+        rule = self.rule
+        lookup = self._table()
+        if lookup is not None:
+            values = lookup.published(lookup.array.take(cells))
+            if values is not None:
+                return _unknown_to_minus_one(values, rule.known.take(cells))
+            self._lookup = None
         if not self._by_cells:
             return None
         belief = self._belief_at(cells)
         if belief is None:
             return None
         return _published(belief, rule.known.take(cells))
+
+    def _table(self) -> _Lookup | None:
+        # The rule's table of published values, if its belief allows one.
+        if not self._lookup_tried and self._by_cells:
+            # Evaluating the belief on one cell tells what it reads (see _Lookup).
+            self._belief_at(np.zeros(1, np.intp))
+        return self._lookup
 
     def _belief_at(self, cells: np.ndarray) -> np.ndarray | None:
         # The rule's belief at `cells` alone, or None (for good) if its belief
@@ -398,9 +414,22 @@ class ScrollingGrid:
         return None
 
 
-def _published(belief: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """Compute the published values (int8) of cells with ``belief`` and ``known`` (SPEC §2)."""
-    value = belief * 50.0
+def _unknown_to_minus_one(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Set the published value (int8, in place) of the cells not known to -1."""
+    values += 1                             # exact: 0..100 becomes 1..101
+    values *= known
+    values -= 1
+    return values
+
+
+def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None = None,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """
+    Compute the published values (int8) of cells with ``belief`` and ``known`` (SPEC §2).
+
+    ``scratch`` (float64) and ``out`` (int8), of the cells' shape, spare allocations.
+    """
+    value = np.multiply(belief, 50.0, out=scratch)
     value += 50.0
     np.rint(value, out=value)
     np.minimum(value, 100.0, out=value)
@@ -408,9 +437,12 @@ def _published(belief: np.ndarray, known: np.ndarray) -> np.ndarray:
     # Unknown cells -1: value + 1 (exact, whole numbers) times known, minus 1.
     value += 1.0
     value *= known
-    data = value.astype(np.int8)
-    data -= 1
-    return data
+    if out is None:
+        out = value.astype(np.int8)
+    else:
+        np.copyto(out, value, casting='unsafe')
+    out -= 1
+    return out
 
 
 class _CellsOf:
@@ -482,7 +514,7 @@ class _Lookup:
             return None
         if values is None:
             return None
-        np.copyto(values, -1, where=~rule.known)
+        _unknown_to_minus_one(values, rule.known)
         return lookup if np.array_equal(values, expected) else None
 
     def _evaluate(self, codes: np.ndarray) -> np.ndarray:
