@@ -9,7 +9,12 @@ Messages are taken in the bag's order (log time, the order in which
 - ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_range(header stamp,
   i, range, field_of_view=, min_range=, max_range=)``;
 - ``nav_msgs/msg/Odometry``: ``add_odometry(header stamp, x, y, yaw)`` with the
-  yaw of the orientation quaternion.
+  yaw of the orientation quaternion;
+- a RosAria sonar cloud (``sensor_msgs/msg/PointCloud`` or ``PointCloud2``
+  on :attr:`TopicPlan.cloud`, as ROS 1 Pioneer logs hold it): first turned
+  into one Range message per transducer by
+  :func:`dyngrid_ros.rosaria.expand_clouds` (the same function
+  ``dyngrid convert`` writes its bag with), then applied as above.
 
 Timers, mirroring the node (``dyngrid_ros/node.py``) with ``use_sim_time:=true``:
 the node creates its two timers, publishing every ``1 / publish_rate`` first
@@ -47,6 +52,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.mapper import APPLIED, Mapper
+from dyngrid_ros.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format, expand_clouds
 import numpy as np
 
 __all__ = ['MapFrame', 'RANGE_TYPE', 'ODOMETRY_TYPE', 'GRID_TYPE', 'ReplayError', 'TruthFrame',
@@ -161,28 +167,78 @@ class TopicPlan:
     :ivar sonars: Bag topic name -> sensor index.
     :ivar odom: Bag topic of the odometry.
     :ivar truth: Bag topic of the ground truth, or None to ignore it.
+    :ivar cloud: Bag topic of a RosAria sonar cloud (PointCloud or
+        PointCloud2) to read instead of the sonar topics, or None; its
+        readings go to the mapper as if they came on the sonar topics.
+    :ivar converter: The :class:`~dyngrid_ros.rosaria.CloudConverter` of the
+        cloud (its ``stats`` count what became of the points).
 
     """
 
     sonars: dict[str, int]
     odom: str
     truth: str | None
+    cloud: str | None = None
+    converter: CloudConverter | None = None
 
     @classmethod
     def from_config(cls, config: MapperConfig, *, namespace: str = '/',
-                    truth: str | None = GROUND_TRUTH_TOPIC) -> TopicPlan:
+                    truth: str | None = GROUND_TRUTH_TOPIC, cloud: str | None = None,
+                    converter: CloudConverter | None = None) -> TopicPlan:
+        """
+        Resolve the config's topics; with ``cloud``, read the sonar from that cloud topic.
+
+        ``converter`` defaults to one for the config's ring, with the Pioneer's
+        5 m maximum range and the config's field of view (else 30°).
+        """
         sonars = {resolve_topic(t, namespace): i for i, t in enumerate(config.sonar_topics)}
-        return cls(sonars, resolve_topic(config.odom_topic, namespace), truth)
+        if cloud is not None:
+            cloud = resolve_topic(cloud, namespace)
+            if converter is None:
+                fov = config.sonar.field_of_view
+                converter = (CloudConverter(config.sensors, field_of_view=fov) if fov
+                             else CloudConverter(config.sensors))
+        return cls(sonars, resolve_topic(config.odom_topic, namespace), truth, cloud,
+                   converter if cloud is not None else None)
+
+    def for_bag(self, topic_types: dict[str, str], *, sonar_format: str = 'auto',
+                cloud: str, config: MapperConfig, converter: CloudConverter | None = None,
+                odom_fallback: str | None = None) -> TopicPlan:
+        """
+        Give the plan to read a bag whose sonar may come as a RosAria cloud.
+
+        ``sonar_format`` ``range`` keeps this plan, ``pointcloud`` reads
+        ``cloud``, ``auto`` reads ``cloud`` when the bag has none of the sonar
+        topics and carries a cloud there. When the cloud is read and the bag
+        lacks :attr:`odom` but has ``odom_fallback`` (RosAria's
+        ``/RosAria/pose``), the odometry comes from there.
+
+        :raises BagError: for a cloud topic missing or of the wrong type (one line).
+        """
+        fmt = sonar_format
+        if fmt == 'auto' and resolve_topic(cloud) not in topic_types:
+            fmt = 'range'
+        fmt = detect_sonar_format(topic_types, cloud_topic=cloud, range_topics=list(self.sonars),
+                                  requested=fmt)
+        if fmt == 'range':
+            return self
+        odom = self.odom
+        if odom not in topic_types and odom_fallback and odom_fallback in topic_types:
+            odom = odom_fallback
+        plan = TopicPlan.from_config(config, truth=self.truth, cloud=cloud, converter=converter)
+        return TopicPlan(self.sonars, odom, self.truth, plan.cloud, plan.converter)
 
     @property
     def topics(self) -> list[str]:
         """Every topic the replay reads."""
-        names = list(self.sonars) + [self.odom]
+        names = ([self.cloud] if self.cloud else list(self.sonars)) + [self.odom]
         return names + ([self.truth] if self.truth else [])
 
     def expected_type(self, topic: str) -> str | None:
         if topic in self.sonars:
             return RANGE_TYPE
+        if topic == self.cloud:
+            return ' or '.join(CLOUD_TYPES)
         if topic == self.odom:
             return ODOMETRY_TYPE
         if topic == self.truth:
@@ -201,10 +257,15 @@ class TopicPlan:
         counts = counts or {}
         for topic, kind in sorted(topic_types.items()):
             want = self.expected_type(topic)
-            if want is not None and kind != want:
+            if topic == self.cloud:
+                if kind not in CLOUD_TYPES:
+                    raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
+            elif want is not None and kind != want and not (self.cloud and topic in self.sonars):
                 raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
-        present = [t for t in self.sonars if t in topic_types and counts.get(t, 1) > 0]
-        if not present:
+        if self.cloud:
+            if self.cloud not in topic_types or counts.get(self.cloud, 1) == 0:
+                raise ReplayError(f'no sonar messages: topic {self.cloud} is not in the bag')
+        elif not [t for t in self.sonars if t in topic_types and counts.get(t, 1) > 0]:
             raise ReplayError(
                 f'no sonar messages: none of the {len(self.sonars)} sonar topics '
                 f'({_span(list(self.sonars))}) is in the bag')
@@ -222,7 +283,10 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
     topics = info['topics']
     plan.check({t: normalize_type(v['type']) for t, v in topics.items()},
                {t: v['count'] for t, v in topics.items()})
-    optional = {t: RANGE_TYPE for t in plan.sonars}
+    if plan.cloud:
+        optional = {plan.cloud: normalize_type(topics[plan.cloud]['type'])}
+    else:
+        optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
     # Ranges and odometry come as the few fields the mapper takes (see replay_messages).
@@ -251,7 +315,15 @@ def load_messages(path: Any, plan: TopicPlan) -> list[tuple[str, int, Any]]:
         wrong types.
     """
     with _open(path, plan) as messages:
-        return list(messages)
+        return list(_expanded(messages, plan))
+
+
+def _expanded(messages: Iterable[tuple[str, int, Any]], plan: TopicPlan
+              ) -> Iterable[tuple[str, int, Any]]:
+    """Turn the plan's clouds (if any) into Range readings, in the stream."""
+    if not plan.cloud:
+        return messages
+    return expand_clouds(messages, plan.cloud, plan.converter, list(plan.sonars))
 
 
 def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
@@ -289,9 +361,12 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     :param mapper: The mapper to feed (a new one from ``config`` by default);
         after the generator is exhausted it holds the final state and counts.
     :raises ReplayError: if a topic carries the wrong message type, or when
-        the log has no odometry or no sonar message at all.
+        the log has no odometry or no sonar message at all
+        (:class:`~dyngrid_ros.rosaria.CloudError` for a cloud that cannot be
+        read or a log of clouds that does not fit the ring).
     """
     plan = plan or TopicPlan.from_config(config)
+    messages = _expanded(messages, plan)
     mapper = mapper if mapper is not None else Mapper(config)
     sonars = plan.sonars
     odom_topic = plan.odom
