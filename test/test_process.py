@@ -198,13 +198,14 @@ def test_every_bad_bag_gives_one_line_and_leaves_nothing(capsys, tmp_path, tmp_p
         assert word in lines[0], (what, lines[0])
         assert 'Traceback' not in err
         assert list(outputs.iterdir()) == [], (what, list(outputs.iterdir()))
-    # No ground truth for --metrics: refused before anything is written.
+    # No ground truth: --metrics would give the path metrics (issue 6), but this
+    # bag is too short for a single map: refused, nothing written.
     no_truth = _bag_with(bad_dir / 'no_truth', {'/odom': ODOMETRY, '/sonar_0': RANGE}, [
         ('/odom', 10 ** 12, odometry_msg(10 ** 12, 0, 0, 0, 0, 0)),
         ('/sonar_0', 10 ** 12, range_msg(10 ** 12, 's', 1, 0.5, 0.1, 5))])
     status, _, err = _run(capsys, 'process', str(no_truth), '--out', str(outputs / 'out'),
                           '--metrics', str(outputs / 'm.json'))
-    assert status == 1 and '/ground_truth' in err
+    assert status == 1 and 'too short' in err
     assert list(outputs.iterdir()) == []
 
 

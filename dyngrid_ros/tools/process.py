@@ -2,8 +2,12 @@
 ``dyngrid process``: replay a sonar bag through the mapper offline, on bag time.
 
 Writes ``/local_map`` (nav_msgs/msg/OccupancyGrid at ``publish_rate``) to an
-MCAP rosbag2 directory, and optionally the scene metrics (JSON) and a picture
-(PNG: the final map beside the ground truth; GIF: the whole run). Every output
+MCAP rosbag2 directory, and optionally the metrics (JSON: the scene metrics
+against the ground truth where the bag has it, else the path metrics:
+obstacles shown under the robot, occupied among known cells) and a picture
+(PNG: the final map beside the ground truth; GIF: the whole run). The sonar
+comes as Range topics or, in ROS 1 Pioneer logs, as RosAria's sonar cloud
+(``--sonar-format``, ``--sonar-topic``; detected from the bag by default). Every output
 is complete or absent: the bag is written under a temporary name and renamed
 at the end, the metrics and picture are renamed into place only after it; an
 error or Ctrl-C leaves nothing behind.
@@ -13,7 +17,9 @@ from __future__ import annotations
 
 import argparse
 from contextlib import ExitStack
+from dataclasses import replace
 import json
+import math
 import os
 from pathlib import Path
 import sys
@@ -24,6 +30,8 @@ from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, normalize_topic, n
                                OCCUPANCY_GRID, occupancy_grid_cdr)
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.params import ParamError
+from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CloudOptions, DEFAULT_CLOUD_TOPIC,
+                                 DEFAULT_ODOM_TOPIC, SONAR_FORMATS)
 from dyngrid_ros.rules import RULES
 import yaml
 
@@ -92,6 +100,52 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
     parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
     parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
                         help='the ground-truth grid topic for metrics (default /ground_truth)')
+    group = parser.add_argument_group(
+        'RosAria sonar clouds (ROS 1 Pioneer logs)',
+        'One sensor_msgs/PointCloud (or PointCloud2) per ring cycle, one point per '
+        'transducer in ring order (see dyngrid_ros/rosaria.py); the odometry falls back to '
+        f'{DEFAULT_ODOM_TOPIC} when the bag lacks --odom-topic.')
+    group.add_argument('--sonar-format', choices=SONAR_FORMATS, default='auto',
+                       help='range (the sonar topics), pointcloud (--sonar-topic) or auto '
+                            '(the sonar topics if present, else the cloud; default)')
+    group.add_argument('--sonar-topic', '--cloud-topic', dest='cloud_topic',
+                       default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
+                       help=f'the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    group.add_argument('--max-range', type=float, default=5.0, metavar='M',
+                       help='the driver\'s maximum range: a point at it is "no echo" (default 5)')
+    group.add_argument('--axis-tolerance', type=float, default=math.degrees(AXIS_TOLERANCE),
+                       metavar='DEG', help="largest angle of a point off its transducer's "
+                                           'axis (default 10)')
+
+
+def cloud_options(args: argparse.Namespace) -> CloudOptions:
+    """Give the :class:`~dyngrid_ros.rosaria.CloudOptions` of the parsed arguments."""
+    # RosAria's odometry topic stands in only when --odom-topic was not given.
+    fallback = DEFAULT_ODOM_TOPIC if getattr(args, 'odom_topic', None) is None else ''
+    return CloudOptions(sonar_format=args.sonar_format, cloud_topic=args.cloud_topic,
+                        odom_fallback=fallback, max_range=args.max_range,
+                        tolerance=math.radians(args.axis_tolerance))
+
+
+def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None = None,
+               sonar: CloudOptions | None = None) -> Any:
+    """
+    Give the replay's topic plan for a bag: its sonar topics, or its RosAria cloud.
+
+    :raises BagError: naming missing topics or wrong types (before anything is read).
+    """
+    from dyngrid_ros.replay import TopicPlan
+    sonar = sonar or CloudOptions()
+    types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
+    counts = {t: v['count'] for t, v in info['topics'].items()}
+    plan = TopicPlan.from_config(config, truth=truth)
+    if sonar.sonar_format != 'range':
+        plan = plan.for_bag(types, sonar_format=sonar.sonar_format, cloud=sonar.cloud_topic,
+                            config=config, odom_fallback=sonar.odom_fallback,
+                            converter=sonar.converter(config.sensors,
+                                                      config.sonar.field_of_view))
+    plan.check(types, counts)
+    return plan
 
 
 def register(subparsers: Any) -> None:
@@ -108,7 +162,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing outputs (only once the new ones are complete)')
     parser.add_argument('--metrics', metavar='FILE.json',
-                        help='write the scene metrics (needs the ground-truth topic)')
+                        help='write the metrics: the scene metrics against the ground-truth '
+                             'topic, or for a bag without it (a real log) the path metrics')
     parser.add_argument('--render', metavar='FILE.png|FILE.gif',
                         help='the final map beside the ground truth (.png) or the whole '
                              'run (.gif)')
@@ -241,20 +296,26 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
             render: str | os.PathLike[str] | None = None, overwrite: bool = False,
             truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
             progress: Callable[[int], None] | None = None,
-            info: dict[str, Any] | None = None) -> dict[str, Any]:
+            info: dict[str, Any] | None = None,
+            sonar: CloudOptions | None = None) -> dict[str, Any]:
     """
     Replay ``bag`` into ``out`` (see the module docstring).
 
+    :param sonar: How the sonar comes (Range topics or a RosAria cloud).
     :returns: A summary: ``frames`` written, reading ``counts``, the
-        ``metrics`` as a dict (or None), the output paths.
+        ``metrics`` as a dict (or None; for a bag without ground truth the
+        path metrics under ``'path'``),
+        ``clouds`` (what became of a RosAria cloud's points, or None), the
+        output paths.
     :raises BagError: for a bad input bag (missing, empty, corrupt, missing
         topics, wrong types) or an output that exists already; nothing is left
         behind then.
     """
     from dyngrid_ros.mapper import Mapper
     from dyngrid_ros.metrics import SceneScorer
+    from dyngrid_ros.path_metrics import PathScorer
     from dyngrid_ros.render import FrameRecorder, render_gif, render_png
-    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    from dyngrid_ros.replay import MapFrame, replay
 
     metrics_path = _check_output(None if metrics is None else str(metrics), ('.json',),
                                  '--metrics', overwrite)
@@ -266,19 +327,15 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     info = info if info is not None else bag_info(bag)
     if info['message_count'] == 0:
         raise BagError(f'bag {bag} is empty (no messages)')
-    TopicPlan.from_config(config, truth=None).check(
-        {t: normalize_type(v['type']) for t, v in info['topics'].items()},
-        {t: v['count'] for t, v in info['topics'].items()})
+    plan = sonar_plan(config, info, sonar=sonar)
     truth = None
     if truth_topic and (metrics_path is not None or render_path is not None):
         truth = normalize_topic(truth_topic)
         if truth not in info['topics']:
-            if metrics_path is not None:
-                raise BagError(f'--metrics needs ground truth, but bag {bag} has no topic '
-                               f'{truth}')
-            truth = None
-    plan = TopicPlan.from_config(config, truth=truth)
-    scorer = SceneScorer() if metrics_path is not None else None
+            truth = None            # --metrics: only the path metrics
+    plan = replace(plan, truth=truth)
+    scorer = SceneScorer() if metrics_path is not None and truth is not None else None
+    path_scorer = PathScorer() if metrics_path is not None and truth is None else None
     gif = render_path is not None and render_path.suffix.lower() == '.gif'
     # At most MAX_GIF_FRAMES frames: a long bag gets a longer interval.
     interval = max(gif_interval, info['duration'] / MAX_GIF_FRAMES) if gif else float('inf')
@@ -303,18 +360,28 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
                     frames += 1
                 if scorer is not None:
                     scorer.add(frame)
+                if path_scorer is not None:
+                    path_scorer.add(frame)
                 if recorder is not None:
                     recorder.add(frame)
             if frames == 0:
                 raise BagError(f'bag {bag} is too short to publish a single map '
                                f'(publish_rate {config.publish_rate:g} Hz)')
-            result = scorer.result() if scorer is not None else None
+            clouds = plan.converter.stats.as_dict() if plan.converter is not None else None
+            result = None
+            if scorer is not None:
+                result = scorer.result().as_dict()
+            elif path_scorer is not None:
+                # No ground truth (a real log): the path metrics.
+                result = {'path': path_scorer.result().as_dict()}
+            if result is not None and clouds is not None:
+                result['clouds'] = clouds
             # Write the side outputs under temporary names while the bag is
             # still uncommitted: a failure here leaves no bag either.
             if metrics_path is not None:
                 tmp = metrics_path.with_name(f'.{metrics_path.name}.partial-{os.getpid()}')
                 temps.append((tmp, metrics_path))
-                summary = dict(result.as_dict(), rule=config.rule, bag=str(bag))
+                summary = dict(result, rule=config.rule, bag=str(bag))
                 tmp.write_text(json.dumps(summary, indent=2) + '\n')
             if render_path is not None:
                 tmp = render_path.with_name(
@@ -333,7 +400,9 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
                 tmp.unlink()
     return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
             'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
-            'metrics': None if result is None else result.as_dict(),
+            'metrics': result, 'clouds': clouds,
+            'cloud_summary': None if plan.converter is None else
+            f'RosAria clouds on {plan.cloud}: {plan.converter.stats.summary()}',
             'metrics_file': None if metrics_path is None else str(metrics_path),
             'render_file': None if render_path is None else str(render_path),
             'duration': info['duration']}
@@ -365,7 +434,7 @@ def run(args: argparse.Namespace) -> int:
         summary = process(args.bag, config, args.out, metrics=args.metrics,
                           render=args.render, overwrite=args.overwrite,
                           truth_topic=args.truth_topic, gif_interval=args.gif_interval,
-                          progress=progress, info=info)
+                          progress=progress, info=info, sonar=cloud_options(args))
     except BagError as error:
         if progress is not None and progress.enabled:
             sys.stderr.write('\n')
@@ -377,12 +446,22 @@ def run(args: argparse.Namespace) -> int:
     print(f'{args.out}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
           f'rule {config.rule}; readings applied {summary["applied"]}, dropped '
           f'{sum(dropped.values())} ({words})')
+    if summary['cloud_summary']:
+        print(summary['cloud_summary'])
     if summary['metrics'] is not None:
         m = summary['metrics']
-        print(f'{summary["metrics_file"]}: precision {_fmt(m["occupied_precision"])}, '
-              f'recall {_fmt(m["occupied_recall"])}, false-free '
-              f'{_fmt(m["false_free_rate"])}, TSO median {_fmt_s(m["tso"]["median"])}, '
-              f'TSH median {_fmt_s(m["tsh"]["median"])}')
+        if 'occupied_precision' in m:
+            print(f'{summary["metrics_file"]}: precision {_fmt(m["occupied_precision"])}, '
+                  f'recall {_fmt(m["occupied_recall"])}, false-free '
+                  f'{_fmt(m["false_free_rate"])}, TSO median {_fmt_s(m["tso"]["median"])}, '
+                  f'TSH median {_fmt_s(m["tsh"]["median"])}')
+        else:
+            p = m['path']
+            print(f'{summary["metrics_file"]}: no ground truth; footprint occupied '
+                  f'{_fmt(p["footprint_occupied_fraction"])} (known '
+                  f'{_fmt(p["footprint_known_fraction"])}), swept path occupied '
+                  f'{_fmt(p["swept_occupied_fraction"])}, occupied of known '
+                  f'{_fmt(p["occupied_fraction_of_known"])}')
     if summary['render_file']:
         print(f'{summary["render_file"]}: written')
     return 0
