@@ -2,9 +2,13 @@
 ``dyngrid compare``: every update rule on one bag, the scene metrics side by side.
 
 The bag is read once and replayed through one mapper per rule, offline on bag
-time exactly as ``dyngrid process`` does; the metrics (see
-:mod:`dyngrid_ros.metrics`) need the ground-truth topic. Prints a table, or
-JSON with ``--json``, and draws a plot with ``--plot``.
+time exactly as ``dyngrid process`` does (Range topics or a RosAria sonar
+cloud, as there). With the ground-truth topic the scene metrics (see
+:mod:`dyngrid_ros.metrics`) are compared; a bag without it (a real log) gets
+the path metrics of :mod:`dyngrid_ros.path_metrics` instead: obstacles shown
+under the robot and where it has just been, occupied among known cells.
+Prints a table, or JSON with ``--json``, and draws a plot with ``--plot``
+(scene metrics only).
 """
 
 from __future__ import annotations
@@ -20,9 +24,12 @@ from dyngrid_ros.bagio import bag_info, BagError, normalize_topic
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.metrics import MetricsConfig, SceneMetrics, SceneScorer
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.replay import load_messages, replay_messages, TopicPlan
+from dyngrid_ros.path_metrics import PathMetrics, PathScorer
+from dyngrid_ros.replay import load_messages, replay_messages
+from dyngrid_ros.rosaria import CloudOptions
 from dyngrid_ros.rules import RULES
-from dyngrid_ros.tools.process import add_config_arguments, build_config
+from dyngrid_ros.tools.process import (add_config_arguments, build_config, cloud_options,
+                                       sonar_plan)
 
 __all__ = ['compare', 'format_table', 'parse_rules', 'plot_comparison', 'register', 'run']
 
@@ -44,29 +51,37 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
             sonar_topics: Sequence[str] | None = None, odom_topic: str | None = None,
             truth_topic: str = '/ground_truth', metrics: MetricsConfig | None = None,
             on_rule: Callable[[str, SceneMetrics], None] | None = None,
-            ) -> dict[str, SceneMetrics]:
+            sonar: CloudOptions | None = None, require_truth: bool = True,
+            ) -> dict[str, SceneMetrics | PathMetrics]:
     """
     Replay ``bag`` with each rule and score it against the ground truth.
 
     :param params: ``NAME=VALUE`` node parameters applied to every rule.
     :param on_rule: Called after each rule with its metrics.
-    :returns: Rule name -> :class:`SceneMetrics`, in the order of ``rules``.
-    :raises BagError: for a bad bag or one without the ground-truth topic.
+    :param sonar: How the sonar comes (Range topics or a RosAria cloud).
+    :param require_truth: Refuse a bag without ground truth; when False, such
+        a bag is scored with the path metrics.
+    :returns: Rule name -> :class:`SceneMetrics` (:class:`PathMetrics` for a
+        bag without ground truth), in the order of ``rules``.
+    :raises BagError: for a bad bag or (``require_truth``) one without the
+        ground-truth topic.
     :raises ParamError: for a bad parameter.
     """
     configs = {rule: build_config(rule=rule, params=params, params_file=params_file,
                                   sonar_topics=sonar_topics, odom_topic=odom_topic)
                for rule in rules}
-    truth = normalize_topic(truth_topic)
+    truth: str | None = normalize_topic(truth_topic)
     info = bag_info(bag)
-    if truth not in info['topics']:
-        raise BagError(f'bag {bag} has no ground truth ({truth}): the comparison needs it')
     first: MapperConfig = next(iter(configs.values()))
-    plan = TopicPlan.from_config(first, truth=truth)
+    if truth not in info['topics']:
+        if require_truth:
+            raise BagError(f'bag {bag} has no ground truth ({truth}): the comparison needs it')
+        truth = None
+    plan = sonar_plan(first, info, truth=truth, sonar=sonar)
     messages = load_messages(bag, plan)
-    results: dict[str, SceneMetrics] = {}
+    results: dict[str, SceneMetrics | PathMetrics] = {}
     for rule, config in configs.items():
-        scorer = SceneScorer(metrics)
+        scorer = SceneScorer(metrics) if truth is not None else PathScorer()
         for frame in replay_messages(messages, config, plan=plan):
             scorer.add(frame)
         results[rule] = scorer.result()
@@ -106,9 +121,34 @@ def format_table(results: dict[str, SceneMetrics]) -> str:
     return '\n'.join(lines)
 
 
-def results_json(bag: str | os.PathLike[str], results: dict[str, SceneMetrics]) -> dict[str, Any]:
-    """Give the comparison as a JSON-able dict: ``{'bag', 'rules': {rule: metrics}}``."""
-    return {'bag': str(bag), 'rules': {rule: m.as_dict() for rule, m in results.items()}}
+PATH_COLUMNS = ('rule', 'footprint occ', 'footprint known', 'swept occ', 'occupied/known',
+                'final occ/known')
+
+
+def format_path_table(results: dict[str, PathMetrics]) -> str:
+    """Format the path metrics (no ground truth) as a fixed-width text table."""
+    rows = [PATH_COLUMNS]
+    for rule, m in results.items():
+        rows.append((rule, _num(m.footprint_occupied_fraction), _num(m.footprint_known_fraction),
+                     _num(m.swept_occupied_fraction), _num(m.occupied_fraction_of_known),
+                     _num(m.final_occupied_fraction_of_known)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(PATH_COLUMNS))]
+    lines = ['  '.join(c.ljust(w) if i == 0 else c.rjust(w)
+                       for i, (c, w) in enumerate(zip(row, widths))) for row in rows]
+    lines.insert(1, '  '.join('-' * w for w in widths))
+    return '\n'.join(lines)
+
+
+def results_json(bag: str | os.PathLike[str],
+                 results: dict[str, SceneMetrics | PathMetrics]) -> dict[str, Any]:
+    """
+    Give the comparison as a JSON-able dict: ``{'bag', 'rules': {rule: metrics}}``.
+
+    Path metrics (a bag without ground truth) come as ``{rule: {'path': ...}}``.
+    """
+    return {'bag': str(bag), 'rules': {
+        rule: {'path': m.as_dict()} if isinstance(m, PathMetrics) else m.as_dict()
+        for rule, m in results.items()}}
 
 
 def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetrics], *,
@@ -200,7 +240,8 @@ def register(subparsers: Any) -> None:
         'compare', help='run every update rule on one bag and compare the scene metrics',
         description=' '.join(__doc__.split()))
     parser.add_argument('bag', help='rosbag2 directory with the sonar topics, odom and '
-                                    '/ground_truth (e.g. from dyngrid simulate)')
+                                    '/ground_truth (e.g. from dyngrid simulate), or a real '
+                                    'log (rosbag2 or ROS 1 bag, e.g. RosAria) without it')
     parser.add_argument('--rules', default='all', metavar='all|R1,R2',
                         help=f'the rules to compare (default all: {", ".join(RULES)})')
     add_config_arguments(parser, with_rule=False)
@@ -217,13 +258,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
-                          truth_topic=args.truth_topic)
+                          truth_topic=args.truth_topic, sonar=cloud_options(args),
+                          require_truth=bool(args.plot))
     except BagError as error:
         print(f'dyngrid compare: error: {error}', file=sys.stderr)
         return 1
     data = results_json(args.bag, results)
+    path_only = all(isinstance(m, PathMetrics) for m in results.values())
     if args.json == '-':
         print(json.dumps(data, indent=2))
+    elif path_only:
+        print(f'{args.bag}: no ground truth; path metrics per rule (fractions of cells: '
+              f'occupied under the robot, on its last 2 s of path, among known cells)')
+        print(format_path_table(results))
+        if args.json:
+            write_json(args.json, data)
+            print(f'{args.json}: written')
     else:
         print(f'{args.bag}: scene metrics per rule (latencies in s; never/events)')
         print(format_table(results))
