@@ -11,6 +11,13 @@ bag time (at every multiple of its period) and just before every message with
 that message's log time, so a node with ``use_sim_time:=true`` sees the bag's
 clock: its timers fire on bag time exactly as ``dyngrid process`` fires them.
 
+A ROS 1 bag plays too (its messages converted to ROS 2 CDR). RosAria's sonar
+cloud (``/RosAria/sonar``) plays as it is, for a node with
+``sonar_cloud_topic``; with ``--to-range`` it is turned into
+``/sonar_0`` ... ``/sonar_15`` Range messages and the odometry goes out on
+``/odom``, exactly what ``dyngrid convert`` would write, for a node in its
+default configuration.
+
 Before the first message the player waits (``--wait`` seconds at most) for
 the subscribers of its topics to be matched, then publishes the first clock
 and gives the node a moment (``--settle``) to start its clocked timers.
@@ -20,12 +27,16 @@ rclpy is imported only when the command runs.
 from __future__ import annotations
 
 import argparse
+from contextlib import contextmanager
 import importlib
 import sys
 import time
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
-from dyngrid_ros.bagio import bag_info, BagError, normalize_topic, normalize_type, read_messages
+from dyngrid_ros.bagio import (bag_info, BagError, normalize_topic, normalize_type, ODOMETRY,
+                               RANGE, read_messages, TYPESTORE)
+from dyngrid_ros.rosaria import (DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC, range_topic_names,
+                                 read_sonar_log)
 
 __all__ = ['message_class', 'play', 'register', 'run']
 
@@ -62,6 +73,14 @@ def register(subparsers: Any) -> None:
                         help='pause after the first clock, before the first message '
                              '(default 0.3)')
     parser.add_argument('--quiet', action='store_true', help='no summary at the end')
+    parser.add_argument('--to-range', action='store_true',
+                        help='turn a RosAria sonar cloud into /sonar_<i> Range messages and '
+                             'publish the odometry on /odom (as dyngrid convert writes them)')
+    parser.add_argument('--sonar-topic', default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
+                        help=f'with --to-range: the cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    parser.add_argument('--odom-topic', default=DEFAULT_ODOM_TOPIC, metavar='TOPIC',
+                        help=f'with --to-range: the odometry topic (default '
+                             f'{DEFAULT_ODOM_TOPIC})')
     parser.set_defaults(func=run)
 
 
@@ -81,13 +100,42 @@ def _select(bag: str, topics: Sequence[str] | None) -> dict[str, str]:
     return chosen
 
 
+#: Topics ``--to-range`` publishes, with their types.
+RANGE_OUT = {**{t: RANGE for t in range_topic_names(16)}, '/odom': ODOMETRY}
+
+
+def _select_converted(bag: str, cloud_topic: str, odom_topic: str) -> dict[str, str]:
+    """Check that ``bag`` has the cloud and the odometry; return the topics published."""
+    with _converted(bag, cloud_topic, odom_topic):
+        pass
+    return dict(RANGE_OUT)
+
+
+@contextmanager
+def _converted(bag: str, cloud_topic: str, odom_topic: str) -> Iterator[Iterator[tuple]]:
+    """Messages as ``dyngrid convert`` writes them, serialised: (topic, ns, type, cdr)."""
+    odom = normalize_topic(odom_topic)
+    with read_sonar_log(bag, range_topics=range_topic_names(16), odom_topic=odom,
+                        cloud_topic=cloud_topic, sonar_format='pointcloud') as log:
+        def serialised() -> Iterator[tuple]:
+            for topic, log_ns, msg in log.messages:
+                out = '/odom' if topic == odom else topic
+                kind = RANGE_OUT[out]
+                yield out, log_ns, kind, bytes(TYPESTORE.serialize_cdr(msg, kind))
+        yield serialised()
+
+
 def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float = 100.0,
          loop: bool = False, topics: Sequence[str] | None = None, wait: float = 3.0,
-         settle: float = 0.3, node: Any = None) -> dict[str, int]:
+         settle: float = 0.3, node: Any = None, to_range: bool = False,
+         cloud_topic: str = DEFAULT_CLOUD_TOPIC,
+         odom_topic: str = DEFAULT_ODOM_TOPIC) -> dict[str, int]:
     """
     Play ``bag`` (see the module docstring); needs rclpy initialised.
 
     :param node: The rclpy node to publish from (a new ``dyngrid_play`` when None).
+    :param to_range: Publish a RosAria cloud (``cloud_topic``) as Range topics and
+        ``odom_topic`` as ``/odom`` (``topics`` is ignored then).
     :returns: Messages published per topic (and ``/clock``).
     :raises BagError: for a bad bag or a message type that is not installed.
     """
@@ -100,7 +148,8 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
         raise BagError(f'--rate {rate} is not allowed: expected a number > 0')
     if not clock_rate > 0:
         raise BagError(f'--clock-rate {clock_rate} is not allowed: expected a number > 0')
-    selected = _select(bag, topics)
+    selected = (_select_converted(bag, cloud_topic, odom_topic) if to_range
+                else _select(bag, topics))
     own = node is None
     node = node or Node('dyngrid_play')
     grid_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -116,8 +165,10 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
         counts = dict.fromkeys(publishers, 0)
         counts['/clock'] = 0
         period = int(round(1e9 / clock_rate))
+        source = ((lambda: _converted(bag, cloud_topic, odom_topic)) if to_range
+                  else (lambda: read_messages(bag, selected, raw=True)))
         while True:
-            _play_once(bag, selected, publishers, clock_pub, rate, period, settle, counts)
+            _play_once(source, publishers, clock_pub, rate, period, settle, counts)
             if not loop:
                 break
         return counts
@@ -143,11 +194,11 @@ def _publish_clock(pub: Any, stamp_ns: int) -> None:
     pub.publish(msg)
 
 
-def _play_once(bag: str, selected: dict[str, str], publishers: dict[str, Any], clock_pub: Any,
+def _play_once(source: Any, publishers: dict[str, Any], clock_pub: Any,
                rate: float, period: int, settle: float, counts: dict[str, int]) -> None:
     wall0 = t0 = None
     last_clock = -1
-    with read_messages(bag, selected, raw=True) as messages:
+    with source() as messages:
         for topic, log_ns, _msgtype, data in messages:
             if t0 is None:
                 t0 = log_ns
@@ -191,7 +242,9 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init()
     try:
         counts = play(args.bag, rate=args.rate, clock=args.clock, clock_rate=args.clock_rate,
-                      loop=args.loop, topics=args.topics, wait=args.wait, settle=args.settle)
+                      loop=args.loop, topics=args.topics, wait=args.wait, settle=args.settle,
+                      to_range=args.to_range, cloud_topic=args.sonar_topic,
+                      odom_topic=args.odom_topic)
     except BagError as error:
         print(f'dyngrid play: error: {error}', file=sys.stderr)
         return 1
