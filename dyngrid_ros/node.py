@@ -8,6 +8,12 @@ of a node: declared parameters with ranges, refusal of bad values with a
 reason, timers on the node's clock (so ``use_sim_time`` works), a ``~/clear``
 service and ``/diagnostics``.
 
+With ``sonar_cloud_topic`` set, the node reads the ring as one RosAria-style
+cloud (``sensor_msgs/PointCloud`` or ``PointCloud2``, one point per transducer
+in ring order) instead of the Range topics; :mod:`dyngrid_ros.rosaria` turns
+each cloud into the Range readings that ``dyngrid process`` and ``dyngrid
+convert`` make of it (``sonar_max_range``, ``sonar_cloud_tolerance``).
+
 The published grid's ``header.stamp`` is the stamp of the newest reading
 applied to it (the time of the data, or the node's clock before the first
 reading); ``info.map_load_time`` is the node's clock when it was published.
@@ -28,6 +34,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
 from dyngrid_ros.mapper import APPLIED, DROPPED, Mapper, ODOM_OUTCOMES
 from dyngrid_ros.params import ParamError, ParamSpec
+from dyngrid_ros.rosaria import cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS, CloudError
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
@@ -40,7 +47,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from sensor_msgs.msg import Range
+from sensor_msgs.msg import PointCloud, PointCloud2, Range
 from std_srvs.srv import Trigger
 
 __all__ = ['MAP_QOS', 'MapperNode', 'NODE_NAME', 'StartupError', 'main']
@@ -200,6 +207,9 @@ class MapperNode(Node):
         try:
             self._declare_parameters()
             self.config = MapperConfig.from_parameters(self._parameter_values())
+            self._cloud_values = self._cloud_parameter_values()
+            self._converter = cloud_converter_from_parameters(
+                self._cloud_values, self.config.sensors, self.config.sonar.field_of_view)
         except ParamError as error:
             self.destroy_node()
             raise StartupError(str(error)) from None
@@ -248,7 +258,7 @@ class MapperNode(Node):
 
     def _declare_parameters(self) -> None:
         overrides = getattr(self, '_parameter_overrides', {})
-        for name, info in NODE_PARAMETERS.items():
+        for name, info in {**NODE_PARAMETERS, **CLOUD_NODE_PARAMETERS}.items():
             kind, default, spec = info[0], info[1], info[2]
             descriptor = describe(name, kind, default, spec)
             try:
@@ -276,6 +286,9 @@ class MapperNode(Node):
     def _parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
 
+    def _cloud_parameter_values(self) -> dict[str, Any]:
+        return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
+
     def _warn_unknown_overrides(self) -> None:
         overrides = getattr(self, '_parameter_overrides', {})
         unknown = sorted(n for n in overrides if not self.has_parameter(n)
@@ -288,6 +301,15 @@ class MapperNode(Node):
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole: open ranges and constraints between parameters."""
         changes = {p.name: _plain(p.value) for p in parameters if p.name in NODE_PARAMETERS}
+        cloud = {p.name: _plain(p.value) for p in parameters if p.name in CLOUD_NODE_PARAMETERS}
+        self._pending_cloud = None
+        if cloud:
+            values = dict(self._cloud_values, **cloud)
+            try:
+                cloud_converter_from_parameters(values, self.config.sensors)
+            except ParamError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            self._pending_cloud = values
         if not changes:
             return SetParametersResult(successful=True)
         values = self._parameter_values()
@@ -295,17 +317,34 @@ class MapperNode(Node):
         try:
             config = MapperConfig.from_parameters(values)
         except ParamError as error:
+            self._pending_cloud = None
             return SetParametersResult(successful=False, reason=str(error))
         self._pending = config
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         """Put an accepted change into effect (the side effects of a parameter change)."""
+        cloud, self._pending_cloud = getattr(self, '_pending_cloud', None), None
+        if cloud is not None and any(p.name in CLOUD_NODE_PARAMETERS for p in parameters):
+            old, self._cloud_values = self._cloud_values, cloud
+            self._rebuild_converter()
+            self.get_logger().info('sonar cloud: ' + ', '.join(
+                f'{n}={v!r}' for n, v in cloud.items() if old.get(n) != v))
+            if (old['sonar_cloud_topic'], old['sonar_cloud_type']) != (
+                    cloud['sonar_cloud_topic'], cloud['sonar_cloud_type']):
+                self._subscribe()
         config, self._pending = self._pending, None
         names = sorted(p.name for p in parameters if p.name in NODE_PARAMETERS)
         if config is None or not names:
             return
         self.reconfigure(config, names)
+
+    def _rebuild_converter(self) -> None:
+        """Build the cloud converter for the ring and parameters now (keeping its counts)."""
+        stats = self._converter.stats
+        self._converter = cloud_converter_from_parameters(
+            self._cloud_values, self.config.sensors, self.config.sonar.field_of_view)
+        self._converter.stats = stats
 
     def reconfigure(self, config: MapperConfig, names: Sequence[str] = ()) -> None:
         """
@@ -326,6 +365,7 @@ class MapperNode(Node):
             why = ('new rule or grid geometry' if old.needs_fresh_grid(config)
                    else 'pipeline rebuilt for the new sonar, ring or odometry parameters')
             self._fresh_mapper(keep_odometry=True)
+            self._rebuild_converter()
             self._fresh_grids += 1
             self.get_logger().info(
                 f'{changed}: started a fresh grid ({why}; rule {config.rule}, '
@@ -368,10 +408,17 @@ class MapperNode(Node):
             self.destroy_subscription(sub)
         if self._odom_sub is not None:
             self.destroy_subscription(self._odom_sub)
-        self._sonar_subs = [
-            self.create_subscription(Range, topic, self._range_callback(i),
-                                     qos_profile_sensor_data)
-            for i, topic in enumerate(self.config.sonar_topics)]
+        cloud = self._cloud_values['sonar_cloud_topic']
+        if cloud:
+            kind = PointCloud2 if self._cloud_values['sonar_cloud_type'] == 'PointCloud2' \
+                else PointCloud
+            self._sonar_subs = [self.create_subscription(kind, cloud, self._on_cloud,
+                                                         qos_profile_sensor_data)]
+        else:
+            self._sonar_subs = [
+                self.create_subscription(Range, topic, self._range_callback(i),
+                                         qos_profile_sensor_data)
+                for i, topic in enumerate(self.config.sonar_topics)]
         self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
                                                   self._on_odometry, qos_profile_sensor_data)
         self._reset_sensor_bookkeeping()
@@ -426,6 +473,34 @@ class MapperNode(Node):
                 f'{_WHY.get(outcome, outcome)} (range={msg.range:.6g}, limits '
                 f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
                 f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
+
+    def _on_cloud(self, msg: Any) -> None:
+        """Apply a sonar cloud as the Range readings of its transducers (dyngrid_ros.rosaria)."""
+        stats = self._converter.stats
+        before = stats.dropped()
+        try:
+            readings = self._converter.range_readings(msg)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            self._node_counts['cloud_unreadable'] += 1
+            why = error if isinstance(error, CloudError) else f'{type(error).__name__}: {error}'
+            self._throttled('cloud_unreadable', f'dropped a sonar cloud: {why}')
+            return
+        after = stats.dropped()
+        for reason in ('cloud_wrong_size', 'off_axis', 'not_finite'):
+            if after.get(reason, 0) > before.get(reason, 0):
+                size = len(getattr(msg, 'points', ())) or msg.width * msg.height
+                self._throttled(reason, f'sonar cloud: dropped {reason.replace("_", " ")} '
+                                f'({after[reason]} so far; this cloud has {size} points, the '
+                                f'ring {len(self.config.sensors)} transducers)')
+        for r in readings:
+            reading = Range()
+            reading.header = msg.header
+            reading.radiation_type = Range.ULTRASOUND
+            reading.field_of_view = r.field_of_view
+            reading.min_range = r.min_range
+            reading.max_range = r.max_range
+            reading.range = r.range_
+            self._on_range(r.sensor, reading)
 
     def _on_odometry(self, msg: Odometry) -> None:
         pose = msg.pose.pose
@@ -558,6 +633,14 @@ class MapperNode(Node):
         if self._node_counts.get('reading_error'):
             values.append(('dropped.error', self._node_counts['reading_error']))
         values.append(('readings per second', f'{recent_applied / period:.1f}'))
+        cloud = self._cloud_values['sonar_cloud_topic']
+        if cloud:
+            stats = self._converter.stats
+            values.append(('sonar cloud', f'{cloud} ({self._cloud_values["sonar_cloud_type"]})'))
+            values.append(('cloud.clouds', stats.clouds))
+            values += [(f'cloud.{k}', n) for k, n in stats.dropped().items()]
+            if self._node_counts.get('cloud_unreadable'):
+                values.append(('cloud.unreadable', self._node_counts['cloud_unreadable']))
         odometry = {k: counts[k] for k in ODOM_OUTCOMES if counts.get(k)}
         odometry.update((k, n) for k, n in self._node_counts.items()
                         if k.startswith('odom') and n)
@@ -592,6 +675,8 @@ class MapperNode(Node):
             values=[KeyValue(key=k, value=str(v)) for k, v in values])]
 
         for i, topic in enumerate(self.config.sonar_topics):
+            if cloud:
+                topic = f'{cloud}[{i}]'
             seen = self._last_seen[i]
             silent = now - (self._started if seen is None else seen)
             if seen is None:
