@@ -408,6 +408,11 @@ class MapperNode(Node):
             self.destroy_subscription(sub)
         if self._odom_sub is not None:
             self.destroy_subscription(self._odom_sub)
+        # Odometry first: the executor serves ready subscriptions in the order they
+        # were created, so a reading that arrives with the odometry of its stamp
+        # (RosAria publishes both at once) is applied after that odometry.
+        self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
+                                                  self._on_odometry, qos_profile_sensor_data)
         cloud = self._cloud_values['sonar_cloud_topic']
         if cloud:
             kind = PointCloud2 if self._cloud_values['sonar_cloud_type'] == 'PointCloud2' \
@@ -419,8 +424,6 @@ class MapperNode(Node):
                 self.create_subscription(Range, topic, self._range_callback(i),
                                          qos_profile_sensor_data)
                 for i, topic in enumerate(self.config.sonar_topics)]
-        self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
-                                                  self._on_odometry, qos_profile_sensor_data)
         self._reset_sensor_bookkeeping()
 
     def _reset_sensor_bookkeeping(self) -> None:
