@@ -1,0 +1,246 @@
+"""The node reads a RosAria sonar cloud (``sonar_cloud_topic``) and maps as the replay does."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Any, Iterator
+
+from dyngrid_ros.bagio import read_messages, TYPESTORE
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.mapper import Mapper
+from dyngrid_ros.replay import MapFrame, replay, TopicPlan, yaw_from_quaternion
+from dyngrid_ros.rosaria import range_topic_names, read_sonar_log
+import numpy as np
+import pytest
+from rosaria_bags import write_rosaria_bag
+
+pytestmark = [pytest.mark.ros]
+
+BIN = Path(sys.executable).parent
+CLOUD_PARAMS = {'sonar_cloud_topic': '/RosAria/sonar', 'odom_topic': '/RosAria/pose'}
+
+
+@pytest.fixture
+def context() -> Iterator[Any]:
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _rclpy_messages(bag: Path) -> list[tuple[str, Any]]:
+    """Read the bag's messages as rclpy messages (through CDR, as DDS delivers them)."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import PointCloud, PointCloud2
+    classes = {'nav_msgs/msg/Odometry': Odometry, 'sensor_msgs/msg/PointCloud': PointCloud,
+               'sensor_msgs/msg/PointCloud2': PointCloud2}
+    out = []
+    with read_messages(bag) as messages:
+        for topic, _, msg in messages:
+            kind = msg.__msgtype__
+            if kind in classes:
+                out.append((topic, deserialize_message(
+                    bytes(TYPESTORE.serialize_cdr(msg, kind)), classes[kind])))
+    return out
+
+
+def _offline_grid(bag: Path, cloud_topic: str = '/RosAria/sonar') -> np.ndarray:
+    """Feed a mapper the readings rosaria makes of the bag, in order, without forgetting."""
+    mapper = Mapper(MapperConfig())
+    with read_sonar_log(bag, range_topics=range_topic_names(16), odom_topic='/RosAria/pose',
+                        cloud_topic=cloud_topic) as log:
+        for topic, _, msg in log.messages:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if topic == '/RosAria/pose':
+                q = msg.pose.pose.orientation
+                mapper.add_odometry(stamp, msg.pose.pose.position.x, msg.pose.pose.position.y,
+                                    yaw_from_quaternion(q.x, q.y, q.z, q.w))
+            else:
+                mapper.add_range(stamp, int(topic.rsplit('_', 1)[1]), msg.range,
+                                 field_of_view=msg.field_of_view, min_range=msg.min_range,
+                                 max_range=msg.max_range)
+    return mapper.occupancy().data.copy()
+
+
+@pytest.mark.parametrize('cloud2', [False, True])
+def test_node_maps_a_cloud_as_the_replay_does(context, tmp_path, cloud2):
+    from dyngrid_ros.node import MapperNode
+    from rclpy.parameter import Parameter
+
+    log = write_rosaria_bag(tmp_path / 'log.bag', duration=3.0, cloud2=cloud2, padded=cloud2)
+    topic = '/RosAria/sonar_pointcloud2' if cloud2 else '/RosAria/sonar'
+    params = dict(CLOUD_PARAMS, sonar_cloud_topic=topic,
+                  sonar_cloud_type='PointCloud2' if cloud2 else 'PointCloud')
+    node = MapperNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    try:
+        assert node.count_subscribers(topic) == 1
+        assert node.count_subscribers('sonar_0') == 0
+        for name, msg in _rclpy_messages(log.path):
+            (node._on_odometry if name == '/RosAria/pose' else node._on_cloud)(msg)
+        live = node.mapper.occupancy().data
+        np.testing.assert_array_equal(live, _offline_grid(log.path, topic))
+        assert (live >= 65).sum() > 10
+        counts = node.mapper.counts
+        assert counts['echo'] + counts['no_echo'] == 8 * len(log.stamps_ns)
+        status = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+        assert status['cloud.clouds'] == str(len(log.stamps_ns))
+        assert status['cloud.no_reading'] == str(8 * len(log.stamps_ns))
+        assert node.diagnostics().status[1].name.endswith(f'{topic}[0]')
+    finally:
+        node.destroy_node()
+
+
+def test_bad_clouds_are_counted_and_survived(context, tmp_path):
+    from dyngrid_ros.node import MapperNode
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import PointCloud2
+
+    log = write_rosaria_bag(tmp_path / 'log.bag', duration=1.0,
+                            tamper=lambda k, pts: pts[:15] if k == 4 else None)
+    node = MapperNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in CLOUD_PARAMS.items()])
+    try:
+        for name, msg in _rclpy_messages(log.path):
+            (node._on_odometry if name == '/RosAria/pose' else node._on_cloud)(msg)
+        broken = PointCloud2(width=16, height=1, point_step=12, row_step=192)
+        node._on_cloud(broken)                           # no fields: unreadable
+        status = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+        assert status['cloud.clouds'] == '10' and status['cloud.cloud_wrong_size'] == '1'
+        assert status['cloud.unreadable'] == '1'
+        assert node.mapper.counts['echo'] + node.mapper.counts['no_echo'] == 9 * 8
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('sonar_max_range', 0.0, 'sonar_max_range=0.0'),
+    ('sonar_cloud_type', 'Laser', "sonar_cloud_type='Laser'"),
+    ('sonar_cloud_tolerance', 0.0, 'sonar_cloud_tolerance=0.0'),
+])
+def test_bad_cloud_parameters(context, name, value, words):
+    from dyngrid_ros.node import MapperNode, StartupError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(StartupError, match=words.replace('(', r'\(')):
+        MapperNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+    node = MapperNode(context=context)
+    try:
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and words in result.reason
+        assert node.set_parameters([Parameter('sonar_cloud_topic', value='/cloud')])[0].successful
+        assert node.count_subscribers('/cloud') == 1 and node.count_subscribers('sonar_3') == 0
+        assert node.set_parameters([Parameter('sonar_max_range', value=3.0)])[0].successful
+        assert node._converter.max_range == 3.0
+        assert node.set_parameters([Parameter('sonar_cloud_topic', value='')])[0].successful
+        assert node.count_subscribers('sonar_3') == 1
+    finally:
+        node.destroy_node()
+
+
+def _command(name: str) -> list[str]:
+    script = BIN / name
+    if script.exists():
+        return [str(script)]
+    module = {'mapper': 'dyngrid_ros.node', 'dyngrid': 'dyngrid_ros.cli'}[name]
+    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('mode', ['cloud', 'to_range'])
+def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
+    """
+    ``dyngrid play`` a RosAria ROS 1 log into the node; the map is the offline one.
+
+    ``cloud``: the node reads ``/RosAria/sonar`` (``sonar_cloud_topic``);
+    ``to_range``: the player turns the cloud into Range topics (``--to-range``)
+    for a node in its default configuration.
+    """
+    import rclpy
+    from nav_msgs.msg import OccupancyGrid
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    # The cloud is logged 30 ms after the odometry of its stamp. (RosAria publishes
+    # them within a millisecond; then DDS, which keeps no order across topics,
+    # sometimes delivers the cloud first, and the mapper applies it with the
+    # previous pose: 93-98 % of the cells agreed in trials.)
+    log = write_rosaria_bag(tmp_path / 'pioneer.bag', duration=8.0, cloud_delay_ns=30_000_000)
+    grids: list[OccupancyGrid] = []
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node_log = tmp_path / 'node.log'
+    args = [a for k, v in CLOUD_PARAMS.items() for a in ('-p', f'{k}:={v}')]
+    if mode == 'to_range':
+        args = []
+    with open(node_log, 'w') as out:
+        node_proc = subprocess.Popen(
+            _command('mapper') + ['--ros-args', '-p', 'use_sim_time:=true', *args],
+            env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    player = None
+    try:
+        node = rclpy.create_node('test_rosaria_listener', context=context)
+        qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(OccupancyGrid, '/local_map', grids.append, qos)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 30
+        while node.count_publishers('/local_map') == 0:
+            assert node_proc.poll() is None, node_log.read_text()
+            assert time.monotonic() < deadline, 'no node: ' + node_log.read_text()
+            executor.spin_once(timeout_sec=0.1)
+        before = len(grids)
+        player = subprocess.Popen(
+            _command('dyngrid') + ['play', str(log.path), '--clock', '--rate', '2', '--wait',
+                                   '10'] + (['--to-range'] if mode == 'to_range' else []),
+            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            start_new_session=True)
+        while player.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert player.returncode == 0, player.stdout.read()
+    finally:
+        if player is not None:
+            _stop(player)
+        _stop(node_proc)
+        rclpy.try_shutdown(context=context)
+
+    config = MapperConfig.from_parameters({'odom_topic': '/RosAria/pose'})
+    plan = TopicPlan.from_config(config, truth=None, cloud='/RosAria/sonar')
+    offline = [f for f in replay(log.path, config, plan=plan) if isinstance(f, MapFrame)]
+    live = grids[before:]
+    assert len(live) >= len(offline) - 5, (len(live), len(offline))
+    last, want = live[-1], offline[-1].grid
+    assert (last.info.origin.position.x, last.info.origin.position.y) == \
+        pytest.approx((want.origin_x, want.origin_y))
+    data = np.asarray(last.data, dtype=np.int8)
+    same = np.mean(data == want.data)
+    print(f'{mode}: {same:.2%} of the cells agree with the offline map')
+    assert same >= 0.95, f'only {same:.1%} of the cells agree'
+    assert (data >= 65).sum() > 10 and math.isfinite(same)
