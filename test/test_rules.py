@@ -560,3 +560,30 @@ def test_forgetting_alone_returns_every_cell_to_unknown(rule, data):
         assert np.all(array == initial)
     initial_belief = make_rule(rule, N_CELLS, values).belief()
     assert np.array_equal(cells.belief(), initial_belief)
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_update_reading_equals_its_two_updates(rule, data):
+    # A sonar reading's emptiness cells and arc cells are disjoint: a rule may
+    # apply both in one pass (majority does), with the same result.
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    fused, apart = make_rule(rule, N_CELLS, values), make_rule(rule, N_CELLS, values)
+    for _ in range(data.draw(st.integers(1, 15), label='readings')):
+        cells = data.draw(st.lists(st.integers(0, N_CELLS - 1), max_size=N_CELLS,
+                                   unique=True), label='cells')
+        split = data.draw(st.integers(0, len(cells)), label='split')
+        empty = np.array(cells[:split], dtype=np.intp)
+        arc = np.array(cells[split:], dtype=np.intp)
+        empty_obs = -data.draw(st.sampled_from([1.0, 0.5]), label='empty obs')
+        arc_obs = data.draw(st.sampled_from([1.0, 0.25]), label='arc obs')
+        fused.update_reading(empty, empty_obs, arc, arc_obs)
+        apart.update(empty, empty_obs)
+        apart.update(arc, arc_obs)
+        if data.draw(st.booleans(), label='forget'):
+            fused.forget()
+            apart.forget()
+    assert fused.known.tolist() == apart.known.tolist()
+    for (a, _), (b, _) in zip(fused.state_arrays(), apart.state_arrays()):
+        np.testing.assert_array_equal(a, b)

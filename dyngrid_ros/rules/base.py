@@ -101,6 +101,18 @@ class Rule(ABC):
         self._update(cells, obs)
         self.known[cells] = True
 
+    def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
+                       arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
+        """
+        Apply one sonar reading: emptiness evidence in its cone, surface on its arc.
+
+        The same as ``update(empty, empty_obs)`` then ``update(arc, arc_obs)``.
+        The two sets of cells are disjoint, so a rule whose update costs mostly
+        the fixed price of its numpy calls may apply both in one pass.
+        """
+        self.update(empty, empty_obs)
+        self.update(arc, arc_obs)
+
     @abstractmethod
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         """Change the state of ``cells`` for the observations ``obs``."""

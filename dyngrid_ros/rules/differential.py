@@ -43,21 +43,7 @@ class Differential(Rule):
         run = self.run[cells]
         e = self.e[cells]
         if isinstance(obs, float):
-            # seq = |run| / n; the sign of run equals the sign of obs, so
-            # obs |run| = |obs| run.
-            if obs > 0:
-                run = np.maximum(run, 0)                        # a contradiction restarts
-                run += 1
-                np.minimum(run, n, out=run)
-                sat = 1.0 - e                                   # eq. 2, |E_max - e|
-            else:
-                run = np.minimum(run, 0)
-                run -= 1
-                np.maximum(run, -n, out=run)
-                sat = 1.0 + e                                   # |E_min - e|
-            sat *= run
-            sat *= abs(obs) * p.speed / n
-            e += sat                                            # eq. 1
+            self._step(e, run, obs)
         else:
             obs = np.asarray(obs, dtype=np.float64)
             positive = obs > 0
@@ -66,10 +52,35 @@ class Differential(Rule):
             run = np.where(positive, length, -length).astype(np.int16)
             sat = np.where(positive, 1.0 - e, 1.0 + e)          # eq. 2
             e += obs * sat * length * (p.speed / n)             # eq. 1
-        np.minimum(e, 1.0, out=e)
-        np.maximum(e, -1.0, out=e)
+            np.minimum(e, 1.0, out=e)
+            np.maximum(e, -1.0, out=e)
         self.e[cells] = e
         self.run[cells] = run
+
+    def _step(self, e: np.ndarray, run: np.ndarray, obs: float) -> None:
+        """Eq. 1–2 in place on gathered states, for one observation value."""
+        p = self.params
+        n = p.seq_length
+        # seq = |run| / n; the sign of run equals the sign of obs, so
+        # obs |run| = |obs| run.
+        if obs > 0:
+            np.maximum(run, 0, out=run)                         # a contradiction restarts
+            run += 1
+            np.minimum(run, n, out=run)
+            sat = 1.0 - e                                       # eq. 2, |E_max - e|
+        else:
+            np.minimum(run, 0, out=run)
+            run -= 1
+            np.maximum(run, -n, out=run)
+            sat = 1.0 + e                                       # |E_min - e|
+        sat *= run
+        sat *= abs(obs) * p.speed / n
+        e += sat                                                # eq. 1
+        # e moves towards the bound of obs's sign by at most the distance to it.
+        if obs > 0:
+            np.minimum(e, 1.0, out=e)
+        else:
+            np.maximum(e, -1.0, out=e)
 
     @property
     def forgets(self) -> bool:

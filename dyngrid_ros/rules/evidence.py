@@ -42,41 +42,50 @@ class Evidence(Rule):
         m_e = self.m_empty[cells]
         m_f = self.m_full[cells]
         if isinstance(obs, float):
-            # One of the reading's masses is 0: eq. 7 and its twin simplify.
-            if obs > 0:
-                o, m_for, m_against = p.m_occ * abs(obs), m_f, m_e
-            else:
-                o, m_for, m_against = p.m_emp * abs(obs), m_e, m_f
-            self._combine(m_for, m_against, o)
-            if o >= p.delta:
-                # The supported mass only grows and stays >= o, the other only
-                # shrinks: each can cross one end of [delta, 1 - delta] only.
-                np.minimum(m_for, 1.0 - p.delta, out=m_for)
-                np.maximum(m_against, p.delta, out=m_against)
-                self.m_empty[cells] = m_e
-                self.m_full[cells] = m_f
-                return
-            new_e, new_f = m_e, m_f
-        else:
-            obs = np.asarray(obs, dtype=np.float64)
-            positive = obs > 0
-            # The reading's masses (o_e, o_f), one of them 0; o = o_e + o_f.
-            o = np.abs(obs)
-            o *= np.where(positive, p.m_occ, p.m_emp)
-            o_f = np.where(positive, o, 0.0)
-            o_e = o - o_f
-            # Eq. 7 and its twin, with m(E, F) = 1 - m(E) - m(F) substituted:
-            # numerator m_e (1 - o) + o_e (1 - m_f), denominator 1 - m_e o_f - m_f o_e.
-            k = 1.0 - m_e * o_f - m_f * o_e
-            keep = 1.0 - o
-            new_e = (m_e * keep + o_e * (1.0 - m_f)) / k
-            new_f = (m_f * keep + o_f * (1.0 - m_e)) / k
-        # Clamp to [delta, 1 - delta]; minimum and maximum cost half of np.clip.
-        for mass in (new_e, new_f):
-            np.minimum(mass, 1.0 - p.delta, out=mass)
-            np.maximum(mass, p.delta, out=mass)
+            self._step(m_e, m_f, obs)
+            self.m_empty[cells] = m_e
+            self.m_full[cells] = m_f
+            return
+        obs = np.asarray(obs, dtype=np.float64)
+        positive = obs > 0
+        # The reading's masses (o_e, o_f), one of them 0; o = o_e + o_f.
+        o = np.abs(obs)
+        o *= np.where(positive, p.m_occ, p.m_emp)
+        o_f = np.where(positive, o, 0.0)
+        o_e = o - o_f
+        # Eq. 7 and its twin, with m(E, F) = 1 - m(E) - m(F) substituted:
+        # numerator m_e (1 - o) + o_e (1 - m_f), denominator 1 - m_e o_f - m_f o_e.
+        k = 1.0 - m_e * o_f - m_f * o_e
+        keep = 1.0 - o
+        new_e = (m_e * keep + o_e * (1.0 - m_f)) / k
+        new_f = (m_f * keep + o_f * (1.0 - m_e)) / k
+        self._clamp(new_e)
+        self._clamp(new_f)
         self.m_empty[cells] = new_e
         self.m_full[cells] = new_f
+
+    def _step(self, m_e: np.ndarray, m_f: np.ndarray, obs: float) -> None:
+        """Dempster's rule and the clamp, in place on gathered masses, for one value."""
+        p = self.params
+        # One of the reading's masses is 0: eq. 7 and its twin simplify.
+        if obs > 0:
+            o, m_for, m_against = p.m_occ * abs(obs), m_f, m_e
+        else:
+            o, m_for, m_against = p.m_emp * abs(obs), m_e, m_f
+        self._combine(m_for, m_against, o)
+        if o >= p.delta:
+            # The supported mass only grows and stays >= o, the other only
+            # shrinks: each can cross one end of [delta, 1 - delta] only.
+            np.minimum(m_for, 1.0 - p.delta, out=m_for)
+            np.maximum(m_against, p.delta, out=m_against)
+        else:
+            self._clamp(m_for)
+            self._clamp(m_against)
+
+    def _clamp(self, mass: np.ndarray) -> None:
+        # [delta, 1 - delta]; minimum and maximum cost half of np.clip.
+        np.minimum(mass, 1.0 - self.params.delta, out=mass)
+        np.maximum(mass, self.params.delta, out=mass)
 
     @staticmethod
     def _combine(m_for: np.ndarray, m_against: np.ndarray, o: float) -> None:

@@ -67,6 +67,23 @@ class Majority(Rule):
         self._push(cells, head, vote)
         self.head[cells] = head
 
+    def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
+                       arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
+        # One push for both parts of the reading: the ring buffer's bookkeeping
+        # costs per numpy call, far more than per cell.
+        if isinstance(empty_obs, np.ndarray) or isinstance(arc_obs, np.ndarray) \
+                or len(empty) == 0 or len(arc) == 0:
+            super().update_reading(empty, empty_obs, arc, arc_obs)
+            return
+        cells = np.concatenate((empty, arc))
+        vote = np.empty(len(cells), np.int8)
+        vote[:len(empty)] = 1 if empty_obs > 0 else -1
+        vote[len(empty):] = 1 if arc_obs > 0 else -1
+        head = self.head[cells]
+        self._push(cells, head, vote)
+        self.head[cells] = head
+        self.known[cells] = True
+
     @property
     def forgets(self) -> bool:
         return True
