@@ -190,6 +190,12 @@ class Mapper:
             self.sonar.set_window(*self.grid.window)
             self._placed = True
             self._centre_stamp = stamp
+        elif self.grid.centre_on(x, y) != (0, 0):
+            # Odometry comes in stamp order: the newest pose (or a correction of
+            # it at the same stamp) is where the robot is, so the window follows
+            # it even where a reading extrapolated past its stamp.
+            self.sonar.set_window(*self.grid.window)
+        self._centre_stamp = max(self._centre_stamp, stamp)
         self.counts['odom'] += 1
         self._seen(stamp)
         return None
@@ -264,8 +270,7 @@ class Mapper:
         else:
             cells = footprint(sx, sy, syaw, min_range, fov, max_range=max_range, clear=False)
         rule = grid.rule
-        rule.update(cells.empty, cells.empty_obs)
-        rule.update(cells.arc, cells.arc_obs)
+        rule.update_reading(cells.empty, cells.empty_obs, cells.arc, cells.arc_obs)
         grid.touched(cells.empty)
         grid.touched(cells.arc)
         if self.last_stamp is None or stamp > self.last_stamp:

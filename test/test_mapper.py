@@ -158,22 +158,26 @@ def test_minus_inf_is_an_object_at_min_range():
     assert grid.data[mapper.grid.index_of(0.1, 0.0)] > 50
 
 
-def test_readings_are_applied_after_the_shift_their_pose_requires():
+def test_window_follows_odometry_and_readings_land_at_their_own_pose():
     mapper = one_sensor('probabilistic')
-    mapper.add_odometry(1.0, 1.0, 0.5, math.pi / 2)
     origin0 = mapper.grid.origin
-    # Halfway: the robot is at (0.5, 0.25), yaw 45 degrees.
-    assert mapper.add_range(0.5, 0, 1.0, **LIMITS) == 'echo'
+    mapper.add_odometry(1.0, 1.0, 0.5, math.pi / 2)
+    # The newest odometry is where the robot is: the window is centred on it.
     assert mapper.grid.origin != origin0
-    assert mapper.grid.index_of(0.5, 0.25) == mapper.grid.centre * (mapper.grid.n + 1)
+    assert mapper.grid.index_of(1.0, 0.5) == mapper.grid.centre * (mapper.grid.n + 1)
+    origin1 = mapper.grid.origin
+    # A reading from halfway (robot at (0.5, 0.25), yaw 45 degrees) lands where
+    # its interpolated pose puts it, and does not drag the window back.
+    assert mapper.add_range(0.5, 0, 1.0, **LIMITS) == 'echo'
+    assert mapper.grid.origin == origin1
     grid = mapper.occupancy(0.5)
     hit = mapper.grid.index_of(0.5 + math.cos(math.pi / 4), 0.25 + math.sin(math.pi / 4))
     assert grid.data[hit] > 50
-    # A late reading does not drag the window back.
-    mapper.occupancy(1.0)
-    origin1 = mapper.grid.origin
-    assert mapper.add_range(0.1, 0, 1.0, **LIMITS) == 'echo'
+    # A reading newer than the odometry (within odom_tolerance) takes its pose.
+    assert mapper.add_range(1.1, 0, 1.0, **LIMITS) == 'echo'
     assert mapper.grid.origin == origin1
+    ahead = mapper.grid.index_of(1.0, 1.5)
+    assert mapper.occupancy(1.1).data[ahead] > 50
 
 
 def test_window_follows_the_robot_and_keeps_what_it_saw():
