@@ -16,7 +16,9 @@ second run uses only 5 m echoes, the worst case. The figures:
   scroll, which copies the window back to the buffer's centre once every
   ``recentre_every`` cells (median of those);
 - ``forget_us``: one forgetting step over the window (median);
-- ``publish_us``: producing the published int8 grid (median);
+- ``publish_us``: producing the published int8 grid with every cell
+  recomputed (median; the worst case, as after a forgetting step);
+  ``publish_unchanged_us`` the same when no cell changed since the last one;
 - ``cone_us_p50`` and ``update_us_p50``: where a reading's time goes, the
   cone model alone and the rule's two updates alone (median over the mix);
   ``cells_per_reading`` how many cells a reading of the mix touches;
@@ -208,7 +210,10 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
     out['recentre_every'] = float(grid.margin)
     out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1), 4 * grid.margin)
     out['forget_us'] = _median_us(mapper.forget, 50)
-    out['publish_us'] = _median_us(mapper.occupancy, 200)
+    # The worst case: every cell recomputed (the grid normally recomputes only
+    # the cells changed since the last publish, which the second figure shows).
+    out['publish_us'] = _median_us(lambda: (grid.invalidate(), mapper.occupancy()), 200)
+    out['publish_unchanged_us'] = _median_us(mapper.occupancy, 200)
     out['belief_us'] = _median_us(mapper.rule.belief, 200)
     out['cone_us_p50'], out['update_us_p50'] = _cone_and_update_us(mapper, readings, seed)
     out.update(_rule_figures(name, seed))
