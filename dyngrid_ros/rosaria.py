@@ -486,7 +486,8 @@ def range_topic_names(n: int, prefix: str = '/sonar_') -> list[str]:
 
 def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
                   converter: CloudConverter, range_topics: Sequence[str], *,
-                  check: bool = True) -> Iterator[tuple[str, int, Any]]:
+                  check: bool = True, as_fields: bool = False
+                  ) -> Iterator[tuple[str, int, Any]]:
     """
     Replace every cloud on ``cloud_topic`` by its Range messages.
 
@@ -498,6 +499,10 @@ def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
     yields nothing (wrong size, no usable point) leaves no trace.
 
     :param check: Call :meth:`CloudStats.check` at the end.
+    :param as_fields: Give each reading as the tuple ``(stamp_ns, range,
+        field_of_view, min_range, max_range)`` that
+        :func:`dyngrid_ros.bagio.range_fields` reads from a Range message's
+        bytes (the replay's fast path), not as a message.
     :raises CloudError: for an unreadable cloud, or (``check``) a log that does
         not fit the ring.
     """
@@ -511,6 +516,11 @@ def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
             yield topic, log_ns, msg
             continue
         try:
+            if as_fields:
+                for r in converter.range_readings(msg):
+                    yield topics[r.sensor], log_ns, (r.stamp_ns, r.range_, r.field_of_view,
+                                                     r.min_range, r.max_range)
+                continue
             pairs = converter.range_messages(msg)
         except CloudError as error:
             raise CloudError(f'{cloud_topic} at t={log_ns * 1e-9:.3f} s: {error}') from None
