@@ -323,7 +323,8 @@ def _expanded(messages: Iterable[tuple[str, int, Any]], plan: TopicPlan
     """Turn the plan's clouds (if any) into Range readings, in the stream."""
     if not plan.cloud:
         return messages
-    return expand_clouds(messages, plan.cloud, plan.converter, list(plan.sonars))
+    return expand_clouds(messages, plan.cloud, plan.converter, list(plan.sonars),
+                         as_fields=True)
 
 
 def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
