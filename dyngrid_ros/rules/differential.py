@@ -35,7 +35,9 @@ class Differential(Rule):
         self.e = self._state('e', (), np.float64, 0.0)
         # The sequence term's memory: the signed length of the current run of
         # same-sign observations, capped at +-seq_length (0 before the first).
-        self.run = self._state('run', (), np.int16, 0)
+        # Kept as float64, not int16: mixed-type numpy calls cost twice as much
+        # on the hot path, and small integers are exact in a double.
+        self.run = self._state('run', (), np.float64, 0.0)
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
@@ -49,7 +51,7 @@ class Differential(Rule):
             positive = obs > 0
             same = np.where(positive, run > 0, run < 0)
             length = np.where(same, np.minimum(np.abs(run) + 1, n), 1)
-            run = np.where(positive, length, -length).astype(np.int16)
+            run = np.where(positive, length, -length).astype(np.float64)
             sat = np.where(positive, 1.0 - e, 1.0 + e)          # eq. 2
             e += obs * sat * length * (p.speed / n)             # eq. 1
             np.minimum(e, 1.0, out=e)
@@ -64,14 +66,14 @@ class Differential(Rule):
         # seq = |run| / n; the sign of run equals the sign of obs, so
         # obs |run| = |obs| run.
         if obs > 0:
-            np.maximum(run, 0, out=run)                         # a contradiction restarts
-            run += 1
-            np.minimum(run, n, out=run)
+            np.maximum(run, 0.0, out=run)                       # a contradiction restarts
+            run += 1.0
+            np.minimum(run, float(n), out=run)
             sat = 1.0 - e                                       # eq. 2, |E_max - e|
         else:
-            np.minimum(run, 0, out=run)
-            run -= 1
-            np.maximum(run, -n, out=run)
+            np.minimum(run, 0.0, out=run)
+            run -= 1.0
+            np.maximum(run, float(-n), out=run)
             sat = 1.0 + e                                       # |E_min - e|
         sat *= run
         sat *= abs(obs) * p.speed / n
