@@ -347,6 +347,32 @@ def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
                                    mapper=mapper)
 
 
+class _Timers:
+    """
+    The node's publish and forgetting timers on bag time.
+
+    Both fire at every whole multiple of their period after the first message's
+    time; when both are due at once, publish runs first.
+    """
+
+    def __init__(self, first_ns: int, publish_ns: int, forget_ns: int) -> None:
+        self.publish_ns, self.forget_ns = publish_ns, forget_ns
+        self.next_publish = (first_ns // publish_ns + 1) * publish_ns
+        self.next_forget = (first_ns // forget_ns + 1) * forget_ns
+        self.next_ns = min(self.next_publish, self.next_forget)
+
+    def due(self, until_ns: int, *, inclusive: bool) -> Iterator[int | None]:
+        """Yield the deadlines before ``until_ns`` (or at it): publish times, None to forget."""
+        while self.next_ns < until_ns or (inclusive and self.next_ns == until_ns):
+            if self.next_publish <= self.next_forget:
+                yield self.next_publish
+                self.next_publish += self.publish_ns
+            else:
+                yield None
+                self.next_forget += self.forget_ns
+            self.next_ns = min(self.next_publish, self.next_forget)
+
+
 def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, *,
                     plan: TopicPlan | None = None,
                     progress: Callable[[int], None] | None = None,
@@ -375,9 +401,7 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     forget_ns = int(round(config.forgetting_period * 1e9))
     publish_ns = int(round(1e9 / config.publish_rate))
     checked: set[str] = set()
-    started = False
-    k_forget = k_publish = 0
-    next_forget = next_publish = 0
+    timers: _Timers | None = None
     pose: tuple[float, float, float] | None = None
     newest: int | None = None
     n_range = n_odom = 0
@@ -394,20 +418,15 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
             if kind != want:
                 raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
             checked.add(topic)
-        if not started:
-            started = True
-            k_forget, k_publish = log_ns // forget_ns + 1, log_ns // publish_ns + 1
-            next_forget, next_publish = k_forget * forget_ns, k_publish * publish_ns
+        if timers is None:
+            timers = _Timers(log_ns, publish_ns, forget_ns)
         # Fire every timer deadline before this message's time, in order.
-        while next_forget < log_ns or next_publish < log_ns:
-            if next_publish <= next_forget:
-                yield _publish(mapper, next_publish, newest, pose)
-                k_publish += 1
-                next_publish = k_publish * publish_ns
-            else:
-                mapper.forget()
-                k_forget += 1
-                next_forget = k_forget * forget_ns
+        if timers.next_ns < log_ns:
+            for deadline in timers.due(log_ns, inclusive=False):
+                if deadline is None:
+                    mapper.forget()
+                else:
+                    yield _publish(mapper, deadline, newest, pose)
         last_ns = log_ns
         sensor = sonars.get(topic)
         if sensor is not None:
@@ -433,15 +452,11 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         if progress is not None and count % 1000 == 0:
             progress(log_ns)
     # The clock stops at the last message: the deadlines up to it still fire.
-    while started and (next_forget <= last_ns or next_publish <= last_ns):
-        if next_publish <= next_forget:
-            yield _publish(mapper, next_publish, newest, pose)
-            k_publish += 1
-            next_publish = k_publish * publish_ns
-        else:
+    for deadline in (timers.due(last_ns, inclusive=True) if timers is not None else ()):
+        if deadline is None:
             mapper.forget()
-            k_forget += 1
-            next_forget = k_forget * forget_ns
+        else:
+            yield _publish(mapper, deadline, newest, pose)
     if n_odom == 0:
         raise ReplayError(f'no odometry messages on {odom_topic}')
     if n_range == 0:
