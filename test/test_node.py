@@ -13,9 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import time
@@ -25,6 +23,7 @@ from dyngrid_ros.config import NODE_PARAMETERS
 from dyngrid_ros.ring import PIONEER_16
 from dyngrid_ros.rules import make_rule
 import numpy as np
+from processes import stop
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
@@ -71,19 +70,6 @@ class Grid(NamedTuple):
 
 # -- processes --------------------------------------------------------------
 
-def _stop(proc: subprocess.Popen) -> None:
-    """Stop a child and its process group: SIGINT, then SIGKILL."""
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-
-
 @contextlib.contextmanager
 def mapper_node(env: dict[str, str], log: Path, *params: str) -> Iterator[subprocess.Popen]:
     """Run the node with ``-p`` parameters; its output goes to ``log``."""
@@ -96,7 +82,7 @@ def mapper_node(env: dict[str, str], log: Path, *params: str) -> Iterator[subpro
     try:
         yield proc
     finally:
-        _stop(proc)
+        stop(proc)
 
 
 @contextlib.contextmanager
@@ -108,7 +94,7 @@ def scene(env: dict[str, str], log: Path, *args: str) -> Iterator[subprocess.Pop
     try:
         yield proc
     finally:
-        _stop(proc)
+        stop(proc)
 
 
 def played(log: Path) -> list[dict[str, Any]]:
@@ -569,7 +555,7 @@ def test_namespace(ros_env, tmp_path):
             assert listener.mapper_status()['rule'] == 'differential'
             assert listener.get_parameter('rule') == 'differential'
         finally:
-            _stop(proc)
+            stop(proc)
     finally:
         listener.close()
 

@@ -8,42 +8,15 @@ console script), the player as another, on this test run's DDS domain (the
 
 from __future__ import annotations
 
-import contextlib
-import os
-from pathlib import Path
-import signal
 import subprocess
-import sys
 import time
 
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.replay import MapFrame, replay
 import numpy as np
+from processes import command, stop
 import pytest
 from scene_bags import scene_bag
-
-
-BIN = Path(sys.executable).parent
-
-
-def _command(name: str) -> list[str]:
-    script = BIN / name
-    if script.exists():
-        return [str(script)]
-    module = {'mapper': 'dyngrid_ros.node', 'dyngrid': 'dyngrid_ros.cli'}[name]
-    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
 
 
 def test_play_refuses_bad_bags_and_topics_in_one_line(capsys, tmp_path, tmp_path_factory):
@@ -75,8 +48,8 @@ def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
     log = tmp_path / 'node.log'
     with open(log, 'w') as out:
         node_proc = subprocess.Popen(
-            _command('mapper') + ['--ros-args', '-p', f'rule:={rule}', '-p',
-                                  'use_sim_time:=true'],
+            command('mapper') + ['--ros-args', '-p', f'rule:={rule}', '-p',
+                                 'use_sim_time:=true'],
             env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     player = None
     try:
@@ -93,7 +66,7 @@ def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
             executor.spin_once(timeout_sec=0.1)
         before = len(grids)  # at most the transient-local grid of the start
         player = subprocess.Popen(
-            _command('dyngrid') + ['play', str(bag), '--clock', '--rate', '3', '--wait', '10'],
+            command('dyngrid') + ['play', str(bag), '--clock', '--rate', '3', '--wait', '10'],
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             start_new_session=True)
         while player.poll() is None:
@@ -105,8 +78,8 @@ def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
         assert 'published' in player.stdout.read()
     finally:
         if player is not None:
-            _stop(player)
-        _stop(node_proc)
+            stop(player)
+        stop(node_proc)
         rclpy.try_shutdown(context=context)
 
     offline = [f for f in replay(bag, MapperConfig.from_parameters({'rule': rule}))

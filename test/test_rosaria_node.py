@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 from pathlib import Path
-import signal
 import subprocess
-import sys
 import time
 from typing import Any, Iterator
 
@@ -18,12 +14,12 @@ from dyngrid_ros.mapper import Mapper
 from dyngrid_ros.replay import MapFrame, replay, TopicPlan, yaw_from_quaternion
 from dyngrid_ros.rosaria import range_topic_names, read_sonar_log
 import numpy as np
+from processes import command, stop
 import pytest
 from rosaria_bags import write_rosaria_bag
 
 pytestmark = [pytest.mark.ros]
 
-BIN = Path(sys.executable).parent
 CLOUD_PARAMS = {'sonar_cloud_topic': '/RosAria/sonar', 'odom_topic': '/RosAria/pose'}
 
 
@@ -149,26 +145,6 @@ def test_bad_cloud_parameters(context, name, value, words):
         node.destroy_node()
 
 
-def _command(name: str) -> list[str]:
-    script = BIN / name
-    if script.exists():
-        return [str(script)]
-    module = {'mapper': 'dyngrid_ros.node', 'dyngrid': 'dyngrid_ros.cli'}[name]
-    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize('mode', ['cloud', 'to_range'])
 def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
@@ -198,7 +174,7 @@ def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
         args = []
     with open(node_log, 'w') as out:
         node_proc = subprocess.Popen(
-            _command('mapper') + ['--ros-args', '-p', 'use_sim_time:=true', *args],
+            command('mapper') + ['--ros-args', '-p', 'use_sim_time:=true', *args],
             env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     player = None
     try:
@@ -215,8 +191,8 @@ def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
             executor.spin_once(timeout_sec=0.1)
         before = len(grids)
         player = subprocess.Popen(
-            _command('dyngrid') + ['play', str(log.path), '--clock', '--rate', '2', '--wait',
-                                   '10'] + (['--to-range'] if mode == 'to_range' else []),
+            command('dyngrid') + ['play', str(log.path), '--clock', '--rate', '2', '--wait',
+                                  '10'] + (['--to-range'] if mode == 'to_range' else []),
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             start_new_session=True)
         while player.poll() is None:
@@ -227,8 +203,8 @@ def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
         assert player.returncode == 0, player.stdout.read()
     finally:
         if player is not None:
-            _stop(player)
-        _stop(node_proc)
+            stop(player)
+        stop(node_proc)
         rclpy.try_shutdown(context=context)
 
     config = MapperConfig.from_parameters({'odom_topic': '/RosAria/pose'})
