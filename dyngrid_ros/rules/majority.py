@@ -47,6 +47,7 @@ class Majority(Rule):
         self.total = self._state('total', (), np.int16, 0)
         # A flat view of the memory: slot (head, cell) is head * n_cells + cell.
         self._flat = self.votes.reshape(-1)
+        self._all = np.arange(self.n_cells)
 
     def _push(self, cells: np.ndarray, head: np.ndarray, vote: int | np.ndarray) -> None:
         """Replace the oldest vote of ``cells`` (whose heads are ``head``) by ``vote``."""
@@ -89,12 +90,19 @@ class Majority(Rule):
         return True
 
     def _forget(self) -> None:
-        # A neutral observation pushed into every cell's memory. An unknown
-        # cell's memory is all 0 already: skip it, so its state stays initial.
-        cells = np.flatnonzero(self.known)
-        head = self.head[cells]
-        self._push(cells, head, 0)
-        self.head[cells] = head
+        # A neutral observation pushed into every cell's memory, over whole
+        # arrays (no gather of the cells): the slot of cell c is head * n + c.
+        head = self.head
+        slot = head * self.n_cells
+        slot += self._all
+        oldest = self._flat[slot]
+        self._flat[slot] = 0
+        self.total -= oldest
+        head += 1
+        head[head == self.params.memory] = 0
+        # An unknown cell's memory is all 0 already and must stay initial:
+        # its ring position does not move.
+        head *= self.known
 
     def _at_initial(self) -> np.ndarray:
         return ~self.votes.any(axis=0)

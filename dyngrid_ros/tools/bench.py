@@ -15,7 +15,8 @@ second run uses only 5 m echoes, the worst case. The figures:
   its buffer and a strip of cells is reset); ``recentre_us`` the slow one-cell
   scroll, which copies the window back to the buffer's centre once every
   ``recentre_every`` cells (median of those);
-- ``forget_us``: one forgetting step over the window (median);
+- ``forget_us``: one forgetting step over the window with every cell known
+  (median; the worst case);
 - ``publish_us``: producing the published int8 grid with every cell
   recomputed (median; the worst case, as after a forgetting step);
   ``publish_unchanged_us`` the same when no cell changed since the last one;
@@ -23,7 +24,8 @@ second run uses only 5 m echoes, the worst case. The figures:
   cone model alone and the rule's two updates alone (median over the mix);
   ``cells_per_reading`` how many cells a reading of the mix touches;
 - ``update_2600_us_p50``: one rule update of 2,600 distinct cells on a
-  200 x 200 grid (median); ``forget_200x200_us``: forgetting on that grid.
+  200 x 200 grid (median); ``forget_200x200_us``: forgetting on that grid,
+  every cell known.
 """
 
 from __future__ import annotations
@@ -209,7 +211,7 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
     out['recentre_us'] = float(np.median(recentring))
     out['recentre_every'] = float(grid.margin)
     out['scroll_rows_us'] = _median_us(lambda: grid.shift(0, 1), 4 * grid.margin)
-    out['forget_us'] = _median_us(mapper.forget, 50)
+    out['forget_us'] = _forget_us(grid.rule, mapper.forget, 20, grid.invalidate)
     # The worst case: every cell recomputed (the grid normally recomputes only
     # the cells changed since the last publish, which the second figure shows).
     out['publish_us'] = _median_us(lambda: (grid.invalidate(), mapper.occupancy()), 200)
@@ -269,8 +271,29 @@ def _rule_figures(name: str, seed: int) -> dict[str, float]:
         rule.update(picks[k % 50], -1.0 if k % 3 else 1.0)
 
     figures = {'update_2600_us_p50': _median_us(one, 400)}
-    figures['forget_200x200_us'] = _median_us(rule.forget, 50)
+    figures['forget_200x200_us'] = _forget_us(rule, rule.forget, 20)
     return figures
+
+
+def _forget_us(rule: Any, forget: Callable[[], Any], repeat: int,
+               changed: Callable[[], Any] | None = None) -> float:
+    """
+    Time ``forget`` with every cell of ``rule`` known (median), the worst case.
+
+    Before each step every cell gets a reading again (untimed): forgetting
+    repeatedly on its own would soon return the cells to unknown, which costs
+    some rules nothing and would flatter them.
+    """
+    cells = np.arange(rule.n_cells)
+    times = []
+    for k in range(repeat):
+        rule.update(cells, 1.0 if k % 2 else -1.0)
+        if changed is not None:
+            changed()
+        t0 = time.perf_counter_ns()
+        forget()
+        times.append((time.perf_counter_ns() - t0) / 1000.0)
+    return float(np.median(times))
 
 
 def _print_table(results: dict[str, dict[str, float]]) -> None:
