@@ -19,7 +19,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from test_node import _stop, Listener, wait_node_up  # noqa: E402, I100
+from processes import stop  # noqa: E402, I100
+from test_node import Listener, wait_node_up  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
@@ -91,6 +92,6 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
         assert (grid.cells == -1).all()
         assert proc.poll() is None
     finally:
-        _stop(proc)
+        stop(proc)
         listener.close()
     assert 'rule majority' in log.read_text()
