@@ -721,8 +721,47 @@ def _missing_params_file(args: Sequence[str]) -> str | None:
     return None
 
 
+def usage() -> str:
+    """Say what the node does, its interface and every parameter with its default."""
+    lines = [
+        'usage: mapper [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
+        '',
+        'The dyngrid_ros mapper node: a robot-centred local occupancy grid from a sonar ring.',
+        '',
+        'subscribes  sonar_0 ... sonar_15 (sonar_topics)  sensor_msgs/Range, sensor data QoS',
+        '            odom (odom_topic)                   nav_msgs/Odometry, sensor data QoS',
+        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle)',
+        'publishes   local_map                           nav_msgs/OccupancyGrid, reliable, '
+        'transient local',
+        '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
+        'service     ~/clear                             std_srvs/Trigger: a fresh grid',
+        '',
+        'parameters (name, default: description; config/pioneer16.yaml lists them all):',
+    ]
+    declared = {name: (info.kind, info.default, info.spec) for name, info in
+                NODE_PARAMETERS.items()}
+    declared.update(CLOUD_NODE_PARAMETERS)
+    for name, (kind, default, spec) in declared.items():
+        if isinstance(default, (list, tuple)):
+            lines.append(f'  {name} = [{len(default)} values]: {spec.description}')
+            continue
+        shown = repr(default)
+        if isinstance(default, float):
+            # As a double is written on the command line: 10.0, not 10.
+            shown = f'{default:.6g}'
+            shown += '' if any(c in shown for c in '.en') else '.0'
+        lines.append(f'  {name} = {shown}: {spec.description} ({spec.allowed(kind)})')
+    lines += ['', 'example: mapper --ros-args -p rule:=majority -p majority.memory:=12']
+    return '\n'.join(lines)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node; a bad parameter ends it with one line on stderr and status 2."""
+    argv = list(sys.argv[1:] if args is None else args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '-h' in own or '--help' in own:
+        print(usage())
+        return 0
     problem = _missing_params_file(list(sys.argv if args is None else args))
     if problem is not None:
         print(f'{NODE_NAME}: error: {problem}', file=sys.stderr)

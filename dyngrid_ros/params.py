@@ -45,7 +45,7 @@ class ParamSpec:
         """Say in words what values are allowed."""
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
-        what = 'an integer' if kind is int else ('true or false' if kind is bool else 'a number')
+        what = {int: 'an integer', bool: 'true or false', str: 'a string'}.get(kind, 'a number')
         if self.low is None and self.high is None:
             return what
         lo = '-inf' if self.low is None else _fmt(self.low)
