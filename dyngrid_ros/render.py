@@ -19,7 +19,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ['FrameRecorder', 'Snapshot', 'UNKNOWN_RGB', 'grid_rgb', 'render_gif', 'render_png']
+__all__ = ['FrameRecorder', 'Snapshot', 'UNKNOWN_RGB', 'grid_rgb', 'render_gif', 'render_png',
+           'save_png']
 
 #: Colour of unknown cells (RGB in 0..1).
 UNKNOWN_RGB = (0.62, 0.68, 0.78)
@@ -170,6 +171,12 @@ def render_png(path: str | os.PathLike[str], snapshot: Snapshot, *, title: str =
     for ax in fig.axes:
         _draw_robot(ax, snapshot.pose)
     _legend(fig)
+    return save_png(fig, path)
+
+
+def save_png(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Write ``fig`` as a PNG at ``path``: complete or absent (a temporary name, renamed)."""
+    path = Path(path)
     tmp = _atomic_target(path)
     try:
         fig.savefig(tmp, format='png')

@@ -160,6 +160,8 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
     from matplotlib.patches import Patch
     import numpy as np
 
+    from dyngrid_ros.render import save_png
+
     path = Path(path)
     rules = list(results)
     x = np.arange(len(rules))
@@ -210,15 +212,7 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
     right.legend(handles=handles, loc='upper left', fontsize='small')
     if title:
         fig.suptitle(title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f'.{path.stem}.partial-{os.getpid()}{path.suffix}')
-    try:
-        fig.savefig(tmp, format='png')
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return save_png(fig, path)
 
 
 def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> Path:
