@@ -5,7 +5,15 @@ from __future__ import annotations
 import os
 import random
 
+from hypothesis import settings
 import pytest
+
+# CI (CI=true) explores the same Hypothesis examples on every run, so that a
+# submission's result does not depend on the luck of the draw; runs on a
+# developer's machine keep drawing new examples and finding new cases.
+settings.register_profile('ci', derandomize=True, database=None)
+if os.environ.get('CI'):
+    settings.load_profile('ci')
 
 # One ROS_DOMAIN_ID per test run (not per test: processes of one run talk to
 # each other), chosen so that concurrent runs on this machine do not cross-talk.
