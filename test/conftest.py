@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import random
+from typing import Any, Iterator
 
 from hypothesis import settings
 import pytest
@@ -36,3 +37,15 @@ def _own_domain() -> None:
     """Put this process itself on the run's domain, for tests that use rclpy in-process."""
     os.environ['ROS_DOMAIN_ID'] = _DOMAIN_ID
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+@pytest.fixture
+def context() -> Iterator[Any]:
+    """Give a node built in this process an initialised rclpy context of its own."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)

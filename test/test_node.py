@@ -599,16 +599,6 @@ def test_live_bench_runs(ros_env, tmp_path):
 
 # -- the node in this process (no other process, no traffic) ---------------------
 
-@pytest.fixture
-def context() -> Iterator[Any]:
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def test_set_parameters_in_process(context):
     from dyngrid_ros.node import MapperNode
     from rclpy.parameter import Parameter

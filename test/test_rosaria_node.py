@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-import subprocess
-import time
-from typing import Any, Iterator
+from typing import Any
 
 from dyngrid_ros.bagio import read_messages, TYPESTORE
 from dyngrid_ros.config import MapperConfig
@@ -14,24 +12,13 @@ from dyngrid_ros.mapper import Mapper
 from dyngrid_ros.replay import MapFrame, replay, TopicPlan, yaw_from_quaternion
 from dyngrid_ros.rosaria import range_topic_names, read_sonar_log
 import numpy as np
-from processes import command, stop
+from processes import play_into_node
 import pytest
 from rosaria_bags import write_rosaria_bag
 
 pytestmark = [pytest.mark.ros]
 
 CLOUD_PARAMS = {'sonar_cloud_topic': '/RosAria/sonar', 'odom_topic': '/RosAria/pose'}
-
-
-@pytest.fixture
-def context() -> Iterator[Any]:
-    import rclpy
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def _rclpy_messages(bag: Path) -> list[tuple[str, Any]]:
@@ -155,62 +142,20 @@ def test_play_a_ros1_log_into_the_node(ros_env, tmp_path, mode):
     ``to_range``: the player turns the cloud into Range topics (``--to-range``)
     for a node in its default configuration.
     """
-    import rclpy
-    from nav_msgs.msg import OccupancyGrid
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
     # The cloud is logged 30 ms after the odometry of its stamp. (RosAria publishes
     # them within a millisecond; then DDS, which keeps no order across topics,
     # sometimes delivers the cloud first, and the mapper applies it with the
     # previous pose: 93-98 % of the cells agreed in trials.)
     log = write_rosaria_bag(tmp_path / 'pioneer.bag', duration=8.0, cloud_delay_ns=30_000_000)
-    grids: list[OccupancyGrid] = []
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node_log = tmp_path / 'node.log'
-    args = [a for k, v in CLOUD_PARAMS.items() for a in ('-p', f'{k}:={v}')]
-    if mode == 'to_range':
-        args = []
-    with open(node_log, 'w') as out:
-        node_proc = subprocess.Popen(
-            command('mapper') + ['--ros-args', '-p', 'use_sim_time:=true', *args],
-            env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-    player = None
-    try:
-        node = rclpy.create_node('test_rosaria_listener', context=context)
-        qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(OccupancyGrid, '/local_map', grids.append, qos)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 30
-        while node.count_publishers('/local_map') == 0:
-            assert node_proc.poll() is None, node_log.read_text()
-            assert time.monotonic() < deadline, 'no node: ' + node_log.read_text()
-            executor.spin_once(timeout_sec=0.1)
-        before = len(grids)
-        player = subprocess.Popen(
-            command('dyngrid') + ['play', str(log.path), '--clock', '--rate', '2', '--wait',
-                                  '10'] + (['--to-range'] if mode == 'to_range' else []),
-            env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            start_new_session=True)
-        while player.poll() is None:
-            executor.spin_once(timeout_sec=0.05)
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        assert player.returncode == 0, player.stdout.read()
-    finally:
-        if player is not None:
-            stop(player)
-        stop(node_proc)
-        rclpy.try_shutdown(context=context)
+    node_args = [a for k, v in CLOUD_PARAMS.items() for a in ('-p', f'{k}:={v}')]
+    live, _ = play_into_node(
+        log.path, ros_env, tmp_path / 'node.log',
+        node_args=[] if mode == 'to_range' else node_args,
+        play_args=['--rate', '2', '--wait', '10'] + (['--to-range'] if mode == 'to_range' else []))
 
     config = MapperConfig.from_parameters({'odom_topic': '/RosAria/pose'})
     plan = TopicPlan.from_config(config, truth=None, cloud='/RosAria/sonar')
     offline = [f for f in replay(log.path, config, plan=plan) if isinstance(f, MapFrame)]
-    live = grids[before:]
     assert len(live) >= len(offline) - 5, (len(live), len(offline))
     last, want = live[-1], offline[-1].grid
     assert (last.info.origin.position.x, last.info.origin.position.y) == \
