@@ -20,9 +20,12 @@ Topic names are compared with a leading ``/`` added where missing (``odom`` and
 
 from __future__ import annotations
 
+from collections import defaultdict, deque
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 import functools
 import inspect
+from io import BytesIO
 import math
 import os
 from pathlib import Path
@@ -834,6 +837,80 @@ def _fast_chunks(writer: Writer) -> None:
     except Exception:  # noqa: B902 - an unexpected rosbags: keep its compressor
         return
     storage.compressor = functools.partial(compress, level=ZSTD_LEVEL)
+    _AsyncChunks.attach(storage)
+
+
+class _AsyncChunks:
+    """
+    Compress an MCAP writer's chunks in a thread while the caller fills the next ones.
+
+    rosbags' ``McapWriter.close_chunk`` compresses a full chunk (1 MiB) and
+    writes it with its message indexes. Here it is split in two: the chunk is
+    handed to a compressing thread (zstd releases the GIL, so this runs on
+    another core) and a fresh chunk takes its place; the original
+    ``close_chunk`` later writes it, in order, with the compressed bytes. At
+    most :attr:`AHEAD` chunks wait; ``close`` writes them all first.
+    """
+
+    AHEAD = 2
+
+    def __init__(self, storage: Any, new_chunk: Callable[[], Any]) -> None:
+        self.storage = storage
+        self.new_chunk = new_chunk
+        self.compress = storage.compressor
+        self.write_chunk = storage.close_chunk
+        self.finish = storage.close
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix='mcap-chunks')
+        self.waiting: deque[tuple[Any, Any]] = deque()
+        storage.close_chunk = self.submit
+        storage.close = self.close
+        abort = storage.abort
+
+        def aborted() -> None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            abort()
+        storage.abort = aborted
+
+    @classmethod
+    def attach(cls, storage: Any) -> None:
+        """Split the storage's chunk writing, if it is the rosbags writer this knows."""
+        try:
+            from rosbags.rosbag2.storage_mcap import PendingChunk
+            chunk = storage.chunk
+            fields = (chunk.message_start_time, chunk.message_end_time, chunk.bio, chunk.msgs)
+            storage.close_chunk, storage.close, storage.abort  # noqa: B018 - must exist
+        except Exception:  # noqa: B902 - another rosbags: its own synchronous chunks
+            return
+        if not isinstance(fields[2], BytesIO):
+            return
+        cls(storage, lambda: PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list)))
+
+    def submit(self) -> None:
+        storage = self.storage
+        chunk, storage.chunk = storage.chunk, self.new_chunk()
+        self.waiting.append((chunk, self.pool.submit(self.compress, chunk.bio.getvalue())))
+        while self.waiting and (len(self.waiting) > self.AHEAD or self.waiting[0][1].done()):
+            self._write_next()
+
+    def _write_next(self) -> None:
+        chunk, future = self.waiting.popleft()
+        compressed = future.result()
+        storage = self.storage
+        current, storage.chunk = storage.chunk, chunk
+        storage.compressor = lambda _raw: compressed
+        try:
+            self.write_chunk()
+        finally:
+            storage.chunk, storage.compressor = current, self.compress
+
+    def close(self, *args: Any, **kwargs: Any) -> None:
+        storage = self.storage
+        if storage.chunk.bio.tell():
+            self.submit()
+        while self.waiting:
+            self._write_next()
+        self.pool.shutdown()
+        self.finish(*args, **kwargs)
 
 
 def grid_data_array(msg: Any) -> np.ndarray:

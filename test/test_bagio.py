@@ -213,6 +213,36 @@ def test_compression_makes_bags_smaller(tmp_path):
         assert all(_same(x[2], y[2]) for x, y in zip(a, b))
 
 
+def test_many_chunks_compressed_ahead_come_back_in_order(tmp_path):
+    # Grids of 40,000 cells fill a 1 MiB chunk every 26 messages: 200 of them make
+    # 8 chunks, compressed in a thread while the next ones fill; every message
+    # must come back, in order, to both readers, and the summary must count them.
+    rng = np.random.default_rng(5)
+    grids = [rng.integers(-1, 101, 40_000).astype(np.int8) for _ in range(4)]
+    with BagWriter(tmp_path / 'out') as bag:
+        bag.add_topic('/local_map', OCCUPANCY_GRID)
+        for i in range(200):
+            bag.write_raw('/local_map', 1_000 + i, occupancy_grid_cdr(
+                1_000 + i, 'odom', 0.0, 0.0, 0.05, 200, 200, grids[i % 4]))
+    with read_messages(tmp_path / 'out') as messages:
+        got = [(stamp, msg) for _, stamp, msg in messages]
+    assert [stamp for stamp, _ in got] == [1_000 + i for i in range(200)]
+    assert all(np.array_equal(np.asarray(msg.data, np.int8), grids[i % 4])
+               for i, (_, msg) in enumerate(got))
+    with open(next((tmp_path / 'out').glob('*.mcap')), 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 200
+        assert len(summary.chunk_indexes) >= 7
+        # In the file's own order, not sorted by time by the reader.
+        stamps = [m.log_time for _, _, m, _ in reader.iter_decoded_messages(
+            log_time_order=False)]
+    assert stamps == [1_000 + i for i in range(200)]
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert [c.message_start_time for c in chunks] == sorted(
+        c.message_start_time for c in chunks)
+
+
 # --------------------------------------------------------------------------- writer safety
 
 
