@@ -428,7 +428,7 @@ def test_majority_forgetting_pushes_neutral_votes():
     assert rule.known.tolist() == [False, True]
     rule.forget()
     assert rule.known.tolist() == [False, False]
-    assert not rule.votes.any() and not rule.head.any()
+    assert not rule.history.any() and not rule.total.any()     # the memory is empty
 
 
 def test_known_mask_follows_readings_forgetting_and_reset():
@@ -587,3 +587,26 @@ def test_update_reading_equals_its_two_updates(rule, data):
     assert fused.known.tolist() == apart.known.tolist()
     for (a, _), (b, _) in zip(fused.state_arrays(), apart.state_arrays()):
         np.testing.assert_array_equal(a, b)
+
+
+@PROPERTY
+@given(data=st.data())
+def test_majority_coded_memory_equals_the_ring_buffer(data):
+    # Memories up to CODED_MEMORY votes are one base-3 number per cell; a ring
+    # buffer of the same memory length must give the same sums and known cells.
+    from dyngrid_ros.rules import majority
+
+    memory = data.draw(st.integers(1, majority.CODED_MEMORY), label='memory')
+    values = {'memory': memory, 'noise_th': 0, 'saturation_th': 1}
+    events = data.draw(_events(), label='events')
+    coded = make_rule('majority', N_CELLS, values)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(majority, 'CODED_MEMORY', 0)
+        ring = make_rule('majority', N_CELLS, values)
+    assert hasattr(coded, 'history') and hasattr(ring, 'votes')
+    for event in events:
+        for rule in (coded, ring):
+            _apply(rule, [event])
+        assert coded.total.tolist() == ring.total.tolist()
+        assert coded.known.tolist() == ring.known.tolist()
+        np.testing.assert_array_equal(coded.belief(), ring.belief())

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import Rule
 import numpy as np
 
 __all__ = ['Majority', 'MajorityParams']
+
+#: The longest memory kept as one base-3 number per cell (3 ** 10 < 2 ** 16);
+#: a longer one is a ring buffer of votes.
+CODED_MEMORY = 10
+
+#: A vote's base-3 digit: 0 for no vote (forgetting, or none yet), 1 for +1, 2 for -1.
+_DIGIT = {0: 0, 1: 1, -1: 2}
 
 
 @dataclass(frozen=True)
@@ -32,22 +40,85 @@ class MajorityParams(ParamSet):
                 'expected noise_th < saturation_th <= memory')
 
 
+@lru_cache(maxsize=None)
+def _tables(memory: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """
+    Tables of the base-3 memory of ``memory`` <= :data:`CODED_MEMORY` votes.
+
+    A memory is the number whose base-3 digits are the votes (see :data:`_DIGIT`),
+    the oldest the most significant. ``push[d][h]`` is memory ``h`` after a vote
+    of digit ``d``: the oldest digit drops out, ``d`` comes in last. ``sums[h]``
+    is the accumulated evidence S of memory ``h`` (int16, defined for every
+    uint16 ``h``; 0 where ``h`` is no memory).
+    """
+    size = 3 ** memory
+    h = np.arange(size, dtype=np.int64)
+    kept = h % (size // 3) * 3
+    push = tuple((kept + d).astype(np.uint16) for d in range(3))
+    sums = np.zeros(1 << 16, np.int16)
+    digits = h.copy()
+    for _ in range(memory):
+        digit = digits % 3
+        sums[:size] += digit == 1
+        sums[:size] -= digit == 2
+        digits //= 3
+    for table in push + (sums,):
+        table.flags.writeable = False
+    return push, sums
+
+
 class Majority(Rule):
-    """Ring buffer of the last N signs per cell, with its running sum S."""
+    """
+    The last N votes (signs) per cell, with their running sum S.
+
+    Up to :data:`CODED_MEMORY` votes a cell's memory is one base-3 number
+    (``history``, uint16), updated by table; a longer memory is a ring buffer
+    (``votes``, with the slot to overwrite next in ``head``). Either way S is
+    kept in ``total`` (int16), the one array the belief reads.
+    """
 
     name = 'majority'
     Params = MajorityParams
 
     def _allocate(self) -> None:
         n = self.params.memory
-        # votes[i, cell]: the memory, a ring buffer per cell; head: the next slot
-        # to overwrite (the oldest vote); total: the accumulated evidence S.
-        self.votes = self._state('votes', (n,), np.int8, 0)
-        self.head = self._state('head', (), np.intp, 0)
+        self._coded = n <= CODED_MEMORY
+        if self._coded:
+            self.history = self._state('history', (), np.uint16, 0)
+            self._push_table, self._sums = _tables(n)
+            # Forgetting: the place value of the oldest digit, and scratch arrays.
+            self._place = np.uint16(3 ** (n - 1))
+            self._oldest = np.empty(self.n_cells, np.uint16)
+            self._scratch = np.empty(self.n_cells, np.uint16)
+            self._moved = np.empty(self.n_cells, bool)
+        else:
+            # votes[i, cell]: the memory, a ring buffer per cell; head: the next slot
+            # to overwrite (the oldest vote).
+            self.votes = self._state('votes', (n,), np.int8, 0)
+            self.head = self._state('head', (), np.intp, 0)
+            # A flat view of the memory: slot (head, cell) is head * n_cells + cell.
+            self._flat = self.votes.reshape(-1)
+            self._all = np.arange(self.n_cells)
+        # The accumulated evidence S: the sum of the memory.
         self.total = self._state('total', (), np.int16, 0)
-        # A flat view of the memory: slot (head, cell) is head * n_cells + cell.
-        self._flat = self.votes.reshape(-1)
-        self._all = np.arange(self.n_cells)
+
+    # -- coded memory ------------------------------------------------------
+
+    def _vote(self, cells: np.ndarray, digit: int) -> None:
+        # One vote for all cells: the new memories and their sums, by table.
+        history = self._push_table[digit].take(self.history[cells])
+        self.history[cells] = history
+        self.total[cells] = self._sums.take(history)
+
+    def _votes(self, cells: np.ndarray, obs: np.ndarray) -> None:
+        # One vote per cell: push no vote, then add each cell's digit (1 or 2).
+        history = self._push_table[0].take(self.history[cells])
+        history += 2
+        history -= np.asarray(obs) > 0
+        self.history[cells] = history
+        self.total[cells] = self._sums.take(history)
+
+    # -- ring buffer --------------------------------------------------------
 
     def _push(self, cells: np.ndarray, head: np.ndarray, vote: int | np.ndarray) -> None:
         """Replace the oldest vote of ``cells`` (whose heads are ``head``) by ``vote``."""
@@ -59,7 +130,15 @@ class Majority(Rule):
         head += 1
         head[head == self.params.memory] = 0
 
+    # -- update -------------------------------------------------------------
+
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+        if self._coded:
+            if isinstance(obs, float):
+                self._vote(cells, 1 if obs > 0 else 2)
+            else:
+                self._votes(cells, obs)
+            return
         if isinstance(obs, float):
             vote = 1 if obs > 0 else -1
         else:
@@ -70,6 +149,22 @@ class Majority(Rule):
 
     def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
                        arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
+        if self._coded:
+            # Two table votes: each costs a few numpy calls on its cells.
+            known = self.known
+            if len(empty):
+                if isinstance(empty_obs, float):
+                    self._vote(empty, 1 if empty_obs > 0 else 2)
+                    known[empty] = True
+                else:
+                    self.update(empty, empty_obs)
+            if len(arc):
+                if isinstance(arc_obs, float):
+                    self._vote(arc, 1 if arc_obs > 0 else 2)
+                    known[arc] = True
+                else:
+                    self.update(arc, arc_obs)
+            return
         # One push for both parts of the reading: the ring buffer's bookkeeping
         # costs per numpy call, far more than per cell.
         if isinstance(empty_obs, np.ndarray) or isinstance(arc_obs, np.ndarray) \
@@ -85,9 +180,33 @@ class Majority(Rule):
         self.head[cells] = head
         self.known[cells] = True
 
+    # -- forgetting ---------------------------------------------------------
+
     @property
     def forgets(self) -> bool:
         return True
+
+    def forget(self) -> None:
+        if not self._coded:
+            super().forget()
+            return
+        # A neutral vote (digit 0) pushed into every cell's memory, by
+        # arithmetic over the whole arrays: the oldest digit d drops out,
+        # h = (h - d 3^(N-1)) 3, and S loses d's vote, 1 for d = 1, -1 for d = 2.
+        # An unknown cell's memory, 0, stays 0.
+        history, oldest, scratch = self.history, self._oldest, self._scratch
+        np.floor_divide(history, self._place, out=oldest)
+        np.multiply(oldest, self._place, out=scratch)
+        history -= scratch
+        history *= 3
+        vote = oldest.view(np.int16)            # 0, 1 or 2
+        self.total -= vote
+        np.right_shift(vote, 1, out=scratch.view(np.int16))
+        scratch *= 3
+        self.total += scratch.view(np.int16)    # d = 2 had taken 2, its vote -1
+        # Cells whose memory is empty again are unknown (their state is initial).
+        np.not_equal(history, 0, out=self._moved)
+        self.known &= self._moved
 
     def _forget(self) -> None:
         # A neutral observation pushed into every cell's memory, over whole
