@@ -290,6 +290,29 @@ class ScrollingGrid:
         if self._pending_count > self._pending_limit:
             self.invalidate()
 
+    def updated(self, cells: np.ndarray) -> None:
+        """
+        Report that a reading has just updated ``cells`` (so they are known now).
+
+        For a rule published through a table of one integer state array (see
+        :class:`_Lookup`), the published values of those cells are brought up
+        to date at once, three passes over the cells and no test of knownness;
+        otherwise this is :meth:`touched`.
+        """
+        if self._stale or not self.incremental or not len(cells):
+            return
+        lookup = self._lookup if self._lookup_tried else self._table()
+        if lookup is not None:
+            if not lookup.wide:
+                self._pub[cells] = lookup.table.take(
+                    lookup.array.take(cells).view(lookup.unsigned))
+                return
+            values = lookup.published(lookup.array.take(cells))
+            if values is not None:
+                self._pub[cells] = values
+                return
+        self.touched(cells)
+
     def invalidate(self) -> None:
         """Report that any cell's state may have changed (all are recomputed)."""
         self._stale = True

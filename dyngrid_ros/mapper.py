@@ -271,8 +271,8 @@ class Mapper:
             cells = footprint(sx, sy, syaw, min_range, fov, max_range=max_range, clear=False)
         rule = grid.rule
         rule.update_reading(cells.empty, cells.empty_obs, cells.arc, cells.arc_obs)
-        grid.touched(cells.empty)
-        grid.touched(cells.arc)
+        grid.updated(cells.empty)
+        grid.updated(cells.arc)
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
         return kind

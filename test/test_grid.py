@@ -119,7 +119,8 @@ def test_incremental_published_data_equals_recomputing_everything(rule, script):
                 cells = grid.buffer_index(np.unique(rng.integers(0, n * n, rng.integers(1, 200))))
                 obs = b if a % 3 else np.full(len(cells), b) * rng.uniform(0.1, 1.0, len(cells))
                 grid.rule.update(cells, obs)
-                grid.touched(cells)
+                # A reading's update (updated: the cells are known now), or any change.
+                (grid.updated if a % 2 else grid.touched)(cells)
             elif kind == 'shift':
                 grid.shift(a, b)
             elif kind == 'forget':
@@ -135,19 +136,22 @@ def test_incremental_published_data_equals_recomputing_everything(rule, script):
     assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())   # nothing changed
 
 
+@pytest.mark.parametrize('report', ['touched', 'updated'])
 @pytest.mark.parametrize('rule, table', [('majority', 'total'), ('histogramic', 'cv'),
                                          ('fuzzy', None), ('probabilistic', None)])
-def test_integer_state_rules_publish_through_a_table_of_their_belief(rule, table):
+def test_integer_state_rules_publish_through_a_table_of_their_belief(rule, table, report):
     kept, whole = incremental_twin(rule, n=40)
     rng = np.random.default_rng(5)
     for step in range(40):
         cells = kept.buffer_index(np.unique(rng.integers(0, 1600, 300)))
         for grid in (kept, whole):
             grid.rule.update(cells, 1.0 if step % 3 else -1.0)
-            grid.touched(cells)
+            getattr(grid, report)(cells)
             if step % 7 == 6:
                 grid.rule.forget()
                 grid.invalidate()
+        if report == 'updated' and table and not kept._stale:
+            assert not kept._pending        # published at once, through the table
         assert np.array_equal(kept.occupancy_data(), whole.occupancy_data())
     assert (kept._lookup and kept._lookup.name) == table
 
