@@ -243,11 +243,25 @@ def test_an_interrupt_leaves_nothing_behind(tmp_path, tmp_path_factory):
 def test_bench_prints_the_figures_as_json(capsys, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     status, stdout, err = _run(capsys, 'process', str(bag), '--bench', '--rule', 'majority',
-                               '--json')
+                               '--json', '--repeat', '2')
     assert status == 0, err
     figures = json.loads(stdout)
     assert figures['duration_s'] == pytest.approx(20.0, abs=0.1) and figures['read_s'] > 0
+    # Every topic (the ground truth too) takes longer to read than the replayed ones.
+    assert figures['read_all_topics_s'] > figures['read_s'] and figures['repeat'] == 2
     majority = figures['rules']['majority']
     assert majority['maps'] == 199 or majority['maps'] == 200
+    assert len(majority['process_runs_s']) == 2
+    assert majority['process_s'] == min(majority['process_runs_s'])
     assert majority['realtime_factor'] == pytest.approx(
         figures['duration_s'] / majority['process_s'])
+    assert majority['read_ratio'] == pytest.approx(
+        majority['process_s'] / figures['read_all_topics_s'])
+    assert majority['read_ratio_replayed'] == pytest.approx(
+        majority['process_s'] / figures['read_s'])
+
+
+def test_bench_refuses_a_repeat_below_one(capsys, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    status, _, err = _run(capsys, 'process', str(bag), '--bench', '--repeat', '0')
+    assert status == 2 and '--repeat=0' in err and len(err.strip().splitlines()) == 1

@@ -175,6 +175,9 @@ def register(subparsers: Any) -> None:
                              'rule) into a scratch directory, against only reading and '
                              'deserialising it with rosbags; print the figures')
     parser.add_argument('--json', action='store_true', help='with --bench: print JSON')
+    parser.add_argument('--repeat', type=int, default=3, metavar='N',
+                        help='with --bench: runs of each measurement, the shortest counts '
+                             '(default 3)')
     parser.set_defaults(func=run)
 
 
@@ -192,43 +195,53 @@ def read_time(bag: str | os.PathLike[str], topics: Sequence[str] | None = None) 
 
 def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequence[str] = (),
               params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
-              odom_topic: str | None = None) -> dict[str, Any]:
+              odom_topic: str | None = None, repeat: int = 3) -> dict[str, Any]:
     """
     Time ``dyngrid process`` on ``bag`` for each rule against reading the bag alone.
 
-    ``read_s`` opens the bag and reads and deserialises, with rosbags, the
-    topics that the replay reads (sonars and odometry); ``process_s`` is the
-    whole of :func:`process` (open, check, read, map, write the MCAP output)
-    for one rule, as ``dyngrid process`` runs it. The
+    Every figure is the shortest of ``repeat`` runs in this one process. ``read_s``
+    opens the bag and reads and deserialises, with rosbags, the topics that the
+    replay reads (sonars and odometry); ``read_all_topics_s`` the same for every
+    topic of the bag (the ground truth too), the issue's "read the same bag".
+    ``process_s`` is the whole of :func:`process` (open, check, read, map,
+    write the MCAP output) for one rule, as ``dyngrid process`` runs it. The
     targets: ``realtime_factor`` (bag seconds per wall second) at least 200,
-    ``read_ratio`` (``process_s / read_s``) at most 3.
+    ``read_ratio`` (``process_s / read_all_topics_s``) at most 3;
+    ``read_ratio_replayed`` divides by ``read_s`` instead, the stricter figure.
     """
     import shutil
     import tempfile
     from dyngrid_ros.replay import TopicPlan
 
+    repeat = max(1, int(repeat))
     info = bag_info(bag)
     results: dict[str, Any] = {'bag': str(bag), 'duration_s': info['duration'],
-                               'messages': info['message_count'], 'rules': {}}
+                               'messages': info['message_count'], 'repeat': repeat,
+                               'rules': {}}
     base = build_config(rule=rules[0], params=params, params_file=params_file,
                         sonar_topics=sonar_topics, odom_topic=odom_topic)
     plan = TopicPlan.from_config(base, truth=None)
     read_time(bag, plan.topics)  # warm the file cache and the typestore
-    results['read_s'] = min(read_time(bag, plan.topics) for _ in range(3))
-    results['read_all_topics_s'] = read_time(bag)
+    results['read_s'] = min(read_time(bag, plan.topics) for _ in range(repeat))
+    results['read_all_topics_s'] = min(read_time(bag) for _ in range(repeat))
     scratch = Path(tempfile.mkdtemp(prefix='dyngrid-bench-'))
     try:
         for rule in rules:
             config = build_config(rule=rule, params=params, params_file=params_file,
                                   sonar_topics=sonar_topics, odom_topic=odom_topic)
-            start = time.perf_counter()
-            summary = process(bag, config, scratch / rule, info=bag_info(bag))
-            elapsed = time.perf_counter() - start
+            times = []
+            for _ in range(repeat):
+                start = time.perf_counter()
+                summary = process(bag, config, scratch / rule, info=bag_info(bag))
+                times.append(time.perf_counter() - start)
+                shutil.rmtree(scratch / rule, ignore_errors=True)
+            elapsed = min(times)
             results['rules'][rule] = {
-                'process_s': elapsed, 'maps': summary['frames'],
+                'process_s': elapsed, 'process_runs_s': times, 'maps': summary['frames'],
                 'realtime_factor': info['duration'] / elapsed if elapsed else None,
-                'read_ratio': elapsed / results['read_s'] if results['read_s'] else None}
-            shutil.rmtree(scratch / rule, ignore_errors=True)
+                'read_ratio': (elapsed / results['read_all_topics_s']
+                               if results['read_all_topics_s'] else None),
+                'read_ratio_replayed': elapsed / results['read_s'] if results['read_s'] else None}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return results
@@ -236,14 +249,16 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
 
 def _print_bench(results: dict[str, Any]) -> None:
     print(f'{results["bag"]}: {results["duration_s"]:.0f} s of log, {results["messages"]} '
-          f'messages; reading + deserialising the replayed topics with rosbags: '
-          f'{results["read_s"]:.2f} s (all topics {results["read_all_topics_s"]:.2f} s)')
-    print(f'{"rule":14s} {"process s":>9s} {"x real time":>11s} {"x read time":>11s}  '
-          f'targets: >= 200x real time, <= 3x read time')
+          f'messages; reading + deserialising with rosbags: the whole bag '
+          f'{results["read_all_topics_s"]:.2f} s, only the replayed topics '
+          f'{results["read_s"]:.2f} s (shortest of {results["repeat"]} runs, as below)')
+    print(f'{"rule":14s} {"process s":>9s} {"x real time":>11s} {"x read (bag)":>12s} '
+          f'{"x read (replayed)":>17s}  targets: >= 200x real time, <= 3x read time')
     for rule, r in results['rules'].items():
         ok = r['realtime_factor'] >= 200 and r['read_ratio'] <= 3
         print(f'{rule:14s} {r["process_s"]:9.2f} {r["realtime_factor"]:11.0f} '
-              f'{r["read_ratio"]:11.2f}  {"ok" if ok else "MISSED"}')
+              f'{r["read_ratio"]:12.2f} {r["read_ratio_replayed"]:17.2f}  '
+              f'{"ok" if ok else "MISSED"}')
 
 
 class _Progress:
@@ -410,11 +425,13 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
 
 def run(args: argparse.Namespace) -> int:
     if args.bench:
+        if args.repeat < 1:
+            raise ParamError(f'--repeat={args.repeat} is out of range: expected at least 1')
         rules = [args.rule] if args.rule else list(RULES)
         try:
             results = benchmark(args.bag, rules, params=args.param,
                                 params_file=args.params_file, sonar_topics=args.sonar_topics,
-                                odom_topic=args.odom_topic)
+                                odom_topic=args.odom_topic, repeat=args.repeat)
         except BagError as error:
             print(f'dyngrid process: error: {error}', file=sys.stderr)
             return 1
