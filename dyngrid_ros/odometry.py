@@ -25,6 +25,14 @@ class Pose(NamedTuple):
     yaw: float
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+def _pose(values: tuple[float, float, float]) -> Pose:
+    # A Pose without NamedTuple's keyword handling (a third of the cost).
+    return tuple.__new__(Pose, values)
+
+
 def wrap_angle(angle: float) -> float:
     """Return the same angle in [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
@@ -84,20 +92,22 @@ class OdometryHistory:
             ``'odom_out_of_order'`` (a stamp older than the last one).
 
         """
-        if not all(math.isfinite(v) for v in (stamp, x, y, yaw)):
+        isfinite = math.isfinite
+        if not (isfinite(stamp) and isfinite(x) and isfinite(y) and isfinite(yaw)):
             return 'odom_not_finite'
         t = self._t
-        if t and stamp < t[-1]:
-            return 'odom_out_of_order'
-        yaw = wrap_angle(yaw)
         result = None
-        if t and math.hypot(x - self._x[-1], y - self._y[-1]) > self.jump:
-            self.clear()
-            result = 'jump'
-        if t and stamp == t[-1]:
-            # A repeated stamp: the newer message wins.
-            self._x[-1], self._y[-1], self._yaw[-1] = x, y, yaw
-            return result
+        yaw = (yaw + math.pi) % _TWO_PI - math.pi           # wrap_angle, inlined
+        if t:
+            if stamp < t[-1]:
+                return 'odom_out_of_order'
+            if math.hypot(x - self._x[-1], y - self._y[-1]) > self.jump:
+                self.clear()
+                result = 'jump'
+            elif stamp == t[-1]:
+                # A repeated stamp: the newer message wins.
+                self._x[-1], self._y[-1], self._yaw[-1] = x, y, yaw
+                return result
         t.append(stamp)
         self._x.append(x)
         self._y.append(y)
@@ -137,7 +147,19 @@ class OdometryHistory:
             return 'too_old'
         if stamp > last + self.tolerance:
             return 'too_new'
-        return self.pose(stamp)
+        # As pose(stamp), inlined: this runs for every reading.
+        i = bisect_right(t, stamp)
+        if i >= len(t):
+            return _pose((self._x[-1], self._y[-1], self._yaw[-1]))
+        if i == 0:
+            return _pose((self._x[0], self._y[0], self._yaw[0]))
+        t0 = t[i - 1]
+        f = (stamp - t0) / (t[i] - t0)
+        xs, ys, yaws = self._x, self._y, self._yaw
+        x0, y0, yaw0 = xs[i - 1], ys[i - 1], yaws[i - 1]
+        dyaw = (yaws[i] - yaw0 + math.pi) % _TWO_PI - math.pi
+        return _pose((x0 + f * (xs[i] - x0), y0 + f * (ys[i] - y0),
+                      (yaw0 + f * dyaw + math.pi) % _TWO_PI - math.pi))
 
     def pose(self, stamp: float) -> Pose:
         """
