@@ -55,6 +55,7 @@ class Rule(ABC):
         self.params = params
         self.n_cells = int(n_cells)
         self._arrays: dict[str, tuple[np.ndarray, Any]] = {}
+        self._mask_pair: tuple[np.ndarray, np.ndarray] | None = None
         self.known = self._state('known', (), bool, False)
         self._allocate()
 
@@ -110,8 +111,17 @@ class Rule(ABC):
         The two sets of cells are disjoint, so a rule whose update costs mostly
         the fixed price of its numpy calls may apply both in one pass.
         """
-        self.update(empty, empty_obs)
-        self.update(arc, arc_obs)
+        known = self.known
+        if len(empty):
+            if not isinstance(empty_obs, np.ndarray):
+                empty_obs = float(empty_obs)
+            self._update(empty, empty_obs)
+            known[empty] = True
+        if len(arc):
+            if not isinstance(arc_obs, np.ndarray):
+                arc_obs = float(arc_obs)
+            self._update(arc, arc_obs)
+            known[arc] = True
 
     @abstractmethod
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
@@ -142,8 +152,36 @@ class Rule(ABC):
         """Apply the forgetting step to the whole state."""
 
     def _at_initial(self) -> np.ndarray:
-        """Bool per cell: state within :data:`UNKNOWN_TOLERANCE` of the initial state."""
+        """
+        Bool per cell: state within :data:`UNKNOWN_TOLERANCE` of the initial state.
+
+        The array may be one of :meth:`_masks`, which the caller may overwrite.
+        """
         return np.zeros(self.n_cells, bool)
+
+    def _masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Two bool arrays of one value per cell to compute masks in, kept between calls."""
+        if self._mask_pair is None:
+            self._mask_pair = (np.empty(self.n_cells, bool), np.empty(self.n_cells, bool))
+        return self._mask_pair
+
+    def _near_zero(self, *arrays: np.ndarray, nonnegative: bool = False) -> np.ndarray:
+        """
+        Bool per cell: every one of ``arrays`` (one value per cell) within the tolerance of 0.
+
+        ``|x| < tol`` is computed as ``-tol < x < tol`` (the same, for a float
+        ``x``), or as ``x < tol`` when the values are never negative, in one of
+        :meth:`_masks`, with no temporary of the cells' size.
+        """
+        near, other = self._masks()
+        for k, x in enumerate(arrays):
+            np.less(x, UNKNOWN_TOLERANCE, out=other if k else near)
+            if k:
+                near &= other
+            if not nonnegative:
+                np.greater(x, -UNKNOWN_TOLERANCE, out=other)
+                near &= other
+        return near
 
     # -- belief -----------------------------------------------------------
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import Rule, UNKNOWN_TOLERANCE
+from dyngrid_ros.rules.base import Rule
 import numpy as np
 
 __all__ = ['Differential', 'DifferentialParams']
@@ -38,6 +38,9 @@ class Differential(Rule):
         # Kept as float64, not int16: mixed-type numpy calls cost twice as much
         # on the hot path, and small integers are exact in a double.
         self.run = self._state('run', (), np.float64, 0.0)
+        self._n = float(self.params.seq_length)
+        # The factor |obs| speed / n of each observation value seen alone, by value.
+        self._gains: dict[float, float] = {}
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
@@ -61,22 +64,26 @@ class Differential(Rule):
 
     def _step(self, e: np.ndarray, run: np.ndarray, obs: float) -> None:
         """Eq. 1–2 in place on gathered states, for one observation value."""
-        p = self.params
-        n = p.seq_length
+        n = self._n
+        gain = self._gains.get(obs)
+        if gain is None:
+            gain = abs(obs) * self.params.speed / self.params.seq_length
+            if len(self._gains) < 64:
+                self._gains[obs] = gain
         # seq = |run| / n; the sign of run equals the sign of obs, so
         # obs |run| = |obs| run.
         if obs > 0:
             np.maximum(run, 0.0, out=run)                       # a contradiction restarts
             run += 1.0
-            np.minimum(run, float(n), out=run)
-            sat = 1.0 - e                                       # eq. 2, |E_max - e|
+            np.minimum(run, n, out=run)
+            sat = np.subtract(1.0, e)                           # eq. 2, |E_max - e|
         else:
             np.minimum(run, 0.0, out=run)
             run -= 1.0
-            np.maximum(run, float(-n), out=run)
-            sat = 1.0 + e                                       # |E_min - e|
+            np.maximum(run, -n, out=run)
+            sat = np.add(e, 1.0)                                # |E_min - e|
         sat *= run
-        sat *= abs(obs) * p.speed / n
+        sat *= gain
         e += sat                                                # eq. 1
         # e moves towards the bound of obs's sign by at most the distance to it.
         if obs > 0:
@@ -92,7 +99,7 @@ class Differential(Rule):
         self.e *= self.params.forgetting
 
     def _at_initial(self) -> np.ndarray:
-        return np.abs(self.e) < UNKNOWN_TOLERANCE
+        return self._near_zero(self.e)
 
     def belief(self) -> np.ndarray:
         return self.e.copy()

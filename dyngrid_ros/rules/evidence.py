@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import Rule, UNKNOWN_TOLERANCE
+from dyngrid_ros.rules.base import Rule
 import numpy as np
 
 __all__ = ['Evidence', 'EvidenceParams']
@@ -118,7 +118,7 @@ class Evidence(Rule):
         self.m_full *= self.params.decay
 
     def _at_initial(self) -> np.ndarray:
-        return (self.m_empty < UNKNOWN_TOLERANCE) & (self.m_full < UNKNOWN_TOLERANCE)
+        return self._near_zero(self.m_empty, self.m_full, nonnegative=True)
 
     def belief(self) -> np.ndarray:
         return self.m_full - self.m_empty

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import Rule, UNKNOWN_TOLERANCE
+from dyngrid_ros.rules.base import Rule
 import numpy as np
 
 __all__ = ['Fuzzy', 'FuzzyParams', 'UNIONS']
@@ -40,6 +40,7 @@ class Fuzzy(Rule):
         self.mu_empty = self._state('mu_empty', (), np.float64, 0.0)
         self.mu_occupied = self._state('mu_occupied', (), np.float64, 0.0)
         self._union = getattr(self, '_' + self.params.union)
+        self._union_into = getattr(self, '_' + self.params.union + '_into')
 
     # Union operators A ∪ B on memberships a (stored) and b (the reading's).
     @staticmethod
@@ -58,6 +59,30 @@ class Fuzzy(Rule):
         w = self.params.weight
         return (1.0 - w) * a + w * b
 
+    # The same for one value b, computed with fewer temporaries in a (a
+    # gathered copy, overwritten): the same operations in the same order.
+    @staticmethod
+    def _algebraic_sum_into(a: np.ndarray, b: float) -> np.ndarray:
+        union = a + b
+        a *= b
+        union -= a                                              # eq. 9
+        return union
+
+    @staticmethod
+    def _bounded_sum_into(a: np.ndarray, b: float) -> np.ndarray:
+        a += b
+        return np.minimum(a, 1.0, out=a)                        # eq. 10
+
+    @staticmethod
+    def _max_into(a: np.ndarray, b: float) -> np.ndarray:
+        return np.maximum(a, b, out=a)
+
+    def _weighted_average_into(self, a: np.ndarray, b: float) -> np.ndarray:
+        w = self.params.weight
+        a *= 1.0 - w
+        a += w * b
+        return a
+
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
         if isinstance(obs, float):
@@ -65,10 +90,10 @@ class Fuzzy(Rule):
                 grows, other, k = self.mu_occupied, self.mu_empty, p.k_occ * abs(obs)
             else:
                 grows, other, k = self.mu_empty, self.mu_occupied, p.k_emp * abs(obs)
-            grows[cells] = self._union(grows[cells], k)                     # eq. 8
+            grows[cells] = self._union_into(grows[cells], k)                # eq. 8
             if p.union == 'weighted_average':
                 # The other set gets membership 0; only this union moves it.
-                other[cells] = self._union(other[cells], 0.0)
+                other[cells] = self._union_into(other[cells], 0.0)
             return
         obs = np.asarray(obs, dtype=np.float64)
         strength = np.abs(obs)
@@ -86,7 +111,7 @@ class Fuzzy(Rule):
         self.mu_occupied *= self.params.decay
 
     def _at_initial(self) -> np.ndarray:
-        return (self.mu_empty < UNKNOWN_TOLERANCE) & (self.mu_occupied < UNKNOWN_TOLERANCE)
+        return self._near_zero(self.mu_empty, self.mu_occupied, nonnegative=True)
 
     def belief(self) -> np.ndarray:
         # O - F with O = mu_O (1 - mu_E) and F = mu_E (1 - mu_O).

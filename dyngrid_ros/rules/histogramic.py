@@ -31,7 +31,10 @@ class Histogramic(Rule):
     Params = HistogramicParams
 
     def _allocate(self) -> None:
-        self.cv = self._state('cv', (), np.int32, 0)
+        # int16 holds cv_max + increment (<= 20000); a 16-bit state is also
+        # what the grid publishes through a table of every value.
+        self.cv = self._state('cv', (), np.int16, 0)
+        self._decayed: np.ndarray | None = None
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
         p = self.params
@@ -55,10 +58,15 @@ class Histogramic(Rule):
 
     def _forget(self) -> None:
         # Integer state: floor, so that any decay < 1 makes progress.
-        self.cv[...] = np.floor(self.cv * self.params.decay)
+        if self._decayed is None:
+            self._decayed = np.empty(self.n_cells, np.float64)
+        decayed = np.multiply(self.cv, self.params.decay, out=self._decayed)
+        np.floor(decayed, out=decayed)
+        np.copyto(self.cv, decayed, casting='unsafe')
 
     def _at_initial(self) -> np.ndarray:
-        return self.cv == 0
+        at_zero = self._masks()[0]
+        return np.equal(self.cv, 0, out=at_zero)
 
     def belief(self) -> np.ndarray:
         # Divide last so that CV = cv_max gives exactly 1.

@@ -41,7 +41,7 @@ class MajorityParams(ParamSet):
 
 
 @lru_cache(maxsize=None)
-def _tables(memory: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+def _tables(memory: int) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[np.ndarray, ...]]:
     """
     Tables of the base-3 memory of ``memory`` <= :data:`CODED_MEMORY` votes.
 
@@ -49,7 +49,8 @@ def _tables(memory: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.
     the oldest the most significant. ``push[d][h]`` is memory ``h`` after a vote
     of digit ``d``: the oldest digit drops out, ``d`` comes in last. ``sums[h]``
     is the accumulated evidence S of memory ``h`` (int16, defined for every
-    uint16 ``h``; 0 where ``h`` is no memory).
+    uint16 ``h``; 0 where ``h`` is no memory); ``push_sums[d][h]`` is
+    ``sums[push[d][h]]``.
     """
     size = 3 ** memory
     h = np.arange(size, dtype=np.int64)
@@ -62,9 +63,10 @@ def _tables(memory: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.
         sums[:size] += digit == 1
         sums[:size] -= digit == 2
         digits //= 3
-    for table in push + (sums,):
+    push_sums = tuple(sums[table] for table in push)
+    for table in push + (sums,) + push_sums:
         table.flags.writeable = False
-    return push, sums
+    return push, sums, push_sums
 
 
 class Majority(Rule):
@@ -85,7 +87,7 @@ class Majority(Rule):
         self._coded = n <= CODED_MEMORY
         if self._coded:
             self.history = self._state('history', (), np.uint16, 0)
-            self._push_table, self._sums = _tables(n)
+            self._push_table, self._sums, self._push_sums = _tables(n)
             # Forgetting: the place value of the oldest digit, and scratch arrays.
             self._place = np.uint16(3 ** (n - 1))
             self._oldest = np.empty(self.n_cells, np.uint16)
@@ -105,10 +107,11 @@ class Majority(Rule):
     # -- coded memory ------------------------------------------------------
 
     def _vote(self, cells: np.ndarray, digit: int) -> None:
-        # One vote for all cells: the new memories and their sums, by table.
-        history = self._push_table[digit].take(self.history[cells])
-        self.history[cells] = history
-        self.total[cells] = self._sums.take(history)
+        # One vote for all cells: the new memories and their sums, by table
+        # from the old memories (made indices once for both tables).
+        old = self.history[cells].astype(np.intp)
+        self.history[cells] = self._push_table[digit].take(old)
+        self.total[cells] = self._push_sums[digit].take(old)
 
     def _votes(self, cells: np.ndarray, obs: np.ndarray) -> None:
         # One vote per cell: push no vote, then add each cell's digit (1 or 2).

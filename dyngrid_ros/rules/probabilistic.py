@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import Rule, UNKNOWN_TOLERANCE
+from dyngrid_ros.rules.base import Rule
 import numpy as np
 
 __all__ = ['Probabilistic', 'ProbabilisticParams']
@@ -51,24 +51,40 @@ class Probabilistic(Rule):
         self._l_max = float(logit(1.0 - p.delta))
         self._l_occ = min(float(logit(p.p_occ)), self._l_max)
         self._l_free = max(float(logit(p.p_free)), -self._l_max)
+        # The step of each observation value seen alone (a scalar), by value.
+        self._steps = {1.0: self._l_occ, -1.0: self._l_free}
+
+    def _gradual_step(self, obs: float | np.ndarray) -> np.ndarray:
+        """Log-odds step of gradual observations, clamped like the log-odds."""
+        p = self.params
+        obs = np.asarray(obs, dtype=np.float64)
+        strength = np.abs(obs)
+        # Gradual: p = 0.5 + |o| (p - 0.5), written to be exact for |o| = 1.
+        prob = np.where(obs > 0, p.p_occ, p.p_free) * strength
+        prob += 0.5 * (1.0 - strength)
+        step = logit(prob)
+        return np.clip(step, -self._l_max, self._l_max)
 
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
-        p = self.params
-        if isinstance(obs, float) and abs(obs) == 1.0:
-            step = self._l_occ if obs > 0 else self._l_free
-        else:
-            obs = np.asarray(obs, dtype=np.float64)
-            strength = np.abs(obs)
-            # Gradual: p = 0.5 + |o| (p - 0.5), written to be exact for |o| = 1.
-            prob = np.where(obs > 0, p.p_occ, p.p_free) * strength
-            prob += 0.5 * (1.0 - strength)
-            step = logit(prob)
-            step = np.clip(step, -self._l_max, self._l_max)
+        l_max = self._l_max
         value = self.log_odds[cells]
-        value += step                                         # eq. 5
-        # p in [delta, 1 - delta]; minimum and maximum cost half of np.clip.
-        np.minimum(value, self._l_max, out=value)
-        np.maximum(value, -self._l_max, out=value)
+        if isinstance(obs, float):
+            step = self._steps.get(obs)
+            if step is None:
+                step = float(self._gradual_step(obs))
+                if len(self._steps) < 64:
+                    self._steps[obs] = step
+            value += step                                     # eq. 5
+            # p in [delta, 1 - delta]: a step of one sign can only cross that end.
+            if step > 0:
+                np.minimum(value, l_max, out=value)
+            else:
+                np.maximum(value, -l_max, out=value)
+        else:
+            value += self._gradual_step(obs)
+            # minimum and maximum cost half of np.clip.
+            np.minimum(value, l_max, out=value)
+            np.maximum(value, -l_max, out=value)
         self.log_odds[cells] = value
 
     @property
@@ -79,7 +95,7 @@ class Probabilistic(Rule):
         self.log_odds *= self.params.decay
 
     def _at_initial(self) -> np.ndarray:
-        return np.abs(self.log_odds) < UNKNOWN_TOLERANCE
+        return self._near_zero(self.log_odds)
 
     def belief(self) -> np.ndarray:
         # 2 p - 1 with p = 1 / (1 + exp(-L)) is tanh(L / 2).
