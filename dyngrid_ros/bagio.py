@@ -840,6 +840,12 @@ def _fast_chunks(writer: Writer) -> None:
     _AsyncChunks.attach(storage)
 
 
+#: An MCAP message record's opcode and length, then the message header.
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')
+#: Uncompressed bytes after which rosbags' McapWriter closes a chunk.
+_CHUNK_BYTES = 2**20
+
+
 class _AsyncChunks:
     """
     Compress an MCAP writer's chunks in a thread while the caller fills the next ones.
@@ -850,6 +856,11 @@ class _AsyncChunks:
     another core) and a fresh chunk takes its place; the original
     ``close_chunk`` later writes it, in order, with the compressed bytes. At
     most :attr:`AHEAD` chunks wait; ``close`` writes them all first.
+
+    A message goes into the chunk as one record written in two pieces (its
+    header, then the data), the bytes rosbags' ``McapWriter.write`` writes
+    through two temporary buffers: a 40,000-cell grid is copied once, not three
+    times.
     """
 
     AHEAD = 2
@@ -864,6 +875,7 @@ class _AsyncChunks:
         self.waiting: deque[tuple[Any, Any]] = deque()
         storage.close_chunk = self.submit
         storage.close = self.close
+        storage.write = self.write
         abort = storage.abort
 
         def aborted() -> None:
@@ -879,11 +891,31 @@ class _AsyncChunks:
             chunk = storage.chunk
             fields = (chunk.message_start_time, chunk.message_end_time, chunk.bio, chunk.msgs)
             storage.close_chunk, storage.close, storage.abort  # noqa: B018 - must exist
+            storage.message_start_time, storage.message_end_time  # noqa: B018
+            storage.channel_stats.__getitem__  # noqa: B018
         except Exception:  # noqa: B902 - another rosbags: its own synchronous chunks
             return
         if not isinstance(fields[2], BytesIO):
             return
         cls(storage, lambda: PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list)))
+
+    def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
+        """Write one message record into the open chunk, as ``McapWriter.write`` does."""
+        storage = self.storage
+        storage.message_start_time = min(timestamp, storage.message_start_time)
+        storage.message_end_time = max(timestamp, storage.message_end_time)
+        storage.channel_stats[connection.id] += 1
+        chunk = storage.chunk
+        chunk.message_start_time = min(timestamp, chunk.message_start_time)
+        chunk.message_end_time = max(timestamp, chunk.message_end_time)
+        bio = chunk.bio
+        chunk.msgs[connection.id].append((timestamp, bio.tell()))
+        # Opcode 0x05, record length; channel id, sequence 0, log and publish time.
+        bio.write(_MESSAGE_RECORD.pack(0x05, 22 + memoryview(data).nbytes, connection.id, 0,
+                                       timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > _CHUNK_BYTES:
+            self.submit()
 
     def submit(self) -> None:
         storage = self.storage

@@ -243,6 +243,33 @@ def test_many_chunks_compressed_ahead_come_back_in_order(tmp_path):
         c.message_start_time for c in chunks)
 
 
+def test_fast_chunk_writing_gives_the_bytes_rosbags_writes(tmp_path, monkeypatch):
+    # Records written straight into the chunk and chunks compressed ahead must
+    # make the very file rosbags' own McapWriter makes (several chunks, two topics).
+    import hashlib
+    import dyngrid_ros.bagio as bagio
+
+    rng = np.random.default_rng(1)
+    grids = [rng.integers(-1, 101, 40_000).astype(np.int8) for _ in range(3)]
+
+    def make() -> list[str]:
+        path = tmp_path / 'bag'
+        with BagWriter(path) as bag:
+            bag.add_topic('/local_map', OCCUPANCY_GRID)
+            bag.add_topic('/sonar_0', RANGE)
+            for i in range(120):
+                bag.write_raw('/local_map', 10 + 2 * i, occupancy_grid_cdr(
+                    i, 'odom', 0.0, 0.0, 0.05, 200, 200, grids[i % 3]))
+                bag.write('/sonar_0', 11 + 2 * i, range_msg(11 + 2 * i, 's', 1.0, 0.5, 0.1, 5.0))
+        digests = [hashlib.sha1(f.read_bytes()).hexdigest() for f in sorted(path.iterdir())]
+        shutil.rmtree(path)
+        return digests
+
+    fast = make()
+    monkeypatch.setattr(bagio._AsyncChunks, 'attach', classmethod(lambda cls, storage: None))
+    assert make() == fast
+
+
 # --------------------------------------------------------------------------- writer safety
 
 
