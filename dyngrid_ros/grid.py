@@ -457,15 +457,12 @@ def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None
     np.rint(value, out=value)
     np.minimum(value, 100.0, out=value)
     np.maximum(value, 0.0, out=value)
-    # Unknown cells -1: value + 1 (exact, whole numbers) times known, minus 1.
-    value += 1.0
-    value *= known
     if out is None:
         out = value.astype(np.int8)
     else:
         np.copyto(out, value, casting='unsafe')
-    out -= 1
-    return out
+    # Unknown cells -1, in int8 (an eighth of the float64 passes' memory traffic).
+    return _unknown_to_minus_one(out, known)
 
 
 class _CellsOf:
