@@ -99,8 +99,8 @@ class Rule(ABC):
             # One value for all cells: rules test ``isinstance(obs, float)``,
             # which costs far less than ``np.ndim`` on the hot path.
             obs = float(obs)
-        self._update(cells, obs)
-        self.known[cells] = True
+        if not self._update(cells, obs):
+            self.known[cells] = True
 
     def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
                        arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
@@ -115,17 +115,25 @@ class Rule(ABC):
         if len(empty):
             if not isinstance(empty_obs, np.ndarray):
                 empty_obs = float(empty_obs)
-            self._update(empty, empty_obs)
-            known[empty] = True
+            if not self._update(empty, empty_obs):
+                known[empty] = True
         if len(arc):
             if not isinstance(arc_obs, np.ndarray):
                 arc_obs = float(arc_obs)
-            self._update(arc, arc_obs)
-            known[arc] = True
+            if not self._update(arc, arc_obs):
+                known[arc] = True
 
     @abstractmethod
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
-        """Change the state of ``cells`` for the observations ``obs``."""
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
+        """
+        Change the state of ``cells`` for the observations ``obs``.
+
+        :returns: True if every one of ``cells`` is known already, so that
+            :attr:`known` need not be written; otherwise None or False. A cell
+            not known is always in the initial state (resets, forgetting and the
+            grid keep it so), so a rule may answer True when the state it
+            gathered differs from the initial state in every cell.
+        """
 
     # -- forgetting -------------------------------------------------------
 

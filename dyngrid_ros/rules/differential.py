@@ -42,25 +42,30 @@ class Differential(Rule):
         # The factor |obs| speed / n of each observation value seen alone, by value.
         self._gains: dict[float, float] = {}
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         p = self.params
         n = p.seq_length
         run = self.run[cells]
         e = self.e[cells]
         if isinstance(obs, float):
+            # A run (|run| >= 1 after any reading) is a known cell's.
+            known = np.count_nonzero(run) == len(run)
             self._step(e, run, obs)
-        else:
-            obs = np.asarray(obs, dtype=np.float64)
-            positive = obs > 0
-            same = np.where(positive, run > 0, run < 0)
-            length = np.where(same, np.minimum(np.abs(run) + 1, n), 1)
-            run = np.where(positive, length, -length).astype(np.float64)
-            sat = np.where(positive, 1.0 - e, 1.0 + e)          # eq. 2
-            e += obs * sat * length * (p.speed / n)             # eq. 1
-            np.minimum(e, 1.0, out=e)
-            np.maximum(e, -1.0, out=e)
+            self.e[cells] = e
+            self.run[cells] = run
+            return known
+        obs = np.asarray(obs, dtype=np.float64)
+        positive = obs > 0
+        same = np.where(positive, run > 0, run < 0)
+        length = np.where(same, np.minimum(np.abs(run) + 1, n), 1)
+        run = np.where(positive, length, -length).astype(np.float64)
+        sat = np.where(positive, 1.0 - e, 1.0 + e)              # eq. 2
+        e += obs * sat * length * (p.speed / n)                 # eq. 1
+        np.minimum(e, 1.0, out=e)
+        np.maximum(e, -1.0, out=e)
         self.e[cells] = e
         self.run[cells] = run
+        return None
 
     def _step(self, e: np.ndarray, run: np.ndarray, obs: float) -> None:
         """Eq. 1–2 in place on gathered states, for one observation value."""

@@ -37,15 +37,17 @@ class Evidence(Rule):
         self.m_empty = self._state('m_empty', (), np.float64, 0.0)
         self.m_full = self._state('m_full', (), np.float64, 0.0)
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         p = self.params
         m_e = self.m_empty[cells]
         m_f = self.m_full[cells]
         if isinstance(obs, float):
+            # m(E) > 0 (it is >= delta after any reading) is a known cell's.
+            known = np.count_nonzero(m_e) == len(m_e)
             self._step(m_e, m_f, obs)
             self.m_empty[cells] = m_e
             self.m_full[cells] = m_f
-            return
+            return known
         obs = np.asarray(obs, dtype=np.float64)
         positive = obs > 0
         # The reading's masses (o_e, o_f), one of them 0; o = o_e + o_f.
@@ -63,6 +65,7 @@ class Evidence(Rule):
         self._clamp(new_f)
         self.m_empty[cells] = new_e
         self.m_full[cells] = new_f
+        return None
 
     def _step(self, m_e: np.ndarray, m_f: np.ndarray, obs: float) -> None:
         """Dempster's rule and the clamp, in place on gathered masses, for one value."""

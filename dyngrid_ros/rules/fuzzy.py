@@ -83,24 +83,28 @@ class Fuzzy(Rule):
         a += w * b
         return a
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         p = self.params
         if isinstance(obs, float):
             if obs > 0:
                 grows, other, k = self.mu_occupied, self.mu_empty, p.k_occ * abs(obs)
             else:
                 grows, other, k = self.mu_empty, self.mu_occupied, p.k_emp * abs(obs)
-            grows[cells] = self._union_into(grows[cells], k)                # eq. 8
+            membership = grows[cells]
+            # A membership > 0 is a known cell's.
+            known = np.count_nonzero(membership) == len(membership)
+            grows[cells] = self._union_into(membership, k)                  # eq. 8
             if p.union == 'weighted_average':
                 # The other set gets membership 0; only this union moves it.
                 other[cells] = self._union_into(other[cells], 0.0)
-            return
+            return known
         obs = np.asarray(obs, dtype=np.float64)
         strength = np.abs(obs)
         k_o = np.where(obs > 0, p.k_occ * strength, 0.0)       # o^k, the reading's sets
         k_e = np.where(obs < 0, p.k_emp * strength, 0.0)       # eps^k
         self.mu_occupied[cells] = self._union(self.mu_occupied[cells], k_o)   # eq. 8
         self.mu_empty[cells] = self._union(self.mu_empty[cells], k_e)
+        return None
 
     @property
     def forgets(self) -> bool:

@@ -36,7 +36,7 @@ class Histogramic(Rule):
         self.cv = self._state('cv', (), np.int16, 0)
         self._decayed: np.ndarray | None = None
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         p = self.params
         cv = self.cv[cells]
         if isinstance(obs, float):
@@ -51,6 +51,9 @@ class Histogramic(Rule):
             cv += np.where(obs > 0, p.increment, -p.decrement)
             np.clip(cv, 0, p.cv_max, out=cv)
         self.cv[cells] = cv
+        # CV = 0 is both the initial state and where empty cells end up: no
+        # shortcut for the known mask.
+        return None
 
     @property
     def forgets(self) -> bool:

@@ -106,12 +106,15 @@ class Majority(Rule):
 
     # -- coded memory ------------------------------------------------------
 
-    def _vote(self, cells: np.ndarray, digit: int) -> None:
+    def _vote(self, cells: np.ndarray, digit: int) -> bool:
         # One vote for all cells: the new memories and their sums, by table
         # from the old memories (made indices once for both tables).
-        old = self.history[cells].astype(np.intp)
+        history = self.history[cells]
+        old = history.astype(np.intp)
         self.history[cells] = self._push_table[digit].take(old)
         self.total[cells] = self._push_sums[digit].take(old)
+        # A memory holding a vote is a known cell's.
+        return np.count_nonzero(history) == len(history)
 
     def _votes(self, cells: np.ndarray, obs: np.ndarray) -> None:
         # One vote per cell: push no vote, then add each cell's digit (1 or 2).
@@ -135,13 +138,12 @@ class Majority(Rule):
 
     # -- update -------------------------------------------------------------
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         if self._coded:
             if isinstance(obs, float):
-                self._vote(cells, 1 if obs > 0 else 2)
-            else:
-                self._votes(cells, obs)
-            return
+                return self._vote(cells, 1 if obs > 0 else 2)
+            self._votes(cells, obs)
+            return None
         if isinstance(obs, float):
             vote = 1 if obs > 0 else -1
         else:
@@ -149,24 +151,13 @@ class Majority(Rule):
         head = self.head[cells]
         self._push(cells, head, vote)
         self.head[cells] = head
+        return None
 
     def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
                        arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
         if self._coded:
-            # Two table votes: each costs a few numpy calls on its cells.
-            known = self.known
-            if len(empty):
-                if isinstance(empty_obs, float):
-                    self._vote(empty, 1 if empty_obs > 0 else 2)
-                    known[empty] = True
-                else:
-                    self.update(empty, empty_obs)
-            if len(arc):
-                if isinstance(arc_obs, float):
-                    self._vote(arc, 1 if arc_obs > 0 else 2)
-                    known[arc] = True
-                else:
-                    self.update(arc, arc_obs)
+            # Two table votes, each a few numpy calls on its cells.
+            super().update_reading(empty, empty_obs, arc, arc_obs)
             return
         # One push for both parts of the reading: the ring buffer's bookkeeping
         # costs per numpy call, far more than per cell.

@@ -65,7 +65,7 @@ class Probabilistic(Rule):
         step = logit(prob)
         return np.clip(step, -self._l_max, self._l_max)
 
-    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> None:
+    def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         l_max = self._l_max
         value = self.log_odds[cells]
         if isinstance(obs, float):
@@ -74,18 +74,22 @@ class Probabilistic(Rule):
                 step = float(self._gradual_step(obs))
                 if len(self._steps) < 64:
                     self._steps[obs] = step
+            # L != 0 (the initial state) everywhere: every cell is known already.
+            known = np.count_nonzero(value) == len(value)
             value += step                                     # eq. 5
             # p in [delta, 1 - delta]: a step of one sign can only cross that end.
             if step > 0:
                 np.minimum(value, l_max, out=value)
             else:
                 np.maximum(value, -l_max, out=value)
-        else:
-            value += self._gradual_step(obs)
-            # minimum and maximum cost half of np.clip.
-            np.minimum(value, l_max, out=value)
-            np.maximum(value, -l_max, out=value)
+            self.log_odds[cells] = value
+            return known
+        value += self._gradual_step(obs)
+        # minimum and maximum cost half of np.clip.
+        np.minimum(value, l_max, out=value)
+        np.maximum(value, -l_max, out=value)
         self.log_odds[cells] = value
+        return None
 
     @property
     def forgets(self) -> bool:
