@@ -610,3 +610,20 @@ def test_majority_coded_memory_equals_the_ring_buffer(data):
         assert coded.total.tolist() == ring.total.tolist()
         assert coded.known.tolist() == ring.known.tolist()
         np.testing.assert_array_equal(coded.belief(), ring.belief())
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_a_cell_not_known_is_in_the_initial_state(rule, data):
+    # Rules skip writing the known mask when the state they gathered shows every
+    # cell known: that needs every cell not known to be in the initial state.
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    events = data.draw(_events(), label='events')
+    cells = make_rule(rule, N_CELLS, values)
+    for event in events:
+        _apply(cells, [event])
+        if data.draw(st.integers(0, 7), label='reset') == 0:
+            cells.reset(np.array([data.draw(st.integers(0, N_CELLS - 1), label='cell')]))
+        for array, initial in cells.state_arrays():
+            assert np.all(array[..., ~cells.known] == initial)
