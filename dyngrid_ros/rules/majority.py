@@ -15,8 +15,8 @@ __all__ = ['Majority', 'MajorityParams']
 #: a longer one is a ring buffer of votes.
 CODED_MEMORY = 10
 
-#: A vote's base-3 digit: 0 for no vote (forgetting, or none yet), 1 for +1, 2 for -1.
-_DIGIT = {0: 0, 1: 1, -1: 2}
+#: The base-3 digits of a coded memory: no vote (forgetting, or none yet), +1, -1.
+NO_VOTE, PLUS, MINUS = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ def _tables(memory: int) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[np.n
     """
     Tables of the base-3 memory of ``memory`` <= :data:`CODED_MEMORY` votes.
 
-    A memory is the number whose base-3 digits are the votes (see :data:`_DIGIT`),
+    A memory is the number whose base-3 digits are the votes (see :data:`PLUS`),
     the oldest the most significant. ``push[d][h]`` is memory ``h`` after a vote
     of digit ``d``: the oldest digit drops out, ``d`` comes in last. ``sums[h]``
     is the accumulated evidence S of memory ``h`` (int16, defined for every
@@ -60,8 +60,8 @@ def _tables(memory: int) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[np.n
     digits = h.copy()
     for _ in range(memory):
         digit = digits % 3
-        sums[:size] += digit == 1
-        sums[:size] -= digit == 2
+        sums[:size] += digit == PLUS
+        sums[:size] -= digit == MINUS
         digits //= 3
     push_sums = tuple(sums[table] for table in push)
     for table in push + (sums,) + push_sums:
@@ -117,10 +117,10 @@ class Majority(Rule):
         return np.count_nonzero(history) == len(history)
 
     def _votes(self, cells: np.ndarray, obs: np.ndarray) -> None:
-        # One vote per cell: push no vote, then add each cell's digit (1 or 2).
-        history = self._push_table[0].take(self.history[cells])
-        history += 2
-        history -= np.asarray(obs) > 0
+        # One vote per cell: push no vote, then add each cell's digit.
+        history = self._push_table[NO_VOTE].take(self.history[cells])
+        history += MINUS
+        history -= np.asarray(obs) > 0          # MINUS - 1 is PLUS
         self.history[cells] = history
         self.total[cells] = self._sums.take(history)
 
@@ -141,7 +141,7 @@ class Majority(Rule):
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
         if self._coded:
             if isinstance(obs, float):
-                return self._vote(cells, 1 if obs > 0 else 2)
+                return self._vote(cells, PLUS if obs > 0 else MINUS)
             self._votes(cells, obs)
             return None
         if isinstance(obs, float):
@@ -184,20 +184,20 @@ class Majority(Rule):
         if not self._coded:
             super().forget()
             return
-        # A neutral vote (digit 0) pushed into every cell's memory, by
-        # arithmetic over the whole arrays: the oldest digit d drops out,
-        # h = (h - d 3^(N-1)) 3, and S loses d's vote, 1 for d = 1, -1 for d = 2.
-        # An unknown cell's memory, 0, stays 0.
+        # NO_VOTE pushed into every cell's memory, by arithmetic over the whole
+        # arrays: the oldest digit d = h // 3^(N-1) drops out, h = (h - d 3^(N-1)) 3,
+        # and S loses its vote: S -= d, then S += 3 (d >> 1), so that PLUS (1)
+        # takes 1 and MINUS (2) gives 1 back. An unknown cell's memory, 0, stays 0.
         history, oldest, scratch = self.history, self._oldest, self._scratch
         np.floor_divide(history, self._place, out=oldest)
         np.multiply(oldest, self._place, out=scratch)
         history -= scratch
         history *= 3
-        vote = oldest.view(np.int16)            # 0, 1 or 2
-        self.total -= vote
-        np.right_shift(vote, 1, out=scratch.view(np.int16))
+        digit = oldest.view(np.int16)           # NO_VOTE, PLUS or MINUS
+        self.total -= digit
+        np.right_shift(digit, 1, out=scratch.view(np.int16))
         scratch *= 3
-        self.total += scratch.view(np.int16)    # d = 2 had taken 2, its vote -1
+        self.total += scratch.view(np.int16)
         # Cells whose memory is empty again are unknown (their state is initial).
         np.not_equal(history, 0, out=self._moved)
         self.known &= self._moved
