@@ -32,7 +32,7 @@ from pathlib import Path
 import shutil
 import struct
 import threading
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, NamedTuple, Sequence
 import uuid
 
 import numpy as np
@@ -42,6 +42,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 __all__ = [
     'BagError', 'BagWriter', 'FIELDS', 'MAP_QOS', 'OCCUPANCY_GRID', 'ODOMETRY', 'RANGE',
@@ -446,7 +447,18 @@ def read_messages(path: str | os.PathLike[str], topics: Mapping[str, str] | None
         topic or a topic of the wrong type, also while iterating.
     """
     path = Path(path)
-    reader = _take_kept(path) or _open_reader(path)
+    reader = _McapBag.try_open(path)
+    if reader is not None:
+        try:
+            connections = _select(reader, path, topics, optional)
+        except BaseException:
+            reader.close()
+            raise
+        if not reader.can_read(connections):
+            reader.close()      # types or chunks that need rosbags
+            reader = None
+    if reader is None:
+        reader = _take_kept(path) or _open_reader(path)
     try:
         if reader.message_count == 0:
             raise BagError(f'bag {path} is empty (no messages)')
@@ -563,7 +575,10 @@ def _iterate(reader: AnyReader, path: Path, connections: list[Any],
     if not connections:
         return
     try:
-        source = _mcap_messages(reader, connections)
+        if isinstance(reader, _McapBag):
+            source = reader.messages(connections)
+        else:
+            source = _mcap_messages(reader, connections)
         if source is None:
             source = reader.messages(connections=connections)
         if raw:
@@ -580,6 +595,206 @@ def _iterate(reader: AnyReader, path: Path, connections: list[Any],
                        f'({_one_line(error)})') from None
 
 
+class _Connection(NamedTuple):
+    """A topic of a :class:`_McapBag`, shaped as rosbags' connections where it matters."""
+
+    key: int
+    topic: str
+    msgtype: str
+    msgcount: int
+    digest: str = ''
+
+
+class _ChunkIndex(NamedTuple):
+    """An MCAP chunk index record (the fields :func:`_chunk_messages` reads)."""
+
+    message_start_time: int
+    message_end_time: int
+    chunk_start_offset: int
+    channels: frozenset
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+
+
+_LE_U16 = struct.Struct('<H')
+_LE_U32 = struct.Struct('<I')
+_LE_U64 = struct.Struct('<Q')
+_STATISTICS = struct.Struct('<QHIIIIQQ')
+_CHUNK_INDEX = struct.Struct('<QQQQ')
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+class _McapBag:
+    """
+    A rosbag2 directory of one indexed MCAP file, read without rosbags' open.
+
+    rosbags parses the bag's ``metadata.yaml`` and every topic's QoS profiles
+    with a pure-Python YAML parser when it opens a bag: about 70 ms for the
+    18 topics of a Pioneer log. This reads the metadata with PyYAML's C loader
+    (scalars as strings) and the MCAP summary (schemas, channels, chunk indexes, statistics)
+    directly, then the chunks as :func:`_chunk_messages` does. It stands in for
+    rosbags' reader in :func:`read_messages` and :func:`bag_info` only where it
+    gives the same: a ``ros2`` profile, one file, no file or message
+    compression, every channel with its schema, chunks that do not overlap
+    in time, and message types of :data:`TYPESTORE`; anything else (or
+    anything unexpected in the file) is left to rosbags, whose errors are the
+    ones reported.
+    """
+
+    is2 = True
+
+    def __init__(self, path: Path, bio: Any, custom: dict[str, str],
+                 connections: list[_Connection], chunks: list[_ChunkIndex],
+                 statistics: tuple[int, int, int]) -> None:
+        self.path, self.bio, self.custom = path, bio, custom
+        self.connections, self.chunks = connections, chunks
+        self.message_count, start, end = statistics
+        self.start_time = start if self.message_count else 0
+        self.end_time = end + 1 if self.message_count else 0
+
+    @classmethod
+    def try_open(cls, path: Path) -> _McapBag | None:
+        """Open ``path`` if it is such a bag, else None (rosbags then opens it)."""
+        try:
+            meta = path / 'metadata.yaml'
+            if not path.is_dir() or not meta.is_file():
+                return None
+            info = yaml.load(meta.read_text(), Loader=_YAML_LOADER)['rosbag2_bagfile_information']
+            files = info.get('relative_file_paths') or []
+            if (info.get('storage_identifier') != 'mcap' or len(files) != 1
+                    or info.get('compression_mode') not in ('', None)
+                    or info.get('compression_format') not in ('', None)):
+                return None
+            custom = {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
+            bio = (path / files[0]).open('rb')
+        except Exception:  # noqa: B902 - not such a bag: rosbags tells what is wrong
+            return None
+        try:
+            bag = cls._read_summary(path, bio, custom)
+        except Exception:  # noqa: B902
+            bag = None
+        if bag is None:
+            bio.close()
+        return bag
+
+    @classmethod
+    def _read_summary(cls, path: Path, bio: Any, custom: dict[str, str]) -> _McapBag | None:
+        head = bio.read(8 + 9)
+        if head[:8] != _MCAP_MAGIC or head[8] != 0x01:
+            return None
+        header = bio.read(_LE_U64.unpack_from(head, 9)[0])
+        if _text(header, 0)[0] != 'ros2':
+            return None
+        bio.seek(-37, os.SEEK_END)
+        footer = bio.read(37)
+        if footer[-8:] != _MCAP_MAGIC or footer[0] != 0x02:
+            return None
+        summary_start, summary_offsets = struct.unpack_from('<QQ', footer, 9)
+        if not summary_start:
+            return None
+        end = summary_offsets or bio.seek(0, os.SEEK_END) - 37
+        bio.seek(summary_start)
+        data = bio.read(end - summary_start)
+        schemas: dict[int, str] = {}
+        channels: dict[int, tuple[str, int]] = {}
+        chunks: list[_ChunkIndex] = []
+        statistics = counts = None
+        pos = 0
+        while pos < len(data):
+            op, length = _RECORD.unpack_from(data, pos)
+            body, pos = pos + 9, pos + 9 + length
+            if op == 0x03:                                  # schema
+                name, _ = _text(data, body + 2)
+                schemas[_LE_U16.unpack_from(data, body)[0]] = name
+            elif op == 0x04:                                # channel
+                key, schema = struct.unpack_from('<HH', data, body)
+                topic, at = _text(data, body + 4)
+                encoding, _ = _text(data, at)
+                if encoding != 'cdr':
+                    return None
+                channels[key] = (topic, schema)
+            elif op == 0x08:                                # chunk index
+                start, stop, offset, _ = _CHUNK_INDEX.unpack_from(data, body)
+                at = body + 32
+                size = _LE_U32.unpack_from(data, at)[0]
+                keys = frozenset(_LE_U16.unpack_from(data, at + 4 + i)[0]
+                                 for i in range(0, size, 10))
+                compression, at = _text(data, at + 4 + size + 8)
+                compressed, uncompressed = struct.unpack_from('<QQ', data, at)
+                chunks.append(_ChunkIndex(start, stop, offset, keys, compression, compressed,
+                                          uncompressed))
+            elif op == 0x0B:                                # statistics
+                values = _STATISTICS.unpack_from(data, body)
+                statistics = (values[0], values[6], values[7])
+                at = body + _STATISTICS.size
+                size = _LE_U32.unpack_from(data, at)[0]
+                counts = dict(struct.unpack_from('<HQ', data, at + 4 + i)
+                              for i in range(0, size, 10))
+        if statistics is None or not chunks or any(s not in schemas for _, s in
+                                                   channels.values()):
+            return None
+        connections = [_Connection(key, topic, schemas[schema], counts.get(key, 0))
+                       for key, (topic, schema) in sorted(channels.items())]
+        chunks.sort(key=lambda c: c.chunk_start_offset)
+        return cls(path, bio, custom, connections, chunks, statistics)
+
+    def can_read(self, connections: Sequence[_Connection]) -> bool:
+        """Whether :meth:`messages` reads these topics as rosbags would."""
+        if not all(normalize_type(c.msgtype) in TYPESTORE.fielddefs for c in connections):
+            return False
+        chunks = self._chunks_of(connections)
+        return all(after.message_start_time >= before.message_end_time
+                   for before, after in zip(chunks, chunks[1:]))
+
+    def _chunks_of(self, connections: Sequence[_Connection]) -> list[_ChunkIndex]:
+        wanted = {c.key for c in connections}
+        return [c for c in self.chunks if c.channels & wanted]
+
+    def messages(self, connections: Sequence[_Connection]) -> Iterator[tuple]:
+        """Give ``(connection, log_time, rawdata)`` in log-time order, as rosbags does."""
+        from rosbags.rosbag2.storage_mcap import decompress
+        return _chunk_messages(self.bio, self._chunks_of(connections),
+                               {c.key: c for c in connections}, decompress)
+
+    def deserialize(self, rawdata: bytes, msgtype: str) -> Any:
+        return TYPESTORE.deserialize_cdr(rawdata, msgtype)
+
+    def info(self) -> dict[str, Any]:
+        """Give what :func:`bag_info` returns."""
+        topics: dict[str, dict[str, Any]] = {}
+        for c in self.connections:
+            entry = topics.setdefault(c.topic, {'type': c.msgtype, 'count': 0})
+            entry['count'] += c.msgcount
+        count = self.message_count
+        start = self.start_time if count else 0
+        end = max(start, self.end_time - 1) if count else 0
+        return {'path': str(self.path), 'topics': dict(sorted(topics.items())),
+                'message_count': count, 'start_ns': start, 'end_ns': end,
+                'start': start * 1e-9, 'end': end * 1e-9, 'duration': (end - start) * 1e-9,
+                'custom_data': self.custom}
+
+    def close(self) -> None:
+        self.bio.close()
+
+    def __enter__(self) -> _McapBag:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _text(data: bytes, at: int) -> tuple[str, int]:
+    """Read an MCAP string at ``at``: the text and the offset after it."""
+    size = _LE_U32.unpack_from(data, at)[0]
+    return data[at + 4:at + 4 + size].decode(), at + 4 + size
+
+
+#: Every scalar as the string written (rosbag2's metadata is YAML 1.2, whose ``yes``
+#: is a string; a YAML 1.1 loader would make it a boolean).
+_YAML_LOADER = getattr(yaml, 'CBaseLoader', yaml.BaseLoader)
+
+
 def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """
     Summarise a bag without reading its messages.
@@ -591,6 +806,10 @@ def bag_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     :raises BagError: as :func:`read_messages`.
     """
     path = Path(path)
+    direct = _McapBag.try_open(path)
+    if direct is not None:
+        with direct:
+            return direct.info()
     reader = _open_reader(path)
     kept = False
     try:

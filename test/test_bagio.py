@@ -213,6 +213,67 @@ def test_compression_makes_bags_smaller(tmp_path):
         assert all(_same(x[2], y[2]) for x, y in zip(a, b))
 
 
+def _through_rosbags(monkeypatch) -> None:
+    # Every bag opened by rosbags, as before the direct MCAP reader.
+    import dyngrid_ros.bagio as bagio
+    monkeypatch.setattr(bagio._McapBag, 'try_open', classmethod(lambda cls, path: None))
+
+
+def test_direct_mcap_reader_gives_what_rosbags_gives(tmp_path, monkeypatch):
+    from dyngrid_ros.bagio import _McapBag
+
+    messages = _messages()
+    path = tmp_path / 'bag'
+    with BagWriter(path, custom_data={'dyngrid.test': 'yes'}) as bag:
+        for topic in ('/odom', '/sonar_0', '/sonar_15', '/ground_truth'):
+            bag.add_topic(topic, {'/odom': ODOMETRY, '/ground_truth': OCCUPANCY_GRID}.get(
+                topic, RANGE))
+        for topic, stamp, msg in messages:
+            bag.write(topic, stamp, msg)
+    direct = _McapBag.try_open(path)
+    assert direct is not None                     # this bag is read without rosbags
+    direct.close()
+
+    def read_all() -> tuple:
+        info = bag_info(path)
+        with read_messages(path) as stream:
+            plain = list(stream)
+        with read_messages(path, {'/odom': ODOMETRY}, optional={'/sonar_0': RANGE},
+                           fields=FIELDS) as stream:
+            fields = list(stream)
+        with read_messages(path, raw=True) as stream:
+            raw = list(stream)
+        return info, plain, fields, raw
+
+    info, plain, fields, raw = read_all()
+    _through_rosbags(monkeypatch)
+    info_r, plain_r, fields_r, raw_r = read_all()
+    assert info == info_r and info['custom_data'] == {'dyngrid.test': 'yes'}
+    assert [(t, s) for t, s, _ in plain] == [(t, s) for t, s, _ in plain_r]
+    assert all(_same(a[2], b[2]) for a, b in zip(plain, plain_r))
+    assert fields == fields_r and raw == raw_r
+    assert len(plain) == len(messages) and len(fields) == 40      # 20 odometry, 20 sonar_0
+
+
+def test_direct_mcap_reader_leaves_other_bags_to_rosbags(tmp_path, good_bag):
+    from dyngrid_ros.bagio import _McapBag
+
+    path, _ = good_bag
+    # A truncated file, a bag without metadata, a sqlite3 bag: not read directly.
+    broken = tmp_path / 'broken'
+    shutil.copytree(path, broken)
+    mcap = next(broken.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[:-100])
+    bare = tmp_path / 'bare'
+    shutil.copytree(path, bare)
+    (bare / 'metadata.yaml').unlink()
+    sqlite = tmp_path / 'sqlite'
+    with Writer(sqlite, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        writer.add_connection('/odom', ODOMETRY, typestore=TYPESTORE)
+    for other in (broken, bare, sqlite, tmp_path / 'missing'):
+        assert _McapBag.try_open(other) is None
+
+
 def test_many_chunks_compressed_ahead_come_back_in_order(tmp_path):
     # Grids of 40,000 cells fill a 1 MiB chunk every 26 messages: 200 of them make
     # 8 chunks, compressed in a thread while the next ones fill; every message
