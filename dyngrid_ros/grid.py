@@ -111,6 +111,7 @@ class ScrollingGrid:
         self._lookup: _Lookup | None = None
         self._lookup_tried = False
         self._whole_scratch: np.ndarray | None = None
+        self._cell_scratch = np.empty(4096, np.float64)
 
     # -- geometry -----------------------------------------------------------
 
@@ -290,16 +291,24 @@ class ScrollingGrid:
         if self._pending_count > self._pending_limit:
             self.invalidate()
 
-    def updated(self, cells: np.ndarray) -> None:
+    def updated(self, cells: np.ndarray, belief: np.ndarray | None = None) -> None:
         """
         Report that a reading has just updated ``cells`` (so they are known now).
 
-        For a rule published through a table of one integer state array (see
-        :class:`_Lookup`), the published values of those cells are brought up
-        to date at once, three passes over the cells and no test of knownness;
-        otherwise this is :meth:`touched`.
+        The published values of those cells are brought up to date at once,
+        with no test of knownness: from ``belief``, the rule's belief of each
+        of the cells now (as :meth:`Rule.update_reading` may give it), or for a
+        rule published through a table of one integer state array (see
+        :class:`_Lookup`) from that table; otherwise this is :meth:`touched`.
         """
         if self._stale or not self.incremental or not len(cells):
+            return
+        if belief is not None:
+            n = len(cells)
+            scratch = self._cell_scratch
+            if len(scratch) < n:
+                scratch = self._cell_scratch = np.empty(2 * n, np.float64)
+            self._pub[cells] = _published_known(belief, scratch[:n])
             return
         lookup = self._lookup if self._lookup_tried else self._table()
         if lookup is not None:
@@ -443,6 +452,16 @@ def _unknown_to_minus_one(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     values *= known
     values -= 1
     return values
+
+
+def _published_known(belief: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """Compute the published values (int8) of known cells with ``belief`` (SPEC §2)."""
+    value = np.multiply(belief, 50.0, out=scratch)
+    value += 50.0
+    np.rint(value, out=value)
+    np.minimum(value, 100.0, out=value)
+    np.maximum(value, 0.0, out=value)
+    return value.astype(np.int8)
 
 
 def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None = None,

@@ -119,8 +119,14 @@ def test_incremental_published_data_equals_recomputing_everything(rule, script):
                 cells = grid.buffer_index(np.unique(rng.integers(0, n * n, rng.integers(1, 200))))
                 obs = b if a % 3 else np.full(len(cells), b) * rng.uniform(0.1, 1.0, len(cells))
                 grid.rule.update(cells, obs)
-                # A reading's update (updated: the cells are known now), or any change.
-                (grid.updated if a % 2 else grid.touched)(cells)
+                # A reading's update (updated: the cells are known now; with the
+                # belief there as a rule's update_reading may give it), or any change.
+                if a % 3 == 0:
+                    grid.touched(cells)
+                elif a % 3 == 1:
+                    grid.updated(cells)
+                else:
+                    grid.updated(cells, grid.rule.belief()[cells])
             elif kind == 'shift':
                 grid.shift(a, b)
             elif kind == 'forget':
