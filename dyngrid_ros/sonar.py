@@ -39,16 +39,23 @@ PROFILES = ('uniform', 'tapered')
 
 #: Sensor positions per cell side at which the polar templates are made.
 SUBCELL = 4
+_N_SUB = SUBCELL * SUBCELL
 #: Smallest |o| that the tapered profile gives (observations are never 0).
 TAPER_FLOOR = 0.05
+#: Bins of the cone's first bearing at which templates tabulate the cones' extent.
+_EXTENT_BINS = 1024
 #: Radii (metres) of the short templates; the last one covers the longest reading.
 _TIERS = (1.0, 2.0, 3.0, 4.0)
-#: Polar templates shared by every model, keyed by geometry, radius, fov, sub-cell.
+#: Polar templates shared by every model, keyed by geometry, radius, fov, sub-cell
+#: and whether the radius is exact (tier 5, see ``SonarModel._template``).
 _TEMPLATES: dict[tuple, _Template] = {}
 #: Memory the shared templates may take before the oldest are dropped.
 _MAX_BYTES = 256 * 2**20
 _bytes = [0]
 _TWO_PI = 2.0 * math.pi
+_EXTENT_SCALE = _EXTENT_BINS / _TWO_PI
+_PI = math.pi
+_cos, _sin, _floor = math.cos, math.sin, math.floor
 _NO_CELLS = np.zeros(0, np.intp)
 _NO_CELLS.flags.writeable = False
 
@@ -98,6 +105,12 @@ class Footprint(NamedTuple):
         return np.concatenate([self.empty, self.arc])
 
 
+#: The footprint of a reading that touches no cell.
+_NOTHING = Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
+#: ``Footprint._make`` without its checks (the footprints are built in the hot path).
+_new_footprint = tuple.__new__
+
+
 class _Template(NamedTuple):
     # Cells around a sensor at one sub-cell position, sorted by bearing, with
     # the first cells repeated at bearing + 2 pi so that any cone is a slice.
@@ -106,10 +119,14 @@ class _Template(NamedTuple):
     flat: np.ndarray        # intp, row offset * width + column offset
     col: np.ndarray         # int16 column offset from the sensor's cell
     row: np.ndarray         # int16 row offset
-    pos: np.ndarray         # int32 [row + pos_k, col + pos_k] -> index, -1 if absent
-    pos_k: int
+    pos: np.ndarray         # int32 [(row + pos_k) * (2 pos_k + 1) + col + pos_k] -> index,
+    pos_k: int              # -1 if absent (the position table, flattened)
     n_main: int             # cells before the repeated ones
     radius: float           # reach of the template (m)
+    dist_max: float         # distance of its farthest cell (at most radius)
+    # int16 [4 b + (0, 1, 2, 3)]: min col, max col, min row and max row of the
+    # cells of any cone whose lo lies in bin b of _EXTENT_BINS.
+    extent: memoryview
 
 
 def _build_template(fx: float, fy: float, radius: float, resolution: float, width: int,
@@ -135,11 +152,42 @@ def _build_template(fx: float, fy: float, radius: float, resolution: float, widt
     flat = (row.astype(np.intp) * width + col).astype(np.intp)
     pos = np.full((2 * k + 1, 2 * k + 1), -1, np.int32)
     pos[row[:len(order)] + k, col[:len(order)] + k] = np.arange(len(order), dtype=np.int32)
-    return _Template(bearing, dist[index], flat, col, row, pos, k, len(order), radius)
+    dist_max = float(dist.max()) if len(dist) else 0.0
+    # The cones whose lo is in bin b lie within bearings [a_b, a_b+1 + wrap] (a
+    # little more, for rounding): the slice [starts, ends) of the template.
+    edges = np.arange(_EXTENT_BINS + 1) * (_TWO_PI / _EXTENT_BINS) - math.pi
+    starts = np.searchsorted(bearing, edges[:-1] - 1e-6, 'left')
+    ends = np.searchsorted(bearing, edges[1:] + wrap + 1e-6, 'right')
+    extent = np.empty((_EXTENT_BINS, 4), np.int16)
+    extent[:, 0] = _range_min(col, starts, ends, 32767)
+    extent[:, 1] = -_range_min(-col, starts, ends, 32767)
+    extent[:, 2] = _range_min(row, starts, ends, 32767)
+    extent[:, 3] = -_range_min(-row, starts, ends, 32767)
+    return _Template(bearing, dist[index], flat, col, row, pos.ravel(), k, len(order), radius,
+                     dist_max, memoryview(extent.ravel()))
+
+
+def _range_min(values: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+               empty: int) -> np.ndarray:
+    # min(values[s:e]) for every pair, `empty` where s == e: a sparse table of
+    # the minima of every run of 2**level values answers each with two lookups.
+    n = len(values)
+    table = [values.astype(np.int32)]
+    while 2 ** len(table) <= n:
+        prev, half = table[-1], 2 ** (len(table) - 1)
+        table.append(np.minimum(prev[:-half], prev[half:]))
+    table = np.stack([np.pad(t, (0, n - len(t)), constant_values=empty) for t in table]) \
+        if n else np.zeros((1, 1), np.int32)
+    length = np.maximum(ends - starts, 1)
+    level = np.frexp(length.astype(np.float64))[1] - 1          # floor(log2(length))
+    last = np.minimum(ends - 2 ** level, max(n - 1, 0))
+    first = np.minimum(starts, max(n - 1, 0))
+    low = np.minimum(table[level, first], table[level, last])
+    return np.where(ends > starts, low, empty)
 
 
 def _size(tpl: _Template) -> int:
-    return sum(a.nbytes for a in tpl if isinstance(a, np.ndarray))
+    return sum(a.nbytes for a in tpl if isinstance(a, (np.ndarray, memoryview)))
 
 
 def _keep(key: tuple, tpl: _Template) -> None:
@@ -180,8 +228,11 @@ class SonarModel:
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
         self._w2 = 0.5 * self.arc_width
         self._inv_res = 1.0 / self.resolution
-        self._cache: dict[tuple[int, float, int], _Template] = {}
+        # This model's templates per field of view, at [tier * _N_SUB + sub-cell].
+        self._cache: dict[float, list[_Template | None]] = {}
         self._tapered = self.params.evidence_profile == 'tapered'
+        self._limits = (np.zeros(()), np.zeros(()))
+        self._geometry = (self.resolution, self._inv_res, self._w2, self.width, self._max_reach)
         self._axis = self.params.beam == 'axis'
 
     # -- public -----------------------------------------------------------
@@ -219,145 +270,174 @@ class SonarModel:
             cell appears twice.
 
         """
-        w2 = self._w2
+        res, inv, w2, width, max_reach = self._geometry
         if echo:
             near, far = range_ - w2, range_ + w2
         else:
             near = far = range_
         if not clear:
             near = -1.0
-        gx, gy = x / self.resolution, y / self.resolution
-        if far > self._max_reach:
+        gx, gy = x / res, y / res
+        c0, c1, r0, r1 = self._window
+        if far > max_reach:
             # No cell of the window is that far: the template need not be longer.
-            c0, c1, r0, r1 = self._window
             reach = math.hypot(max(abs(gx - c0), abs(c1 - gx)),
-                               max(abs(gy - r0), abs(r1 - gy))) * self.resolution
-            reach += 2.0 * self.resolution
+                               max(abs(gy - r0), abs(r1 - gy))) * res
+            reach += 2.0 * res
             far = min(far, reach)        # empty cells stay empty: near is kept
         if self._axis:
             return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
-        half = 0.5 * field_of_view
-        inv = self._inv_res
-        width = self.width
-        base_c, base_r = math.floor(gx), math.floor(gy)
+        base_c, base_r = _floor(gx), _floor(gy)
         # The template made for this sub-cell position, field of view and reach.
-        q = (min(int((gx - base_c) * SUBCELL), SUBCELL - 1) * SUBCELL
-             + min(int((gy - base_r) * SUBCELL), SUBCELL - 1))
+        qx, qy = int((gx - base_c) * SUBCELL), int((gy - base_r) * SUBCELL)
+        q = ((qx if qx < SUBCELL else SUBCELL - 1) * SUBCELL
+             + (qy if qy < SUBCELL else SUBCELL - 1))
         tier = 0 if far <= 1.0 else 1 if far <= 2.0 else 2 if far <= 3.0 else (
-            3 if far <= 4.0 else 4)
-        tpl = self._cache.get((tier, field_of_view, q))
+            3 if far <= 4.0 else 4 if echo or far != max_range else 5)
+        templates = self._cache.get(field_of_view)
+        tpl = None if templates is None else templates[tier * _N_SUB + q]
         if tpl is None or far > tpl.radius:
-            tpl = self._template(tier, field_of_view, q, far)
-        lo = (yaw - half + math.pi) % _TWO_PI - math.pi
+            tpl = self._template(tier, field_of_view, q, far, max_range)
+        bearing, dist, flat, col, row, pos, k, n_main, _, dist_max, extent = tpl
+        half = 0.5 * field_of_view
+        lo = (yaw - half + _PI) % _TWO_PI - _PI
         hi = lo + 2.0 * half
-        bearing = tpl.bearing
-        i0 = bearing.searchsorted(lo, 'left')
-        i1 = bearing.searchsorted(hi, 'right')
-        dist = tpl.dist[i0:i1]
-        flat = tpl.flat[i0:i1]
-        within = dist <= far if echo else dist < far
+        i0 = int(bearing.searchsorted(lo, 'left'))
+        i1 = int(bearing.searchsorted(hi, 'right'))
+        # The cone is the slice [i0, i1) of the template, cut at distance `far`
+        # (no cut when the whole template is that close) and by the window.
         reach = int(far * inv) + 2
-        c0, c1, r0, r1 = self._window
-        clipped = not (c0 + reach <= base_c < c1 - reach and r0 + reach <= base_r < r1 - reach)
-        if clipped:
+        keep = None
+        if not (c0 + reach <= base_c < c1 - reach and r0 + reach <= base_r < r1 - reach):
             if not (c0 - reach <= base_c < c1 + reach and r0 - reach <= base_r < r1 + reach):
-                return Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
-            self._clip(within, tpl, i0, i1, base_c, base_r, gx, gy, lo, hi, far)
+                return _NOTHING
+            # Test only the sides of the window that the cells of the cone's
+            # bin of lo (a superset of the slice) cross.
+            b = 4 * min(int((lo + _PI) * _EXTENT_SCALE), _EXTENT_BINS - 1)
+            if extent[b] < c0 - base_c:
+                keep = col[i0:i1] >= c0 - base_c
+            if extent[b + 1] >= c1 - base_c:
+                if keep is None:
+                    keep = col[i0:i1] < c1 - base_c
+                else:
+                    keep &= col[i0:i1] < c1 - base_c
+            if extent[b + 2] < r0 - base_r:
+                if keep is None:
+                    keep = row[i0:i1] >= r0 - base_r
+                else:
+                    keep &= row[i0:i1] >= r0 - base_r
+            if extent[b + 3] >= r1 - base_r:
+                if keep is None:
+                    keep = row[i0:i1] < r1 - base_r
+                else:
+                    keep &= row[i0:i1] < r1 - base_r
         base = base_r * width + base_c
+        cells = flat[i0:i1] + base
         if not echo:
-            empty = flat.compress(within)
-            empty += base
+            if dist_max < far:
+                # Boolean indexing beats compress on the window's masks, which
+                # come in long runs along the bearing order.
+                within = keep
+                empty = cells if keep is None else cells[keep]
+            else:
+                within = dist[i0:i1] < far
+                if keep is not None:
+                    within &= keep
+                empty = cells.compress(within)
             if not self._tapered:
-                return Footprint(empty, _NO_CELLS, -1.0, 1.0)
-            strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
-            return Footprint(empty, _NO_CELLS, -strength.compress(within), 1.0)
-        is_empty = dist < near
-        if clipped:
-            is_empty &= within
-        is_arc = within ^ is_empty
+                return _new_footprint(Footprint, (empty, _NO_CELLS, -1.0, 1.0))
+            strength = self._taper(bearing[i0:i1] - (lo + half), dist[i0:i1], half, max_range)
+            if within is not None:
+                strength = strength.compress(within)
+            return _new_footprint(Footprint, (empty, _NO_CELLS, -strength, 1.0))
+        dist = dist[i0:i1]
+        # The thresholds as 0-d arrays: numpy compares against them faster.
+        near_0d, far_0d = self._limits
+        near_0d[()] = near
+        is_empty = dist < near_0d
+        if dist_max <= far:
+            if keep is None:
+                is_arc = ~is_empty
+            else:
+                is_empty &= keep
+                is_arc = keep ^ is_empty
+        else:
+            far_0d[()] = far
+            is_arc = dist <= far_0d
+            if keep is not None:
+                is_arc &= keep
+            if keep is not None or near > far:
+                is_empty &= is_arc
+            is_arc ^= is_empty
         # At least the cell on the axis at distance r gets surface evidence: if
         # the cone has it, move it from the empty cells to the arc, else add it.
+        # The cell is inside the window, so the cone has it if it is in the
+        # slice no farther than `far`; then it is empty if nearer than `near`.
         extra = -1
-        ac = math.floor((x + range_ * math.cos(yaw)) / self.resolution)
-        ar = math.floor((y + range_ * math.sin(yaw)) / self.resolution)
+        ac = _floor((x + range_ * _cos(yaw)) / res)
+        ar = _floor((y + range_ * _sin(yaw)) / res)
         if c0 <= ac < c1 and r0 <= ar < r1:
             extra = ar * width + ac
-            k = tpl.pos_k
+            side = 2 * k + 1
             dc, dr = ac - base_c + k, ar - base_r + k
-            if 0 <= dc <= 2 * k and 0 <= dr <= 2 * k:
-                j = int(tpl.pos[dr, dc])
-                if j >= 0:
-                    if j < i0:
-                        j += tpl.n_main
-                    if i0 <= j < i1:
-                        j -= i0
-                        if is_arc[j]:
-                            extra = -1
-                        elif is_empty[j]:
+            if 0 <= dc < side and 0 <= dr < side:
+                j = pos.item(dr * side + dc)
+                if 0 <= j < i0:
+                    j += n_main
+                j -= i0
+                if 0 <= j < i1 - i0:
+                    d = dist.item(j)
+                    if d <= far:
+                        if d < near:
                             is_empty[j] = False
                             is_arc[j] = True
-                            extra = -1
-        empty = flat.compress(is_empty)
-        empty += base
-        arc = flat.compress(is_arc)
+                        extra = -1
+        empty = cells.compress(is_empty)
+        arc = cells.compress(is_arc)
         if extra >= 0:
-            arc = np.append(arc, extra - base)
-        arc += base
+            arc = np.append(arc, extra)
         if not self._tapered:
-            return Footprint(empty, arc, -1.0, 1.0)
+            return _new_footprint(Footprint, (empty, arc, -1.0, 1.0))
         strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
         arc_obs = strength.compress(is_arc)
         if extra >= 0:
             arc_obs = np.append(arc_obs, 1.0)
-        return Footprint(empty, arc, -strength.compress(is_empty), arc_obs)
+        return _new_footprint(Footprint, (empty, arc, -strength.compress(is_empty), arc_obs))
 
     # -- internals ----------------------------------------------------------
 
-    def _clip(self, within: np.ndarray, tpl: _Template, i0: int, i1: int, base_c: int,
-              base_r: int, gx: float, gy: float, lo: float, hi: float, far: float) -> None:
-        # Drop the cells outside the grid, testing only the sides of the grid
-        # that the cone's bounding box crosses. A touched cell's centre lies in
-        # the sector, so its column is within half a cell of the sector's box.
-        xs = [0.0, math.cos(lo), math.cos(hi)]
-        ys = [0.0, math.sin(lo), math.sin(hi)]
-        for k in range(-2, 7):
-            axis = 0.5 * math.pi * k
-            if lo < axis < hi:
-                xs.append(math.cos(axis))
-                ys.append(math.sin(axis))
-        reach = far / self.resolution
-        c0, c1, r0, r1 = self._window
-        low_c, high_c = gx + min(xs) * reach < c0 + 1, gx + max(xs) * reach > c1 - 2
-        if low_c or high_c:
-            col = tpl.col[i0:i1]
-            if low_c:
-                within &= col >= c0 - base_c
-            if high_c:
-                within &= col < c1 - base_c
-        low_r, high_r = gy + min(ys) * reach < r0 + 1, gy + max(ys) * reach > r1 - 2
-        if low_r or high_r:
-            row = tpl.row[i0:i1]
-            if low_r:
-                within &= row >= r0 - base_r
-            if high_r:
-                within &= row < r1 - base_r
-
-    def _template(self, tier: int, fov: float, q: int, far: float) -> _Template:
-        # Tiers 0-3 reach 1, 2, 3 and 4 m; tier 4 reaches the longest reading
-        # seen so far, rounded up to a quarter metre.
-        radius = _TIERS[tier] if tier < len(_TIERS) else math.ceil(far * 4.0 + 1e-9) / 4.0
-        key = (self.resolution, self.width, radius, fov, q)
-        old = self._cache.get((tier, fov, q))
+    def _template(self, tier: int, fov: float, q: int, far: float,
+                  max_range: float) -> _Template:
+        # Tiers 0-3 reach 1, 2, 3 and 4 m. Tier 4 reaches the longest echo
+        # seen so far, and at least the longest one the sensor can give
+        # (max_range + w / 2) if the grid is that large, rounded up to a
+        # quarter metre. Tier 5, for readings without echo that clear up to the
+        # maximum range, reaches exactly the longest such range, so that no
+        # distance cut is needed (its cells are all nearer, unless one lies
+        # exactly at that distance).
+        if tier < len(_TIERS):
+            radius = _TIERS[tier]
+        elif tier == len(_TIERS):
+            longest = max_range + self._w2
+            radius = math.ceil((far if longest > self._max_reach else max(far, longest)) * 4.0
+                               + 1e-9) / 4.0
+        else:
+            radius = far
+        key = (self.resolution, self.width, radius, fov, q, tier > len(_TIERS))
+        templates = self._cache.get(fov)
+        if templates is None:
+            if len(self._cache) >= 64:
+                self._cache.clear()
+            templates = self._cache[fov] = [None] * ((len(_TIERS) + 2) * _N_SUB)
+        old = templates[tier * _N_SUB + q]
         if old is not None and old.radius != radius:
-            _drop((self.resolution, self.width, old.radius, fov, q))     # outgrown
+            _drop(key[:2] + (old.radius,) + key[3:])     # outgrown
         tpl = _TEMPLATES.get(key)
         if tpl is None:
             tpl = _build_template((q // SUBCELL + 0.5) / SUBCELL, (q % SUBCELL + 0.5) / SUBCELL,
                                   radius, self.resolution, self.width, fov)
             _keep(key, tpl)
-        if len(self._cache) >= 4096:
-            self._cache.clear()
-        self._cache[(tier, fov, q)] = tpl
+        templates[tier * _N_SUB + q] = tpl
         return tpl
 
     def sensor_cell_position(self, x: float, y: float) -> tuple[float, float]:
