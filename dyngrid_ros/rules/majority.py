@@ -48,20 +48,19 @@ def _tables(memory: int) -> tuple[tuple[np.ndarray, ...], np.ndarray, tuple[np.n
     A memory is the number whose base-3 digits are the votes (see :data:`PLUS`),
     the oldest the most significant. ``push[d][h]`` is memory ``h`` after a vote
     of digit ``d``: the oldest digit drops out, ``d`` comes in last. ``sums[h]``
-    is the accumulated evidence S of memory ``h`` (int16, defined for every
-    uint16 ``h``; 0 where ``h`` is no memory); ``push_sums[d][h]`` is
-    ``sums[push[d][h]]``.
+    is the accumulated evidence S of memory ``h`` (int16), and
+    ``push_sums[d][h]`` is ``sums[push[d][h]]``.
     """
     size = 3 ** memory
     h = np.arange(size, dtype=np.int64)
     kept = h % (size // 3) * 3
     push = tuple((kept + d).astype(np.uint16) for d in range(3))
-    sums = np.zeros(1 << 16, np.int16)
+    sums = np.zeros(size, np.int16)
     digits = h.copy()
     for _ in range(memory):
         digit = digits % 3
-        sums[:size] += digit == PLUS
-        sums[:size] -= digit == MINUS
+        sums += digit == PLUS
+        sums -= digit == MINUS
         digits //= 3
     push_sums = tuple(sums[table] for table in push)
     for table in push + (sums,) + push_sums:
