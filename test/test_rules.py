@@ -589,6 +589,45 @@ def test_update_reading_equals_its_two_updates(rule, data):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize('rule', list(RULES))
+@PROPERTY
+@given(data=st.data())
+def test_update_reading_gives_the_belief_of_its_cells(rule, data):
+    # The grid publishes what update_reading returns as the cells' belief: it
+    # must be belief() there, bit for bit, for scalar and per-cell observations.
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    cells = make_rule(rule, N_CELLS, values)
+    for _ in range(data.draw(st.integers(1, 15), label='readings')):
+        chosen = data.draw(st.lists(st.integers(0, N_CELLS - 1), max_size=N_CELLS,
+                                    unique=True), label='cells')
+        split = data.draw(st.integers(0, len(chosen)), label='split')
+        empty = np.array(chosen[:split], dtype=np.intp)
+        arc = np.array(chosen[split:], dtype=np.intp)
+        if data.draw(st.booleans(), label='per-cell'):
+            empty_obs = -np.array(data.draw(st.lists(st.sampled_from([1.0, 0.5, 0.05]),
+                                                     min_size=split, max_size=split)))
+            arc_obs = np.full(len(arc), data.draw(st.sampled_from([1.0, 0.25])))
+        else:
+            empty_obs = -data.draw(st.sampled_from([1.0, 0.5]), label='empty obs')
+            arc_obs = data.draw(st.sampled_from([1.0, 0.25]), label='arc obs')
+        beliefs = cells.update_reading(empty, empty_obs, arc, arc_obs)
+        if not type(cells).gives_belief:
+            assert beliefs is None
+        else:
+            belief = cells.belief()
+            assert beliefs[0].dtype == np.float64 and beliefs[1].dtype == np.float64
+            assert np.array_equal(beliefs[0], belief[empty])
+            assert np.array_equal(beliefs[1], belief[arc])
+        if data.draw(st.booleans(), label='forget'):
+            cells.forget()
+
+
+def test_the_float_rules_give_their_belief():
+    # Those the grid would otherwise evaluate through a stand-in at every publish.
+    assert {name for name, cls in RULES.items() if cls.gives_belief} == {
+        'probabilistic', 'evidence', 'fuzzy', 'differential'}
+
+
 @PROPERTY
 @given(data=st.data())
 def test_majority_coded_memory_equals_the_ring_buffer(data):

@@ -21,6 +21,10 @@ __all__ = ['Observations', 'Rule', 'UNKNOWN_TOLERANCE']
 #: unknown again (SPEC §3).
 UNKNOWN_TOLERANCE = 1e-3
 
+#: The belief of no cells.
+_NO_BELIEF = np.zeros(0)
+_NO_BELIEF.flags.writeable = False
+
 #: One reading's evidence: a float for every cell alike, or one per cell.
 Observations = 'float | np.ndarray'
 
@@ -42,6 +46,10 @@ class Rule(ABC):
 
     name: ClassVar[str]
     Params: ClassVar[type[ParamSet]]
+    #: Whether every :meth:`_update` leaves the belief of the cells it updated in
+    #: ``self._belief_now`` (from what it computed anyway), which
+    #: :meth:`update_reading` then returns.
+    gives_belief: ClassVar[bool] = False
 
     def __init__(self, n_cells: int,
                  params: ParamSet | Mapping[str, Any] | None = None) -> None:
@@ -103,25 +111,37 @@ class Rule(ABC):
             self.known[cells] = True
 
     def update_reading(self, empty: np.ndarray, empty_obs: float | np.ndarray,
-                       arc: np.ndarray, arc_obs: float | np.ndarray) -> None:
+                       arc: np.ndarray, arc_obs: float | np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
         """
         Apply one sonar reading: emptiness evidence in its cone, surface on its arc.
 
         The same as ``update(empty, empty_obs)`` then ``update(arc, arc_obs)``.
         The two sets of cells are disjoint, so a rule whose update costs mostly
         the fixed price of its numpy calls may apply both in one pass.
+
+        :returns: For a rule with :attr:`gives_belief`, the belief of the
+            ``empty`` cells and of the ``arc`` cells after the reading (float64,
+            equal to ``belief()`` there; the grid publishes them at once); else None.
         """
         known = self.known
+        gives = self.gives_belief
+        empty_belief = arc_belief = _NO_BELIEF
         if len(empty):
             if not isinstance(empty_obs, np.ndarray):
                 empty_obs = float(empty_obs)
             if not self._update(empty, empty_obs):
                 known[empty] = True
+            if gives:
+                empty_belief = self._belief_now
         if len(arc):
             if not isinstance(arc_obs, np.ndarray):
                 arc_obs = float(arc_obs)
             if not self._update(arc, arc_obs):
                 known[arc] = True
+            if gives:
+                arc_belief = self._belief_now
+        return (empty_belief, arc_belief) if gives else None
 
     @abstractmethod
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:

@@ -30,6 +30,7 @@ class Differential(Rule):
 
     name = 'differential'
     Params = DifferentialParams
+    gives_belief = True
 
     def _allocate(self) -> None:
         self.e = self._state('e', (), np.float64, 0.0)
@@ -53,6 +54,7 @@ class Differential(Rule):
             self._step(e, run, obs)
             self.e[cells] = e
             self.run[cells] = run
+            self._belief_now = e
             return known
         obs = np.asarray(obs, dtype=np.float64)
         positive = obs > 0
@@ -65,6 +67,7 @@ class Differential(Rule):
         np.maximum(e, -1.0, out=e)
         self.e[cells] = e
         self.run[cells] = run
+        self._belief_now = e
         return None
 
     def _step(self, e: np.ndarray, run: np.ndarray, obs: float) -> None:

@@ -32,6 +32,7 @@ class Evidence(Rule):
 
     name = 'evidence'
     Params = EvidenceParams
+    gives_belief = True
 
     def _allocate(self) -> None:
         self.m_empty = self._state('m_empty', (), np.float64, 0.0)
@@ -47,6 +48,7 @@ class Evidence(Rule):
             self._step(m_e, m_f, obs)
             self.m_empty[cells] = m_e
             self.m_full[cells] = m_f
+            self._belief_now = m_f - m_e
             return known
         obs = np.asarray(obs, dtype=np.float64)
         positive = obs > 0
@@ -65,6 +67,7 @@ class Evidence(Rule):
         self._clamp(new_f)
         self.m_empty[cells] = new_e
         self.m_full[cells] = new_f
+        self._belief_now = new_f - new_e
         return None
 
     def _step(self, m_e: np.ndarray, m_f: np.ndarray, obs: float) -> None:

@@ -35,6 +35,7 @@ class Fuzzy(Rule):
 
     name = 'fuzzy'
     Params = FuzzyParams
+    gives_belief = True
 
     def _allocate(self) -> None:
         self.mu_empty = self._state('mu_empty', (), np.float64, 0.0)
@@ -93,17 +94,26 @@ class Fuzzy(Rule):
             membership = grows[cells]
             # A membership > 0 is a known cell's.
             known = np.count_nonzero(membership) == len(membership)
-            grows[cells] = self._union_into(membership, k)                  # eq. 8
+            grown = self._union_into(membership, k)                         # eq. 8
+            grows[cells] = grown
             if p.union == 'weighted_average':
                 # The other set gets membership 0; only this union moves it.
-                other[cells] = self._union_into(other[cells], 0.0)
+                kept = self._union_into(other[cells], 0.0)
+                other[cells] = kept
+            else:
+                kept = other[cells]
+            # The belief mu_O - mu_E of the cells now.
+            self._belief_now = grown - kept if obs > 0 else kept - grown
             return known
         obs = np.asarray(obs, dtype=np.float64)
         strength = np.abs(obs)
         k_o = np.where(obs > 0, p.k_occ * strength, 0.0)       # o^k, the reading's sets
         k_e = np.where(obs < 0, p.k_emp * strength, 0.0)       # eps^k
-        self.mu_occupied[cells] = self._union(self.mu_occupied[cells], k_o)   # eq. 8
-        self.mu_empty[cells] = self._union(self.mu_empty[cells], k_e)
+        occupied = self._union(self.mu_occupied[cells], k_o)                # eq. 8
+        empty = self._union(self.mu_empty[cells], k_e)
+        self.mu_occupied[cells] = occupied
+        self.mu_empty[cells] = empty
+        self._belief_now = occupied - empty
         return None
 
     @property

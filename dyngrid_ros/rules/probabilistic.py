@@ -42,6 +42,7 @@ class Probabilistic(Rule):
 
     name = 'probabilistic'
     Params = ProbabilisticParams
+    gives_belief = True
 
     def _allocate(self) -> None:
         p = self.params
@@ -83,12 +84,14 @@ class Probabilistic(Rule):
             else:
                 np.maximum(value, -l_max, out=value)
             self.log_odds[cells] = value
+            self._belief_now = self._belief_of(value)
             return known
         value += self._gradual_step(obs)
         # minimum and maximum cost half of np.clip.
         np.minimum(value, l_max, out=value)
         np.maximum(value, -l_max, out=value)
         self.log_odds[cells] = value
+        self._belief_now = self._belief_of(value)
         return None
 
     @property
@@ -102,5 +105,10 @@ class Probabilistic(Rule):
         return self._near_zero(self.log_odds)
 
     def belief(self) -> np.ndarray:
+        return self._belief_of(self.log_odds)
+
+    @staticmethod
+    def _belief_of(log_odds: np.ndarray) -> np.ndarray:
         # 2 p - 1 with p = 1 / (1 + exp(-L)) is tanh(L / 2).
-        return np.tanh(self.log_odds * 0.5)
+        belief = np.multiply(log_odds, 0.5)
+        return np.tanh(belief, out=belief)
