@@ -55,7 +55,7 @@ _bytes = [0]
 _TWO_PI = 2.0 * math.pi
 _EXTENT_SCALE = _EXTENT_BINS / _TWO_PI
 _PI = math.pi
-_cos, _sin, _floor = math.cos, math.sin, math.floor
+_cos, _sin, _floor, _nextafter, _INF = math.cos, math.sin, math.floor, math.nextafter, math.inf
 _NO_CELLS = np.zeros(0, np.intp)
 _NO_CELLS.flags.writeable = False
 
@@ -124,9 +124,10 @@ class _Template(NamedTuple):
     n_main: int             # cells before the repeated ones
     radius: float           # reach of the template (m)
     dist_max: float         # distance of its farthest cell (at most radius)
-    # int16 [4 b + (0, 1, 2, 3)]: min col, max col, min row and max row of the
-    # cells of any cone whose lo lies in bin b of _EXTENT_BINS.
-    extent: memoryview
+    # [None] until a cone of this template nears the window's sides, then
+    # [int16 [4 b + (0, 1, 2, 3)]]: min col, max col, min row and max row of
+    # the cells of any cone whose lo lies in bin b of _EXTENT_BINS.
+    extent: list
 
 
 def _build_template(fx: float, fy: float, radius: float, resolution: float, width: int,
@@ -153,37 +154,43 @@ def _build_template(fx: float, fy: float, radius: float, resolution: float, widt
     pos = np.full((2 * k + 1, 2 * k + 1), -1, np.int32)
     pos[row[:len(order)] + k, col[:len(order)] + k] = np.arange(len(order), dtype=np.int32)
     dist_max = float(dist.max()) if len(dist) else 0.0
-    # The cones whose lo is in bin b lie within bearings [a_b, a_b+1 + wrap] (a
-    # little more, for rounding): the slice [starts, ends) of the template.
-    edges = np.arange(_EXTENT_BINS + 1) * (_TWO_PI / _EXTENT_BINS) - math.pi
-    starts = np.searchsorted(bearing, edges[:-1] - 1e-6, 'left')
-    ends = np.searchsorted(bearing, edges[1:] + wrap + 1e-6, 'right')
-    extent = np.empty((_EXTENT_BINS, 4), np.int16)
-    extent[:, 0] = _range_min(col, starts, ends, 32767)
-    extent[:, 1] = -_range_min(-col, starts, ends, 32767)
-    extent[:, 2] = _range_min(row, starts, ends, 32767)
-    extent[:, 3] = -_range_min(-row, starts, ends, 32767)
     return _Template(bearing, dist[index], flat, col, row, pos.ravel(), k, len(order), radius,
-                     dist_max, memoryview(extent.ravel()))
+                     dist_max, [None])
 
 
-def _range_min(values: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-               empty: int) -> np.ndarray:
-    # min(values[s:e]) for every pair, `empty` where s == e: a sparse table of
-    # the minima of every run of 2**level values answers each with two lookups.
-    n = len(values)
-    table = [values.astype(np.int32)]
-    while 2 ** len(table) <= n:
-        prev, half = table[-1], 2 ** (len(table) - 1)
-        table.append(np.minimum(prev[:-half], prev[half:]))
-    table = np.stack([np.pad(t, (0, n - len(t)), constant_values=empty) for t in table]) \
-        if n else np.zeros((1, 1), np.int32)
-    length = np.maximum(ends - starts, 1)
-    level = np.frexp(length.astype(np.float64))[1] - 1          # floor(log2(length))
-    last = np.minimum(ends - 2 ** level, max(n - 1, 0))
-    first = np.minimum(starts, max(n - 1, 0))
-    low = np.minimum(table[level, first], table[level, last])
-    return np.where(ends > starts, low, empty)
+def _nearer(tpl: _Template, reach: float, wrap: float) -> _Template:
+    # The cells of `tpl` nearer than `reach`, in the same order (`reach` at most
+    # its radius): all of them are nearer than the radius of the result.
+    near = tpl.dist < reach
+    index = np.cumsum(near, dtype=np.int32) - 1
+    pos = np.where(tpl.pos >= 0, index[tpl.pos], -1).astype(np.int32)
+    pos[(tpl.pos >= 0) & ~near[tpl.pos]] = -1
+    bearing, dist = tpl.bearing[near], tpl.dist[near]
+    col, row = tpl.col[near], tpl.row[near]
+    dist_max = float(dist.max()) if len(dist) else 0.0
+    return _Template(bearing, dist, tpl.flat[near], col, row, pos, tpl.pos_k,
+                     int(np.count_nonzero(near[:tpl.n_main])), reach, dist_max, [None])
+
+
+def _extent_table(bearing: np.ndarray, col: np.ndarray, row: np.ndarray,
+                  wrap: float) -> memoryview:
+    # The cones whose lo is in bin b (width h) lie within bearings [a_b, a_b+1 +
+    # wrap]: the cells of fine bins b - 1 to b + 1 + ceil(wrap / h) of the
+    # bearings (one more each side for rounding), whose extremes are taken.
+    # Fine bin j holds the bearings in [a_j-1, a_j) (sorted: a slice each).
+    h = _TWO_PI / _EXTENT_BINS
+    span = int(math.ceil(wrap / h)) + 3
+    n_fine = _EXTENT_BINS + span + 1
+    first = np.searchsorted(bearing, (np.arange(n_fine) - 1) * h - math.pi)
+    filled = np.flatnonzero(np.diff(first, append=len(bearing)))
+    extent = np.empty((_EXTENT_BINS, 4), np.int16)
+    for i, (values, sign) in enumerate(((col, 1), (col, -1), (row, 1), (row, -1))):
+        low = np.full(n_fine, 32767, np.int32)
+        if len(filled):
+            low[filled] = np.minimum.reduceat(sign * values.astype(np.int32), first[filled])
+        window = np.lib.stride_tricks.sliding_window_view(low, span + 1)[:_EXTENT_BINS]
+        extent[:, i] = sign * window.min(axis=1)
+    return memoryview(extent.ravel())
 
 
 def _size(tpl: _Template) -> int:
@@ -232,6 +239,8 @@ class SonarModel:
         self._cache: dict[float, list[_Template | None]] = {}
         self._tapered = self.params.evidence_profile == 'tapered'
         self._limits = (np.zeros(()), np.zeros(()))
+        self._bounds = np.zeros(2)
+        self._base = np.zeros((), np.intp)
         self._geometry = (self.resolution, self._inv_res, self._w2, self.width, self._max_reach)
         self._axis = self.params.beam == 'axis'
 
@@ -302,8 +311,12 @@ class SonarModel:
         half = 0.5 * field_of_view
         lo = (yaw - half + _PI) % _TWO_PI - _PI
         hi = lo + 2.0 * half
-        i0 = int(bearing.searchsorted(lo, 'left'))
-        i1 = int(bearing.searchsorted(hi, 'right'))
+        # i0, i1 = bearing.searchsorted(lo, 'left'), bearing.searchsorted(hi, 'right')
+        # in one call: no float lies between hi and the next one up.
+        bounds = self._bounds
+        bounds[0] = lo
+        bounds[1] = _nextafter(hi, _INF)
+        i0, i1 = bearing.searchsorted(bounds).tolist()
         # The cone is the slice [i0, i1) of the template, cut at distance `far`
         # (no cut when the whole template is that close) and by the window.
         reach = int(far * inv) + 2
@@ -313,26 +326,30 @@ class SonarModel:
                 return _NOTHING
             # Test only the sides of the window that the cells of the cone's
             # bin of lo (a superset of the slice) cross.
+            table = extent[0]
+            if table is None:
+                table = extent[0] = _extent_table(bearing, col, row, field_of_view)
             b = 4 * min(int((lo + _PI) * _EXTENT_SCALE), _EXTENT_BINS - 1)
-            if extent[b] < c0 - base_c:
+            if table[b] < c0 - base_c:
                 keep = col[i0:i1] >= c0 - base_c
-            if extent[b + 1] >= c1 - base_c:
+            if table[b + 1] >= c1 - base_c:
                 if keep is None:
                     keep = col[i0:i1] < c1 - base_c
                 else:
                     keep &= col[i0:i1] < c1 - base_c
-            if extent[b + 2] < r0 - base_r:
+            if table[b + 2] < r0 - base_r:
                 if keep is None:
                     keep = row[i0:i1] >= r0 - base_r
                 else:
                     keep &= row[i0:i1] >= r0 - base_r
-            if extent[b + 3] >= r1 - base_r:
+            if table[b + 3] >= r1 - base_r:
                 if keep is None:
                     keep = row[i0:i1] < r1 - base_r
                 else:
                     keep &= row[i0:i1] < r1 - base_r
-        base = base_r * width + base_c
-        cells = flat[i0:i1] + base
+        base_0d = self._base
+        base_0d[()] = base_r * width + base_c
+        cells = flat[i0:i1] + base_0d
         if not echo:
             if dist_max < far:
                 # Boolean indexing beats compress on the window's masks, which
@@ -392,8 +409,14 @@ class SonarModel:
                             is_empty[j] = False
                             is_arc[j] = True
                         extra = -1
-        empty = cells.compress(is_empty)
-        arc = cells.compress(is_arc)
+        if i1 - i0 < 300:
+            # Boolean indexing costs less than compress on short slices (but
+            # more on long ones: the distance cut gives no long runs).
+            empty = cells[is_empty]
+            arc = cells[is_arc]
+        else:
+            empty = cells.compress(is_empty)
+            arc = cells.compress(is_arc)
         if extra >= 0:
             arc = np.append(arc, extra)
         if not self._tapered:
@@ -412,9 +435,8 @@ class SonarModel:
         # seen so far, and at least the longest one the sensor can give
         # (max_range + w / 2) if the grid is that large, rounded up to a
         # quarter metre. Tier 5, for readings without echo that clear up to the
-        # maximum range, reaches exactly the longest such range, so that no
-        # distance cut is needed (its cells are all nearer, unless one lies
-        # exactly at that distance).
+        # maximum range, holds the cells of tier 4 nearer than the longest such
+        # range, so that no distance cut is needed at that range.
         if tier < len(_TIERS):
             radius = _TIERS[tier]
         elif tier == len(_TIERS):
@@ -434,8 +456,12 @@ class SonarModel:
             _drop(key[:2] + (old.radius,) + key[3:])     # outgrown
         tpl = _TEMPLATES.get(key)
         if tpl is None:
-            tpl = _build_template((q // SUBCELL + 0.5) / SUBCELL, (q % SUBCELL + 0.5) / SUBCELL,
-                                  radius, self.resolution, self.width, fov)
+            if tier > len(_TIERS):
+                tpl = _nearer(self._template(len(_TIERS), fov, q, far, max_range), far, fov)
+            else:
+                tpl = _build_template((q // SUBCELL + 0.5) / SUBCELL,
+                                      (q % SUBCELL + 0.5) / SUBCELL, radius, self.resolution,
+                                      self.width, fov)
             _keep(key, tpl)
         templates[tier * _N_SUB + q] = tpl
         return tpl
