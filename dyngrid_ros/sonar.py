@@ -349,14 +349,18 @@ class SonarModel:
                     keep &= row[i0:i1] < r1 - base_r
         base_0d = self._base
         base_0d[()] = base_r * width + base_c
-        cells = flat[i0:i1] + base_0d
         if not echo:
             if dist_max < far:
                 # Boolean indexing beats compress on the window's masks, which
                 # come in long runs along the bearing order.
                 within = keep
-                empty = cells if keep is None else cells[keep]
+                if keep is None:
+                    empty = flat[i0:i1] + base_0d
+                else:
+                    empty = flat[i0:i1][keep]
+                    empty += base_0d
             else:
+                cells = flat[i0:i1] + base_0d
                 within = dist[i0:i1] < far
                 if keep is not None:
                     within &= keep
@@ -367,6 +371,7 @@ class SonarModel:
             if within is not None:
                 strength = strength.compress(within)
             return _new_footprint(Footprint, (empty, _NO_CELLS, -strength, 1.0))
+        cells = flat[i0:i1] + base_0d
         dist = dist[i0:i1]
         # The thresholds as 0-d arrays: numpy compares against them faster.
         near_0d, far_0d = self._limits

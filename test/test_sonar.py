@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.sonar import SonarModel, SonarParams, SUBCELL
+from dyngrid_ros.sonar import SonarModel, SonarParams, SUBCELL, TAPER_FLOOR
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -15,9 +15,12 @@ N = 120          # a 6 m window: long readings leave it, short ones do not
 
 
 def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov: float,
-                echo: bool = True) -> tuple[set[int], set[int], set[int]]:
+                echo: bool = True, window: tuple[int, int, int, int] = (0, N, 0, N)
+                ) -> tuple[set[int], set[int], set[int]]:
     """
     Compute the cone cell by cell from the definition, at the template's sensor position.
+
+    Only cells of ``window`` (c0, c1, r0, r1) count.
 
     :returns: (empty, arc, ambiguous): cells within 1e-9 of a boundary are ambiguous.
 
@@ -31,7 +34,8 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
     off = np.abs((np.arctan2(cy, cx) - yaw + math.pi) % (2 * math.pi) - math.pi)
     a = fov / 2
     flat = (row * N + col).ravel()
-    in_cone = (off <= a).ravel()
+    c0, c1, r0, r1 = window
+    in_cone = ((off <= a) & (col >= c0) & (col < c1) & (row >= r0) & (row < r1)).ravel()
     d = d.ravel()
     empty = in_cone & (d < near)
     arc = in_cone & (d >= near) & (d <= far) if echo else np.zeros_like(empty)
@@ -41,10 +45,23 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
     return set(flat[empty]), set(flat[arc]), set(flat[ambiguous & (d <= far + eps)])
 
 
-def axis_cell(x: float, y: float, yaw: float, r: float) -> int:
+def tapered_strength(model: SonarModel, x: float, y: float, yaw: float, fov: float,
+                     max_range: float) -> np.ndarray:
+    """Compute |o| of the tapered profile for every cell of the grid, from its definition."""
+    sx, sy = model.sensor_cell_position(x, y)
+    col, row = np.meshgrid(np.arange(N), np.arange(N))
+    cx, cy = (col + 0.5) * RES - sx, (row + 0.5) * RES - sy
+    off = np.abs((np.arctan2(cy, cx) - yaw + math.pi) % (2 * math.pi) - math.pi)
+    strength = (1 - (off / (fov / 2)) ** 2) * (1 - np.hypot(cx, cy) / (2 * max_range))
+    return np.clip(strength, TAPER_FLOOR, 1.0).ravel()
+
+
+def axis_cell(x: float, y: float, yaw: float, r: float,
+              window: tuple[int, int, int, int] = (0, N, 0, N)) -> int:
     c = math.floor((x + r * math.cos(yaw)) / RES)
     w = math.floor((y + r * math.sin(yaw)) / RES)
-    return w * N + c if 0 <= c < N and 0 <= w < N else -1
+    c0, c1, r0, r1 = window
+    return w * N + c if c0 <= c < c1 and r0 <= w < r1 else -1
 
 
 poses = st.tuples(st.floats(-0.5, N * RES + 0.5), st.floats(-0.5, N * RES + 0.5),
@@ -181,3 +198,161 @@ def test_a_range_far_beyond_the_grid_is_cut_at_the_grid(beam, echo):
     assert np.array_equal(np.sort(huge.empty), np.sort(small.empty))
     assert len(huge.arc) == len(small.arc) == 0
     assert len(huge.empty) > 0
+
+
+@st.composite
+def windows(draw: st.DrawFn) -> tuple[int, int, int, int]:
+    c0 = draw(st.integers(0, N - 1))
+    r0 = draw(st.integers(0, N - 1))
+    return c0, draw(st.integers(c0 + 1, N)), r0, draw(st.integers(r0 + 1, N))
+
+
+def check_footprint(model: SonarModel, fp, x: float, y: float, yaw: float, r: float,
+                    fov: float, max_range: float, echo: bool,
+                    window: tuple[int, int, int, int]) -> None:
+    """Assert that ``fp`` is the brute-force cone in ``window``, with the right observations."""
+    c0, c1, r0, r1 = window
+    cells = np.concatenate([fp.empty, fp.arc])
+    assert cells.dtype == np.intp
+    assert len(np.unique(cells)) == len(cells)              # distinct, empty and arc disjoint
+    col, row = cells % N, cells // N
+    assert ((col >= c0) & (col < c1) & (row >= r0) & (row < r1)).all()
+    empty, arc, ambiguous = brute_force(model, x, y, yaw, r, fov, echo, window)
+    axis = axis_cell(x, y, yaw, r, window) if echo else -1
+    if axis >= 0:
+        assert axis in set(fp.arc.tolist())
+        arc.add(axis)
+        empty.discard(axis)
+    assert set(fp.empty.tolist()) ^ empty <= ambiguous
+    assert set(fp.arc.tolist()) ^ arc <= ambiguous
+    if model.params.evidence_profile == 'uniform':
+        assert fp.empty_obs == -1.0 and fp.arc_obs == 1.0
+        return
+    strength = tapered_strength(model, x, y, yaw, fov, max_range)
+    assert np.allclose(-np.asarray(fp.empty_obs) * np.ones(len(fp.empty)),
+                       strength[fp.empty], atol=1e-9)
+    arc_obs = np.asarray(fp.arc_obs) * np.ones(len(fp.arc))
+    others = fp.arc != axis
+    assert np.allclose(arc_obs[others], strength[fp.arc[others]], atol=1e-9)
+    assert (arc_obs[~others] > 0).all()
+
+
+@settings(max_examples=300, deadline=None)
+@given(pose=poses, window=windows(), r=st.floats(0.05, 7.0),
+       fov=st.floats(1e-3, 2 * math.pi - 1e-3), profile=st.sampled_from(['uniform', 'tapered']),
+       kind=st.sampled_from(['echo', 'no_echo', 'clear_to_max_range']))
+def test_the_cone_in_a_window_is_the_brute_force_cone(pose, window, r, fov, profile, kind):
+    # Also the fast paths: a reading without echo at the maximum range (no
+    # distance cut), and the window's sides tested only where the cone nears them.
+    x, y, yaw = pose
+    model = SonarModel(SonarParams(evidence_profile=profile), RES, N)
+    model.set_window(*window)
+    max_range = r if kind == 'clear_to_max_range' else 7.0
+    echo = kind == 'echo'
+    fp = model.footprint(x, y, yaw, r, fov, max_range=max_range, echo=echo)
+    check_footprint(model, fp, x, y, yaw, r, fov, max_range, echo, window)
+
+
+@pytest.mark.parametrize('profile', ['uniform', 'tapered'])
+@pytest.mark.parametrize('yaw', [0.0, 0.3, math.pi / 2, 2.0, math.pi, -2.5, -math.pi / 2])
+@pytest.mark.parametrize('where', ['centre', 'near the side it faces'])
+def test_clearing_to_the_maximum_range_inside_and_across_the_window(profile, yaw, where):
+    model = SonarModel(SonarParams(evidence_profile=profile), RES, N)
+    window = (10, 110, 15, 105)
+    model.set_window(*window)
+    x, y = 3.01, 3.02
+    if where != 'centre':
+        x, y = x + 0.8 * math.cos(yaw), y + 0.8 * math.sin(yaw)
+    for echo, r in ((False, 4.5), (True, 2.0), (True, 4.3)):
+        fp = model.footprint(x, y, yaw, r, math.radians(30), max_range=4.5, echo=echo)
+        check_footprint(model, fp, x, y, yaw, r, math.radians(30), 4.5, echo, window)
+        if where == 'centre' and r < 2.5:
+            assert len(fp.empty) > 0.9 * math.radians(15) * (r - 0.025) ** 2 / RES ** 2
+
+
+@settings(max_examples=30, deadline=None)
+@given(readings=st.lists(st.tuples(poses, st.floats(0.05, 9.0), st.booleans(),
+                                   st.sampled_from([0.4, 0.5236, 1.0])), min_size=2, max_size=8))
+def test_footprints_do_not_depend_on_the_readings_before(readings):
+    # Templates grow, are shared, and the no-echo ones are cut from the longer
+    # ones: in whatever order two models see the readings, they give the same.
+    def run(model: SonarModel, order: list) -> list:
+        return [model.footprint(x, y, yaw, r, fov, max_range=9.0 if echo else r, echo=echo)
+                for (x, y, yaw), r, echo, fov in order]
+
+    params = SonarParams(evidence_profile='tapered')
+    forward = run(SonarModel(params, RES, N), readings)
+    backward = run(SonarModel(params, RES, N), readings[::-1])[::-1]
+    for a, b in zip(forward, backward):
+        for u, v in zip(a, b):
+            assert np.array_equal(u, v)
+
+
+@pytest.mark.parametrize('yaw', [0.0, 0.2, math.pi / 2, 2.6, math.pi, -math.pi / 2, -1.0])
+@pytest.mark.parametrize('sweep', ['along the axis', 'across it'])
+def test_cones_crossing_a_side_of_the_window_by_a_few_cells(yaw, sweep):
+    # The sides are tested only where the cone's cells may cross them: move the
+    # sensor in small steps until the cone crosses the side it faces (or the
+    # one beside it) by a few cells, for cones as long as their template.
+    window = (5, 115, 10, 110)
+    model = SonarModel(None, RES, N)
+    model.set_window(*window)
+    ux, uy = math.cos(yaw), math.sin(yaw)
+    if sweep == 'across it':
+        ux, uy = -uy, ux
+    # Where the ray from the window's centre along (ux, uy) leaves it.
+    cx, cy = 60 * RES, 60 * RES
+    to_side = min(abs((window[1] if ux > 0 else window[0]) * RES - cx) / abs(ux) if ux
+                  else math.inf,
+                  abs((window[3] if uy > 0 else window[2]) * RES - cy) / abs(uy) if uy
+                  else math.inf)
+    half = math.radians(15)
+    for echo, r, max_range in ((False, 4.5, 4.5), (True, 0.95, 5.0), (True, 4.2, 5.0)):
+        reach = r if sweep == 'along the axis' else r * math.sin(half)
+        for t in np.arange(-0.1, 0.1, 0.004):
+            x, y = cx + (to_side - reach + t) * ux, cy + (to_side - reach + t) * uy
+            fp = model.footprint(x, y, yaw, r, 2 * half, max_range=max_range, echo=echo)
+            check_footprint(model, fp, x, y, yaw, r, 2 * half, max_range, echo, window)
+
+
+def test_a_window_cuts_the_cone_exactly_where_the_whole_grid_has_it():
+    # Cheap enough to try many readings near the sides of many windows: the
+    # cone in a window is the cone of a model without a window, cut to it.
+    rng = np.random.default_rng(5)
+    side = 600                      # 30 m: no reading leaves the grid
+    params = SonarParams(evidence_profile='tapered')
+    whole = SonarModel(params, RES, side)
+    part = SonarModel(params, RES, side)
+    for _ in range(6000):
+        c0, r0 = (int(v) for v in rng.integers(200, 300, 2))
+        c1, r1 = c0 + int(rng.integers(1, 120)), r0 + int(rng.integers(1, 120))
+        part.set_window(c0, c1, r0, r1)
+        x, y = rng.uniform(c0 - 20, c1 + 20) * RES, rng.uniform(r0 - 20, r1 + 20) * RES
+        yaw, fov = rng.uniform(-4, 4), rng.choice([0.3, 0.5236, 1.2])
+        echo = bool(rng.integers(2))
+        r = rng.uniform(0.1, 6.0) if echo else rng.choice([4.5, 5.0, rng.uniform(0.1, 6.0)])
+        max_range = 6.0 if echo else r
+        fp = part.footprint(x, y, yaw, r, fov, max_range=max_range, echo=echo)
+        ref = whole.footprint(x, y, yaw, r, fov, max_range=max_range, echo=echo)
+        for cells, obs, ref_cells, ref_obs in ((fp.empty, fp.empty_obs, ref.empty, ref.empty_obs),
+                                               (fp.arc, fp.arc_obs, ref.arc, ref.arc_obs)):
+            col, row = ref_cells % side, ref_cells // side
+            inside = (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
+            ref_obs = np.broadcast_to(ref_obs, ref_cells.shape)[inside]
+            obs = np.broadcast_to(obs, cells.shape)
+            mine, theirs = np.argsort(cells), np.argsort(ref_cells[inside])
+            assert np.array_equal(cells[mine], ref_cells[inside][theirs])
+            assert np.array_equal(obs[mine], ref_obs[theirs])
+
+
+@pytest.mark.parametrize('profile', ['uniform', 'tapered'])
+@pytest.mark.parametrize('r', [0.97, 0.999, 1.0, 1.001, 1.99, 2.0, 2.98, 3.0, 3.99, 4.0, 4.01,
+                               4.5, 4.9999])
+def test_ranges_at_the_reach_of_a_template(profile, r):
+    # A template needs no distance cut only when all its cells are near enough.
+    model = SonarModel(SonarParams(evidence_profile=profile), RES, N)
+    for x, y in ((3.0, 3.0), (3.013, 2.991), (2.97, 3.04)):
+        for yaw in (0.0, 0.7, 2.0, -2.6):
+            for echo, max_range in ((False, r), (False, 5.0), (True, 5.0), (True, r)):
+                fp = model.footprint(x, y, yaw, r, 1.0, max_range=max_range, echo=echo)
+                check_footprint(model, fp, x, y, yaw, r, 1.0, max_range, echo, (0, N, 0, N))
