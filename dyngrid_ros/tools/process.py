@@ -16,7 +16,7 @@ error or Ctrl-C leaves nothing behind.
 from __future__ import annotations
 
 import argparse
-from contextlib import ExitStack
+from contextlib import contextmanager, ExitStack
 from dataclasses import replace
 import json
 import math
@@ -24,7 +24,7 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, normalize_topic, normalize_type,
                                OCCUPANCY_GRID, occupancy_grid_cdr)
@@ -175,6 +175,9 @@ def register(subparsers: Any) -> None:
                              'rule) into a scratch directory, against only reading and '
                              'deserialising it with rosbags; print the figures')
     parser.add_argument('--json', action='store_true', help='with --bench: print JSON')
+    parser.add_argument('--stages', action='store_true',
+                        help='with --bench: one more run per rule with a timer on each stage '
+                             '(reading, cone model, rule update, publishing, writing, ...)')
     parser.add_argument('--repeat', type=int, default=3, metavar='N',
                         help='with --bench: runs of each measurement, the shortest counts '
                              '(default 3)')
@@ -195,7 +198,8 @@ def read_time(bag: str | os.PathLike[str], topics: Sequence[str] | None = None) 
 
 def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequence[str] = (),
               params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
-              odom_topic: str | None = None, repeat: int = 3) -> dict[str, Any]:
+              odom_topic: str | None = None, repeat: int = 3,
+              stages: bool = False) -> dict[str, Any]:
     """
     Time ``dyngrid process`` on ``bag`` for each rule against reading the bag alone.
 
@@ -208,6 +212,8 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
     targets: ``realtime_factor`` (bag seconds per wall second) at least 200,
     ``read_ratio`` (``process_s / read_all_topics_s``) at most 3;
     ``read_ratio_replayed`` divides by ``read_s`` instead, the stricter figure.
+    With ``stages``, one more run per rule times each stage (``stages``:
+    label -> seconds, ``other`` the rest), see :func:`_stage_timers`.
     """
     import shutil
     import tempfile
@@ -236,15 +242,110 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
                 times.append(time.perf_counter() - start)
                 shutil.rmtree(scratch / rule, ignore_errors=True)
             elapsed = min(times)
+            if stages:
+                with _stage_timers(rule) as totals:
+                    start = time.perf_counter()
+                    process(bag, config, scratch / rule, info=bag_info(bag))
+                    total = time.perf_counter() - start
+                shutil.rmtree(scratch / rule, ignore_errors=True)
+                totals = dict(totals, other=total - sum(totals.values()), total=total)
             results['rules'][rule] = {
                 'process_s': elapsed, 'process_runs_s': times, 'maps': summary['frames'],
                 'realtime_factor': info['duration'] / elapsed if elapsed else None,
                 'read_ratio': (elapsed / results['read_all_topics_s']
                                if results['read_all_topics_s'] else None),
                 'read_ratio_replayed': elapsed / results['read_s'] if results['read_s'] else None}
+            if stages:
+                results['rules'][rule]['stages'] = totals
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return results
+
+
+#: The stages ``--bench --stages`` times: (label, module, class or None, attribute).
+_STAGES = (
+    ('read bag', 'dyngrid_ros.bagio', None, '_iterate'),
+    ('cone model', 'dyngrid_ros.sonar', 'SonarModel', 'footprint'),
+    ('rule update', None, None, 'update_reading'),
+    ('published values', 'dyngrid_ros.grid', 'ScrollingGrid', 'updated'),
+    ('odometry + scroll', 'dyngrid_ros.mapper', 'Mapper', 'add_odometry'),
+    ('publish', 'dyngrid_ros.mapper', 'Mapper', 'occupancy'),
+    ('forgetting', 'dyngrid_ros.mapper', 'Mapper', 'forget'),
+    ('write bag', 'dyngrid_ros.bagio', 'BagWriter', 'write_raw'),
+    ('write bag', 'dyngrid_ros.tools.process', None, 'occupancy_grid_cdr'),
+)
+
+
+@contextmanager
+def _stage_timers(rule: str) -> Iterator[dict[str, float]]:
+    """
+    Time the stages of :data:`_STAGES` while the block runs (seconds, by label).
+
+    Each is wrapped in a timer for the block only: the figures add up the
+    time spent in each (the rest is the mapper's own bookkeeping, the replay
+    loop and setup), and the timers add a few per cent.
+    """
+    import importlib
+    from dyngrid_ros.rules import rule_class
+
+    totals = {label: 0.0 for label, *_ in _STAGES}
+    clock = time.perf_counter
+    undo = []
+
+    def timed(label: str, function: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            start = clock()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                totals[label] += clock() - start
+        return call
+
+    def timed_iterator(label: str, function: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any, **kwargs: Any) -> Iterator[Any]:
+            items = iter(function(*args, **kwargs))
+            while True:
+                start = clock()
+                try:
+                    item = next(items)
+                except StopIteration:
+                    totals[label] += clock() - start
+                    return
+                totals[label] += clock() - start
+                yield item
+        return call
+
+    for label, module, owner, name in _STAGES:
+        if module is None:
+            target = rule_class(rule)
+        else:
+            target = importlib.import_module(module)
+            target = getattr(target, owner) if owner else target
+        own = name in vars(target)
+        original = getattr(target, name)
+        wrap = timed_iterator if name == '_iterate' else timed
+        setattr(target, name, wrap(label, original))
+        undo.append((target, name, original if own else None))
+    try:
+        yield totals
+    finally:
+        for target, name, original in reversed(undo):
+            if original is None:
+                delattr(target, name)
+            else:
+                setattr(target, name, original)
+
+
+def _print_stages(results: dict[str, Any]) -> None:
+    rules = [r for r, v in results['rules'].items() if 'stages' in v]
+    if not rules:
+        return
+    labels = list(results['rules'][rules[0]]['stages'])
+    print(f'\nwhere the time goes (s; one more run each, with timers){"":s}')
+    print(f'{"stage":18s}' + ''.join(f'{r:>14s}' for r in rules))
+    for label in labels:
+        print(f'{label:18s}' + ''.join(
+            f'{results["rules"][r]["stages"][label]:14.2f}' for r in rules))
 
 
 def _print_bench(results: dict[str, Any]) -> None:
@@ -431,7 +532,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             results = benchmark(args.bag, rules, params=args.param,
                                 params_file=args.params_file, sonar_topics=args.sonar_topics,
-                                odom_topic=args.odom_topic, repeat=args.repeat)
+                                odom_topic=args.odom_topic, repeat=args.repeat,
+                                stages=args.stages)
         except BagError as error:
             print(f'dyngrid process: error: {error}', file=sys.stderr)
             return 1
@@ -439,6 +541,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(results, indent=2))
         else:
             _print_bench(results)
+            _print_stages(results)
         return 0
     if not args.out:
         raise ParamError('--out OUTBAG is required (unless --bench)')
