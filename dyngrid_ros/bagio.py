@@ -1059,6 +1059,34 @@ def _fast_chunks(writer: Writer) -> None:
     _AsyncChunks.attach(storage)
 
 
+class _Pieces:
+    """
+    The bytes of a chunk being filled, kept as the pieces written (joined once, at the end).
+
+    What rosbags' ``McapWriter`` and :class:`_AsyncChunks` do with a chunk's
+    ``BytesIO``: ``write``, ``tell`` and ``getvalue``. A ``BytesIO`` that grows
+    to 1 MiB by 40 kB grids copies what it holds each time it grows.
+    """
+
+    def __init__(self) -> None:
+        self.pieces: list[bytes] = []
+        self.size = 0
+
+    def write(self, data: bytes | memoryview) -> int:
+        data = bytes(data)
+        self.pieces.append(data)
+        self.size += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.size
+
+    def getvalue(self) -> bytes:
+        if len(self.pieces) != 1:
+            self.pieces = [b''.join(self.pieces)]       # asked twice per chunk
+        return self.pieces[0]
+
+
 #: An MCAP message record's opcode and length, then the message header.
 _MESSAGE_RECORD = struct.Struct('<BQHIQQ')
 #: Uncompressed bytes after which rosbags' McapWriter closes a chunk.
@@ -1116,7 +1144,7 @@ class _AsyncChunks:
             return
         if not isinstance(fields[2], BytesIO):
             return
-        cls(storage, lambda: PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list)))
+        cls(storage, lambda: PendingChunk(2**63 - 1, 0, _Pieces(), defaultdict(list)))
 
     def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
         """Write one message record into the open chunk, as ``McapWriter.write`` does."""
