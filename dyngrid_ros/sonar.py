@@ -10,11 +10,21 @@ Nothing here computes a trigonometric function per cell per reading. For each
 grid geometry and field of view, a *polar template* lists every cell offset
 around a sensor placed at one of ``SUBCELL**2`` positions inside its cell, with
 the offset's distance and bearing, sorted by bearing. The cells of a cone are
-then one contiguous slice of the template (two searches on the bearing), cut by
+then one contiguous slice of the template (one search on the bearing), cut by
 distance with one comparison. The sensor position is rounded to the nearest of
 those sub-cell positions, at most ``resolution / (2 * SUBCELL)`` away, which
 is far below the accuracy of a sonar cone. Templates come in a few radii so
-that short readings only scan a short template.
+that short readings only scan a short template; readings without echo that
+clear up to the maximum range (half of all readings) have a template of
+exactly that radius, so that they need no distance cut at all.
+
+Cones near the window's sides are cut to the window. Each template tabulates,
+per bin of the cone's first bearing, the extreme columns and rows of the cells
+of such cones, so that only the sides a cone actually crosses are tested, and
+a cone inside the window is its slice as it is.
+
+Every array a footprint returns is new (nobody else holds it), except the
+shared read-only empty array of a footprint without cells.
 
 The ``tapered`` evidence profile gives a cell at angle theta from the axis
 and distance d the strength
@@ -91,6 +101,10 @@ class Footprint(NamedTuple):
         from ``empty``).
     :ivar empty_obs: -1.0, or one negative float per cell of ``empty``.
     :ivar arc_obs: +1.0, or one positive float per cell of ``arc``.
+
+    The arrays of :meth:`SonarModel.footprint` are new ones that nobody else
+    holds (callers may keep them), except that an array without cells may be
+    one shared read-only empty array.
 
     """
 
@@ -215,7 +229,8 @@ class SonarModel:
     The cone model of SPEC §5 over a grid of ``width`` x ``height`` cells.
 
     Positions given to :meth:`footprint` are in metres from the corner of cell
-    (0, 0); flat index = row * width + column, row 0 at the lowest y.
+    (0, 0); flat index = row * width + column, row 0 at the lowest y. A model
+    keeps scratch scalars for :meth:`footprint`: use one model per thread.
 
     :ivar params: The :class:`SonarParams`.
     :ivar resolution: Metres per cell.

@@ -356,3 +356,28 @@ def test_ranges_at_the_reach_of_a_template(profile, r):
             for echo, max_range in ((False, r), (False, 5.0), (True, 5.0), (True, r)):
                 fp = model.footprint(x, y, yaw, r, 1.0, max_range=max_range, echo=echo)
                 check_footprint(model, fp, x, y, yaw, r, 1.0, max_range, echo, (0, N, 0, N))
+
+
+@pytest.mark.parametrize('profile', ['uniform', 'tapered'])
+def test_footprint_arrays_are_new_and_can_be_kept(profile):
+    # The mapper keeps a reading's arrays until the next publication.
+    model = SonarModel(SonarParams(evidence_profile=profile), RES, 300)
+    model.set_window(5, 295, 10, 290)
+    readings = [((7.5, 7.5, 0.3, 4.5, 0.5), dict(max_range=4.5, echo=False)),   # inside
+                ((13.0, 7.5, 0.0, 4.5, 0.5), dict(max_range=4.5, echo=False)),  # clipped
+                ((7.5, 7.5, 0.3, 0.9, 0.5), dict(max_range=5.0)),
+                ((7.5, 7.5, 0.3, 3.5, 0.5), dict(max_range=5.0)),
+                ((14.0, 7.5, 0.0, 2.0, 0.5), dict(max_range=5.0))]
+    first = [model.footprint(*args, **kw) for args, kw in readings]
+    assert all(len(fp.empty) for fp in first)
+    kept = [[np.array(a, copy=True) for a in fp] for fp in first]
+    for fp in first:
+        for a in fp:
+            if isinstance(a, np.ndarray) and len(a):
+                a += 1 if a.dtype.kind == 'i' else 0.5
+    second = [model.footprint(*args, **kw) for args, kw in readings]
+    for old, fp, copies in zip(first, second, kept):
+        for a, b, c in zip(old, fp, copies):
+            assert np.array_equal(b, c)
+            if isinstance(b, np.ndarray) and len(b):
+                assert not np.shares_memory(a, b)
