@@ -363,11 +363,11 @@ def test_footprint_arrays_are_new_and_can_be_kept(profile):
     # The mapper keeps a reading's arrays until the next publication.
     model = SonarModel(SonarParams(evidence_profile=profile), RES, 300)
     model.set_window(5, 295, 10, 290)
-    readings = [((7.5, 7.5, 0.3, 4.5, 0.5), dict(max_range=4.5, echo=False)),   # inside
-                ((13.0, 7.5, 0.0, 4.5, 0.5), dict(max_range=4.5, echo=False)),  # clipped
-                ((7.5, 7.5, 0.3, 0.9, 0.5), dict(max_range=5.0)),
-                ((7.5, 7.5, 0.3, 3.5, 0.5), dict(max_range=5.0)),
-                ((14.0, 7.5, 0.0, 2.0, 0.5), dict(max_range=5.0))]
+    readings = [((7.5, 7.5, 0.3, 4.5, 0.5), {'max_range': 4.5, 'echo': False}),   # inside
+                ((13.0, 7.5, 0.0, 4.5, 0.5), {'max_range': 4.5, 'echo': False}),  # clipped
+                ((7.5, 7.5, 0.3, 0.9, 0.5), {'max_range': 5.0}),
+                ((7.5, 7.5, 0.3, 3.5, 0.5), {'max_range': 5.0}),
+                ((14.0, 7.5, 0.0, 2.0, 0.5), {'max_range': 5.0})]
     first = [model.footprint(*args, **kw) for args, kw in readings]
     assert all(len(fp.empty) for fp in first)
     kept = [[np.array(a, copy=True) for a in fp] for fp in first]
