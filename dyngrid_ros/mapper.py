@@ -21,7 +21,8 @@ from dyngrid_ros.odometry import OdometryHistory, Pose
 from dyngrid_ros.sonar import SonarModel
 import numpy as np
 
-__all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_OUTCOMES']
+__all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_FUTURE_LIMIT',
+           'ODOM_OUTCOMES']
 
 #: Outcomes of a reading that changed the grid.
 APPLIED = ('echo', 'no_echo', 'too_close')
@@ -38,8 +39,16 @@ DROPPED = {
     'too_new': 'stamp newer than the last odometry by more than odom_tolerance',
     'bad_stamp': 'stamp is not finite',
 }
-#: Outcomes of an odometry message, counted in the same Counter.
-ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order')
+#: Outcomes of an odometry message, counted in the same Counter. The last two are
+#: checked before the mapper sees the message, by its caller (the offline replay;
+#: the node counts them among its own): a quaternion that is zero or not finite,
+#: and a stamp more than :data:`ODOM_FUTURE_LIMIT` after the clock.
+ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order',
+                 'odom_bad_quaternion', 'odom_future')
+#: Odometry stamped this much (s) after the clock (the node's; offline, the bag's
+#: log time) is dropped: accepting it would make every later message look out
+#: of order.
+ODOM_FUTURE_LIMIT = 10.0
 
 _LOG = logging.getLogger('dyngrid_ros.mapper')
 

@@ -32,8 +32,9 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
-from dyngrid_ros.mapper import APPLIED, DROPPED, Mapper, ODOM_OUTCOMES
+from dyngrid_ros.mapper import APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_OUTCOMES
 from dyngrid_ros.params import ParamError, ParamSpec
+from dyngrid_ros.replay import odometry_yaw
 from dyngrid_ros.rosaria import cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS, CloudError
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -64,8 +65,8 @@ SILENT_AFTER = 1.0
 #: Period of ``/diagnostics`` (seconds, steady clock).
 DIAGNOSTICS_PERIOD = 1.0
 #: Odometry stamped this much (s) after the node's clock is dropped: accepting it
-#: would make every later message look out of order.
-FUTURE_LIMIT = 10.0
+#: would make every later message look out of order (the offline replay does the same).
+FUTURE_LIMIT = ODOM_FUTURE_LIMIT
 #: Odometry this much (s) older than the last one, :data:`TIME_JUMP_CONFIRM`
 #: messages in a row, means time went back (a bag replayed in a loop, a restarted
 #: simulator): the node starts afresh. A single such message is dropped.
@@ -508,16 +509,15 @@ class MapperNode(Node):
     def _on_odometry(self, msg: Odometry) -> None:
         pose = msg.pose.pose
         q = pose.orientation
-        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-        if not (math.isfinite(norm) and norm > 1e-9):
+        yaw = odometry_yaw(q.x, q.y, q.z, q.w)      # as the offline replay takes it
+        if yaw is None:
             self._drop_odometry('odom_bad_quaternion', msg)
             return
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
         if abs(norm - 1.0) > 1e-3:
             self._node_counts['odom_normalised'] += 1
             self._throttled('odom_normalised',
                             f'normalised an odometry quaternion of norm {norm:.6g}')
-        x, y, z, w = q.x / norm, q.y / norm, q.z / norm, q.w / norm
-        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         stamp = _stamp_seconds(msg.header.stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
         if now > 0.0 and stamp > now + FUTURE_LIMIT:

@@ -51,13 +51,13 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
-from dyngrid_ros.mapper import APPLIED, Mapper
+from dyngrid_ros.mapper import APPLIED, Mapper, ODOM_FUTURE_LIMIT
 from dyngrid_ros.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format, expand_clouds
 import numpy as np
 
 __all__ = ['MapFrame', 'RANGE_TYPE', 'ODOMETRY_TYPE', 'GRID_TYPE', 'ReplayError', 'TruthFrame',
-           'TruthGrid', 'TopicPlan', 'load_messages', 'replay', 'replay_messages',
-           'resolve_topic', 'yaw_from_quaternion']
+           'TruthGrid', 'TopicPlan', 'load_messages', 'odometry_yaw', 'replay',
+           'replay_messages', 'resolve_topic', 'yaw_from_quaternion']
 
 RANGE_TYPE = 'sensor_msgs/msg/Range'
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
@@ -139,6 +139,19 @@ def resolve_topic(name: str, namespace: str = '/') -> str:
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     """Yaw (rotation about z) of a quaternion, in radians."""
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def odometry_yaw(x: float, y: float, z: float, w: float) -> float | None:
+    """
+    Yaw of an odometry orientation as the node takes it: of the normalised quaternion.
+
+    :returns: None for a quaternion that is not finite or is zero (the node
+        drops such a message as ``odom_bad_quaternion``).
+    """
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (math.isfinite(norm) and norm > 1e-9):
+        return None
+    return yaw_from_quaternion(x / norm, y / norm, z / norm, w / norm)
 
 
 def _stamp_ns(header: Any) -> int:
@@ -399,6 +412,7 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     odom_topic = plan.odom
     truth_topic = plan.truth
     forget_ns = int(round(config.forgetting_period * 1e9))
+    future_ns = int(ODOM_FUTURE_LIMIT * 1e9)
     publish_ns = int(round(1e9 / config.publish_rate))
     checked: set[str] = set()
     timers: _Timers | None = None
@@ -442,8 +456,14 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
             if msg.__class__ is not tuple:
                 msg = _odometry_fields(msg)
             stamp, x, y, qx, qy, qz, qw = msg
-            yaw = yaw_from_quaternion(qx, qy, qz, qw)
-            if mapper.add_odometry(stamp * 1e-9, x, y, yaw) is None:
+            # As the node: a bad quaternion is dropped, and so is a stamp far
+            # ahead of the clock (the log time), which would stall the odometry.
+            yaw = odometry_yaw(qx, qy, qz, qw)
+            if yaw is None:
+                mapper.counts['odom_bad_quaternion'] += 1
+            elif stamp > log_ns + future_ns:
+                mapper.counts['odom_future'] += 1
+            elif mapper.add_odometry(stamp * 1e-9, x, y, yaw) is None:
                 pose = (x, y, yaw)
             n_odom += 1
         elif topic == truth_topic:

@@ -209,6 +209,30 @@ def test_every_bad_bag_gives_one_line_and_leaves_nothing(capsys, tmp_path, tmp_p
     assert list(outputs.iterdir()) == []
 
 
+def test_bad_odometry_is_counted_and_does_not_stall_the_replay(capsys, tmp_path):
+    # One odometry stamped 1000 s ahead of its log time (accepted, every later
+    # pose would be out of order and every reading dropped) and one with a zero
+    # quaternion: dropped as the node drops them, counted, and said.
+    t0, messages = 10 ** 12, []
+    for k in range(80):                                     # 4 s at 20 Hz
+        t = t0 + k * 50_000_000
+        odom = odometry_msg(t + (10 ** 12 if k == 20 else 0), 0.01 * k, 0, 0, 0.2, 0)
+        if k == 30:
+            odom.pose.pose.orientation.z = odom.pose.pose.orientation.w = 0.0
+        messages.append(('/odom', t, odom))
+        messages.append(('/sonar_0', t + 1_000_000, range_msg(t + 1_000_000, 's', 1.5, 0.5,
+                                                              0.1, 5.0)))
+    bag = _bag_with(tmp_path / 'odd_odometry', {'/odom': ODOMETRY, '/sonar_0': RANGE}, messages)
+    status, stdout, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--out',
+                               str(tmp_path / 'out'))
+    assert status == 0, err
+    assert 'messages used (of which 0 jumps that reset the grid), dropped 2 ' \
+           '(odom_bad_quaternion 1, odom_future 1)' in stdout
+    assert 'readings applied 80, dropped 0' in stdout
+    summary = process(bag, MapperConfig(), tmp_path / 'again')
+    assert summary['odometry'] == {'odom': 78, 'odom_bad_quaternion': 1, 'odom_future': 1}
+
+
 def test_existing_outputs_are_refused_unless_overwrite(capsys, tmp_path, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     out = tmp_path / 'out'

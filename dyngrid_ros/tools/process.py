@@ -427,7 +427,7 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
         topics, wrong types) or an output that exists already; nothing is left
         behind then.
     """
-    from dyngrid_ros.mapper import Mapper
+    from dyngrid_ros.mapper import Mapper, ODOM_OUTCOMES
     from dyngrid_ros.metrics import SceneScorer
     from dyngrid_ros.path_metrics import PathScorer
     from dyngrid_ros.render import FrameRecorder, render_gif, render_png
@@ -515,6 +515,7 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
             if tmp.exists():
                 tmp.unlink()
     return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
+            'odometry': {k: mapper.counts[k] for k in ODOM_OUTCOMES if mapper.counts[k]},
             'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
             'metrics': result, 'clouds': clouds,
             'cloud_summary': None if plan.converter is None else
@@ -566,6 +567,13 @@ def run(args: argparse.Namespace) -> int:
     print(f'{args.out}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
           f'rule {config.rule}; readings applied {summary["applied"]}, dropped '
           f'{sum(dropped.values())} ({words})')
+    odometry = summary['odometry']
+    bad = {k: n for k, n in odometry.items() if k not in ('odom', 'odom_jump')}
+    if bad or odometry.get('odom_jump'):
+        words = ', '.join(f'{k} {n}' for k, n in bad.items()) or 'none'
+        print(f'odometry: {odometry.get("odom", 0)} messages used (of which '
+              f'{odometry.get("odom_jump", 0)} jumps that reset the grid), dropped '
+              f'{sum(bad.values())} ({words})')
     if summary['cloud_summary']:
         print(summary['cloud_summary'])
     if summary['metrics'] is not None:
