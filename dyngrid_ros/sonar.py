@@ -208,7 +208,7 @@ def _extent_table(bearing: np.ndarray, col: np.ndarray, row: np.ndarray,
 
 
 def _size(tpl: _Template) -> int:
-    return sum(a.nbytes for a in tpl if isinstance(a, (np.ndarray, memoryview)))
+    return sum(a.nbytes for a in tpl if isinstance(a, np.ndarray))   # + 8 kB of extent
 
 
 def _keep(key: tuple, tpl: _Template) -> None:
@@ -253,11 +253,12 @@ class SonarModel:
         # This model's templates per field of view, at [tier * _N_SUB + sub-cell].
         self._cache: dict[float, list[_Template | None]] = {}
         self._tapered = self.params.evidence_profile == 'tapered'
-        self._limits = (np.zeros(()), np.zeros(()))
-        self._bounds = np.zeros(2)
-        self._base = np.zeros((), np.intp)
-        self._geometry = (self.resolution, self._inv_res, self._w2, self.width, self._max_reach)
         self._axis = self.params.beam == 'axis'
+        # What footprint() needs, in one attribute; the arrays are scratch
+        # scalars for the cone's bearings, the base offset and the thresholds.
+        self._state = (self.resolution, self._inv_res, self._w2, self.width, self._max_reach,
+                       self._axis, self._cache, self._tapered, np.zeros(2), np.zeros((), np.intp),
+                       np.zeros(()), np.zeros(()))
 
     # -- public -----------------------------------------------------------
 
@@ -294,7 +295,8 @@ class SonarModel:
             cell appears twice.
 
         """
-        res, inv, w2, width, max_reach = self._geometry
+        (res, inv, w2, width, max_reach, axis, cache, tapered, bounds, base_0d, near_0d,
+         far_0d) = self._state
         if echo:
             near, far = range_ - w2, range_ + w2
         else:
@@ -309,7 +311,7 @@ class SonarModel:
                                max(abs(gy - r0), abs(r1 - gy))) * res
             reach += 2.0 * res
             far = min(far, reach)        # empty cells stay empty: near is kept
-        if self._axis:
+        if axis:
             return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
         base_c, base_r = _floor(gx), _floor(gy)
         # The template made for this sub-cell position, field of view and reach.
@@ -318,7 +320,7 @@ class SonarModel:
              + (qy if qy < SUBCELL else SUBCELL - 1))
         tier = 0 if far <= 1.0 else 1 if far <= 2.0 else 2 if far <= 3.0 else (
             3 if far <= 4.0 else 4 if echo or far != max_range else 5)
-        templates = self._cache.get(field_of_view)
+        templates = cache.get(field_of_view)
         tpl = None if templates is None else templates[tier * _N_SUB + q]
         if tpl is None or far > tpl.radius:
             tpl = self._template(tier, field_of_view, q, far, max_range)
@@ -328,7 +330,6 @@ class SonarModel:
         hi = lo + 2.0 * half
         # i0, i1 = bearing.searchsorted(lo, 'left'), bearing.searchsorted(hi, 'right')
         # in one call: no float lies between hi and the next one up.
-        bounds = self._bounds
         bounds[0] = lo
         bounds[1] = _nextafter(hi, _INF)
         i0, i1 = bearing.searchsorted(bounds).tolist()
@@ -362,7 +363,6 @@ class SonarModel:
                     keep = row[i0:i1] < r1 - base_r
                 else:
                     keep &= row[i0:i1] < r1 - base_r
-        base_0d = self._base
         base_0d[()] = base_r * width + base_c
         if not echo:
             if dist_max < far:
@@ -380,7 +380,7 @@ class SonarModel:
                 if keep is not None:
                     within &= keep
                 empty = cells.compress(within)
-            if not self._tapered:
+            if not tapered:
                 return _new_footprint(Footprint, (empty, _NO_CELLS, -1.0, 1.0))
             strength = self._taper(bearing[i0:i1] - (lo + half), dist[i0:i1], half, max_range)
             if within is not None:
@@ -389,7 +389,6 @@ class SonarModel:
         cells = flat[i0:i1] + base_0d
         dist = dist[i0:i1]
         # The thresholds as 0-d arrays: numpy compares against them faster.
-        near_0d, far_0d = self._limits
         near_0d[()] = near
         is_empty = dist < near_0d
         if dist_max <= far:
@@ -439,7 +438,7 @@ class SonarModel:
             arc = cells.compress(is_arc)
         if extra >= 0:
             arc = np.append(arc, extra)
-        if not self._tapered:
+        if not tapered:
             return _new_footprint(Footprint, (empty, arc, -1.0, 1.0))
         strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
         arc_obs = strength.compress(is_arc)
