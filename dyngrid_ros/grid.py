@@ -37,6 +37,9 @@ import numpy as np
 
 __all__ = ['ScrollingGrid', 'cells_per_side', 'margin_for']
 
+#: Cells reported by readings between two publishes up to which they are
+#: published at once (about ten readings of a 5 m cone; see ScrollingGrid.updated).
+_EAGER_CELLS = 16_000
 #: Fraction of the buffer's cells from which pending changes are recomputed whole.
 _WHOLE_FRACTION = 0.5
 
@@ -112,6 +115,9 @@ class ScrollingGrid:
         self._lookup_tried = False
         self._whole_scratch: np.ndarray | None = None
         self._cell_scratch = np.empty(4096, np.float64)
+        # Whether updated() publishes at once (see there), and what it saw since.
+        self._eager = False
+        self._since_publish = 0
 
     # -- geometry -----------------------------------------------------------
 
@@ -300,8 +306,17 @@ class ScrollingGrid:
         of the cells now (as :meth:`Rule.update_reading` may give it), or for a
         rule published through a table of one integer state array (see
         :class:`_Lookup`) from that table; otherwise this is :meth:`touched`.
+        That pays when the grid is published every few readings (the node and
+        the replay publish every five or so): a grid that saw more than
+        :data:`_EAGER_CELLS` such cells between its last two publishes (or was
+        never published) keeps them for the next publish instead, where cells
+        reported many times are converted once.
         """
         if self._stale or not self.incremental or not len(cells):
+            return
+        self._since_publish += len(cells)
+        if not self._eager:
+            self.touched(cells)
             return
         if belief is not None:
             n = len(cells)
@@ -352,6 +367,8 @@ class ScrollingGrid:
             return self._whole_window(data)
         self._refresh()
         np.copyto(data.reshape(self.n, self.n), self.view(self._pub))
+        self._eager = self._since_publish <= _EAGER_CELLS
+        self._since_publish = 0
         return data
 
     def _whole_window(self, data: np.ndarray) -> np.ndarray:

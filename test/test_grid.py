@@ -162,6 +162,40 @@ def test_integer_state_rules_publish_through_a_table_of_their_belief(rule, table
     assert (kept._lookup and kept._lookup.name) == table
 
 
+@pytest.mark.parametrize('rule', ['majority', 'differential'])
+def test_readings_are_published_at_once_only_on_a_grid_published_every_few(rule):
+    # A grid published every few readings (the node, the replay) converts a
+    # reading's cells at once; one that saw many readings between its last two
+    # publishes keeps them for the next publish (cells seen many times, once).
+    from dyngrid_ros.grid import _EAGER_CELLS
+
+    grid, whole = incremental_twin(rule, n=40)
+    rng = np.random.default_rng(9)
+
+    def reading(count: int = 300) -> None:
+        cells = grid.buffer_index(np.unique(rng.integers(0, 1600, count)))
+        for g in (grid, whole):
+            beliefs = g.rule.update_reading(cells, -1.0, cells[:0], 1.0)
+            g.updated(cells, None if beliefs is None else beliefs[0])
+
+    def published_alike() -> bool:
+        return np.array_equal(grid.occupancy_data(), whole.occupancy_data())
+
+    assert published_alike()                    # the first publish (a fresh grid)
+    reading()
+    assert not grid._pending                    # published every reading: at once
+    assert published_alike()
+    for _ in range(_EAGER_CELLS // 200):        # a burst: more cells than _EAGER_CELLS
+        reading()
+    assert published_alike()
+    reading()
+    assert grid._pending                        # the last publish came after many
+    assert published_alike()
+    reading()
+    assert not grid._pending                    # and after one again: at once
+    assert published_alike()
+
+
 def test_incremental_grid_recomputes_whole_when_the_belief_needs_every_cell():
     from dyngrid_ros.rules.fuzzy import Fuzzy
 
