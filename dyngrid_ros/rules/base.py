@@ -124,24 +124,19 @@ class Rule(ABC):
             ``empty`` cells and of the ``arc`` cells after the reading (float64,
             equal to ``belief()`` there; the grid publishes them at once); else None.
         """
-        known = self.known
-        gives = self.gives_belief
-        empty_belief = arc_belief = _NO_BELIEF
-        if len(empty):
-            if not isinstance(empty_obs, np.ndarray):
-                empty_obs = float(empty_obs)
-            if not self._update(empty, empty_obs):
-                known[empty] = True
-            if gives:
-                empty_belief = self._belief_now
-        if len(arc):
-            if not isinstance(arc_obs, np.ndarray):
-                arc_obs = float(arc_obs)
-            if not self._update(arc, arc_obs):
-                known[arc] = True
-            if gives:
-                arc_belief = self._belief_now
-        return (empty_belief, arc_belief) if gives else None
+        empty_belief = self._update_part(empty, empty_obs)
+        arc_belief = self._update_part(arc, arc_obs)
+        return (empty_belief, arc_belief) if self.gives_belief else None
+
+    def _update_part(self, cells: np.ndarray, obs: float | np.ndarray) -> np.ndarray | None:
+        # One part of a reading, as update() applies it; its cells' belief if given.
+        if not len(cells):
+            return _NO_BELIEF
+        if not isinstance(obs, np.ndarray):
+            obs = float(obs)
+        if not self._update(cells, obs):
+            self.known[cells] = True
+        return self._belief_now if self.gives_belief else None
 
     @abstractmethod
     def _update(self, cells: np.ndarray, obs: float | np.ndarray) -> bool | None:
