@@ -101,7 +101,6 @@ class ScrollingGrid:
         self.off_col = self.off_row = self.margin
         self.recentres = 0
         self._scratch = np.empty((self.n, self.n), np.float64)
-        self._unknown = np.empty((self.n, self.n), bool)
         self.incremental = bool(incremental)
         # The published value of every buffer cell (outside the window: -1, as
         # its state is initial), valid except for the cells in _pending.
@@ -372,15 +371,8 @@ class ScrollingGrid:
         return data
 
     def _whole_window(self, data: np.ndarray) -> np.ndarray:
-        scratch = self._scratch
-        np.multiply(self.view(self.rule.belief()), 50.0, out=scratch)
-        scratch += 50.0
-        np.rint(scratch, out=scratch)
-        np.clip(scratch, 0.0, 100.0, out=scratch)
-        grid = data.reshape(self.n, self.n)
-        np.copyto(grid, scratch, casting='unsafe')
-        np.logical_not(self.view(self.rule.known), out=self._unknown)
-        np.copyto(grid, -1, where=self._unknown)
+        _published(self.view(self.rule.belief()), self.view(self.rule.known), self._scratch,
+                   data.reshape(self.n, self.n))
         return data
 
     def _refresh(self) -> None:
@@ -471,20 +463,10 @@ def _unknown_to_minus_one(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     return values
 
 
-def _published_known(belief: np.ndarray, scratch: np.ndarray) -> np.ndarray:
-    """Compute the published values (int8) of known cells with ``belief`` (SPEC §2)."""
-    value = np.multiply(belief, 50.0, out=scratch)
-    value += 50.0
-    np.rint(value, out=value)
-    np.minimum(value, 100.0, out=value)
-    np.maximum(value, 0.0, out=value)
-    return value.astype(np.int8)
-
-
-def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None = None,
-               out: np.ndarray | None = None) -> np.ndarray:
+def _published_known(belief: np.ndarray, scratch: np.ndarray | None = None,
+                     out: np.ndarray | None = None) -> np.ndarray:
     """
-    Compute the published values (int8) of cells with ``belief`` and ``known`` (SPEC §2).
+    Compute the published values (int8) of known cells with ``belief`` (SPEC §2).
 
     ``scratch`` (float64) and ``out`` (int8), of the cells' shape, spare allocations.
     """
@@ -494,11 +476,16 @@ def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None
     np.minimum(value, 100.0, out=value)
     np.maximum(value, 0.0, out=value)
     if out is None:
-        out = value.astype(np.int8)
-    else:
-        np.copyto(out, value, casting='unsafe')
-    # Unknown cells -1, in int8 (an eighth of the float64 passes' memory traffic).
-    return _unknown_to_minus_one(out, known)
+        return value.astype(np.int8)
+    np.copyto(out, value, casting='unsafe')
+    return out
+
+
+def _published(belief: np.ndarray, known: np.ndarray, scratch: np.ndarray | None = None,
+               out: np.ndarray | None = None) -> np.ndarray:
+    """Compute the published values (int8) of cells with ``belief`` and ``known``: -1 unknown."""
+    # Unknown cells -1 in int8 (an eighth of the float64 passes' memory traffic).
+    return _unknown_to_minus_one(_published_known(belief, scratch, out), known)
 
 
 class _CellsOf:
