@@ -9,7 +9,10 @@ Messages are taken in the bag's order (log time, the order in which
 - ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_range(header stamp,
   i, range, field_of_view=, min_range=, max_range=)``;
 - ``nav_msgs/msg/Odometry``: ``add_odometry(header stamp, x, y, yaw)`` with the
-  yaw of the orientation quaternion;
+  yaw of the normalised orientation quaternion; as the node, a message whose
+  quaternion is zero or not finite, or whose stamp is more than
+  :data:`~dyngrid_ros.mapper.ODOM_FUTURE_LIMIT` after its log time (the clock),
+  is dropped and counted instead (``odom_bad_quaternion``, ``odom_future``);
 - a RosAria sonar cloud (``sensor_msgs/msg/PointCloud`` or ``PointCloud2``
   on :attr:`TopicPlan.cloud`, as ROS 1 Pioneer logs hold it): first turned
   into one Range message per transducer by
