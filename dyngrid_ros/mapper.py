@@ -279,14 +279,11 @@ class Mapper:
         else:
             cells = footprint(sx, sy, syaw, min_range, fov, max_range=max_range, clear=False)
         rule = grid.rule
-        beliefs = rule.update_reading(cells.empty, cells.empty_obs, cells.arc, cells.arc_obs)
-        if beliefs is None:
-            grid.updated(cells.empty)
-            grid.updated(cells.arc)
-        else:
-            # The rule gave the new belief of the reading's cells: published at once.
-            grid.updated(cells.empty, beliefs[0])
-            grid.updated(cells.arc, beliefs[1])
+        # The rule may give the new belief of the reading's cells (or None).
+        beliefs = rule.update_reading(cells.empty, cells.empty_obs, cells.arc,
+                                      cells.arc_obs) or (None, None)
+        grid.updated(cells.empty, beliefs[0])
+        grid.updated(cells.arc, beliefs[1])
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
         return kind
