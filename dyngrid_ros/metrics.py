@@ -38,6 +38,12 @@ scored on the same events. A counted event that the map never shows before
 the state changes again, the cell leaves view or the log ends is *never*;
 median and 90th percentile treat never as infinitely late (None when the
 percentile falls on one).
+
+Per kind of event: given an :data:`EventLabeller` (for a simulated bag,
+:class:`dyngrid_ros.sim.event_kinds.EventKinds` names the thing that changed:
+``door``, ``person``, ``box``, ``other``), every event also counts under its
+kind, and :attr:`SceneMetrics.kinds` holds the TSO and TSH of each kind apart,
+e.g. a side door opening apart from a person crossing in front of the robot.
 """
 
 from __future__ import annotations
@@ -45,16 +51,22 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 import json
 import math
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 from dyngrid_ros.echo_metrics import EchoMetrics
 from dyngrid_ros.replay import MapFrame, TruthFrame, TruthGrid
 import numpy as np
 
-__all__ = ['LatencyStats', 'MetricsConfig', 'SceneMetrics', 'SceneScorer', 'resample_truth',
-           'score', 'truth_classes']
+__all__ = ['EventLabeller', 'LatencyStats', 'MetricsConfig', 'SceneMetrics', 'SceneScorer',
+           'resample_truth', 'score', 'truth_classes']
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 1
+
+#: Names the kind of thing behind each new event: called with the cells' centres (N, 2) in
+#: the map's frame, the times of the truth frames before and at the change, the robot's
+#: pose then (None if unknown) and a distance tolerance (m); gives N kind names.
+EventLabeller = Callable[[np.ndarray, float, float, 'tuple[float, float, float] | None', float],
+                         Sequence[str]]
 
 
 @dataclass(frozen=True)
@@ -130,6 +142,9 @@ class SceneMetrics:
     settings: dict[str, Any] = field(default_factory=dict)
     #: The echo test of the same run (:mod:`dyngrid_ros.echo_metrics`), if scored.
     echo: EchoMetrics | None = None
+    #: Scene TSO and TSH per kind of event, ``{kind: {'tso': ..., 'tsh': ...}}`` (empty
+    #: without an :data:`EventLabeller`); every event counts in ``tso``/``tsh`` too.
+    kinds: dict[str, dict[str, LatencyStats]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -144,6 +159,8 @@ class SceneMetrics:
         values['tsh'] = LatencyStats(**values.get('tsh', {}))
         if values.get('echo') is not None:
             values['echo'] = EchoMetrics(**values['echo'])
+        values['kinds'] = {kind: {side: LatencyStats(**stats) for side, stats in sides.items()}
+                           for kind, sides in values.get('kinds', {}).items()}
         return cls(**values)
 
 
@@ -182,21 +199,29 @@ def resample_truth(origin_x: float, origin_y: float, resolution: float, width: i
 
 
 class _Event:
-    __slots__ = ('state', 't_change', 't_start', 'latency', 'qualified')
+    __slots__ = ('state', 't_change', 't_start', 'latency', 'qualified', 'kind')
 
-    def __init__(self, state: int, t_change: float) -> None:
+    def __init__(self, state: int, t_change: float, kind: str | None = None) -> None:
         self.state = state
         self.t_change = t_change
+        self.kind = kind
         self.t_start: float | None = None
         self.latency: float | None = None
         self.qualified = False
 
 
 class SceneScorer:
-    """Accumulate the metrics of a replay, frame by frame (see the module docstring)."""
+    """
+    Accumulate the metrics of a replay, frame by frame (see the module docstring).
 
-    def __init__(self, config: MetricsConfig | None = None) -> None:
+    :param kinds: Names each event's kind, for :attr:`SceneMetrics.kinds`.
+    """
+
+    def __init__(self, config: MetricsConfig | None = None, *,
+                 kinds: EventLabeller | None = None) -> None:
         self.config = config or MetricsConfig()
+        self._labeller = kinds
+        self._by_kind: dict[str, tuple[list[float | None], list[float | None]]] = {}
         self._frames = 0
         self._truth_frames = 0
         self._evaluated = 0
@@ -213,6 +238,7 @@ class SceneScorer:
         # The truth on the global lattice of map cells: (classes, col0, row0).
         self._lattice: tuple[np.ndarray, int, int] | None = None
         self._previous: tuple[TruthGrid, np.ndarray, Any] | None = None
+        self._previous_time = 0.0
         self._events: dict[tuple[int, int], _Event] = {}
         self._watch: tuple[list, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._tso: list[float | None] = []
@@ -290,18 +316,34 @@ class SceneScorer:
                 rows, cols = np.nonzero((a >= 0) & (b >= 0) & (a != b))
                 rows, cols = rows + r_lo, cols + c_lo
                 seen = self._seen_before(cols, rows)
-                for r, c, before in zip(rows.tolist(), cols.tolist(), seen.tolist()):
+                kinds = self._kinds_of(cols, rows, seen, stamp, truth, pose)
+                for r, c, before, kind in zip(rows.tolist(), cols.tolist(), seen.tolist(),
+                                              kinds):
                     cell = (c, r)
                     old_event = self._events.pop(cell, None)
                     if old_event is not None:
                         self._close(old_event)
                         self._watch = None
                     if before:
-                        self._events[cell] = _Event(int(lattice[r - row0, c - col0]), stamp)
+                        self._events[cell] = _Event(int(lattice[r - row0, c - col0]), stamp,
+                                                    kind)
                         self._watch = None
         self._previous = (truth, self._truth_cls, pose)
+        self._previous_time = stamp
         if pose is not None and self._events:
             self._update_view(stamp, truth, pose)
+
+    def _kinds_of(self, cols: np.ndarray, rows: np.ndarray, seen: np.ndarray, stamp: float,
+                  truth: TruthGrid, pose: tuple[float, float, float] | None
+                  ) -> list[str | None]:
+        """Name the kind of the changes that become events (None without a labeller)."""
+        kinds: list[str | None] = [None] * cols.size
+        if self._labeller is None or not seen.any():
+            return kinds
+        xy = (np.stack([cols[seen], rows[seen]], axis=1).astype(float) + 0.5) * self._resolution
+        named = iter(self._labeller(xy, self._previous_time, stamp, pose,
+                                    max(self._resolution, truth.resolution)))
+        return [next(named) if s else None for s in seen.tolist()]
 
     def _seen_before(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Tell which lattice cells were in view, with their old state, at the last truth."""
@@ -387,20 +429,21 @@ class SceneScorer:
             self._record(event)
 
     def _record(self, event: _Event) -> None:
-        (self._tso if event.state == OCCUPIED else self._tsh).append(event.latency)
+        _count(event, self._tso, self._tsh, self._by_kind)
 
     # -- output --------------------------------------------------------------
 
     def result(self) -> SceneMetrics:
         """Give the metrics so far; open events count if in view for min_dwell already."""
         tso, tsh = list(self._tso), list(self._tsh)
+        by_kind = {kind: (list(o), list(h)) for kind, (o, h) in self._by_kind.items()}
         for event in self._events.values():
             if event.t_start is None:
                 continue
             qualified = event.qualified or (
                 self._last_time - event.t_start >= self.config.min_dwell)
             if qualified:
-                (tso if event.state == OCCUPIED else tsh).append(event.latency)
+                _count(event, tso, tsh, by_kind)
         return SceneMetrics(
             frames=self._frames, truth_frames=self._truth_frames,
             cells_evaluated=self._evaluated,
@@ -409,7 +452,19 @@ class SceneScorer:
             false_free_rate=_ratio(self._false_free, self._true_occ),
             occupied_fraction=_ratio(self._true_occ, self._evaluated),
             tso=LatencyStats.from_latencies(tso), tsh=LatencyStats.from_latencies(tsh),
-            settings=asdict(self.config))
+            settings=asdict(self.config),
+            kinds={kind: {'tso': LatencyStats.from_latencies(o),
+                          'tsh': LatencyStats.from_latencies(h)}
+                   for kind, (o, h) in sorted(by_kind.items())})
+
+
+def _count(event: _Event, tso: list[float | None], tsh: list[float | None],
+           by_kind: dict[str, tuple[list[float | None], list[float | None]]]) -> None:
+    """Count a finished event's latency in TSO or TSH, and under its kind if it has one."""
+    side = 0 if event.state == OCCUPIED else 1
+    (tso, tsh)[side].append(event.latency)
+    if event.kind is not None:
+        by_kind.setdefault(event.kind, ([], []))[side].append(event.latency)
 
 
 def _ratio(num: int, den: int) -> float | None:
@@ -449,9 +504,10 @@ def _unoccluded(truth: TruthGrid, classes: np.ndarray, x0: float, y0: float,
 
 
 def score(frames: Iterable[MapFrame | TruthFrame],
-          config: MetricsConfig | None = None) -> SceneMetrics:
-    """Score a whole replay."""
-    scorer = SceneScorer(config)
+          config: MetricsConfig | None = None, *,
+          kinds: EventLabeller | None = None) -> SceneMetrics:
+    """Score a whole replay (``kinds``: see :class:`SceneScorer`)."""
+    scorer = SceneScorer(config, kinds=kinds)
     for frame in frames:
         scorer.add(frame)
     return scorer.result()

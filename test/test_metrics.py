@@ -41,10 +41,10 @@ BOX = [(0.55, 0.05), (0.55, 0.15), (0.65, 0.05), (0.65, 0.15)]
 FACE = BOX[:2]
 
 
-def _run(truth_at, map_at, *, end: float = 10.0, config: MetricsConfig | None = None
-         ) -> SceneMetrics:
+def _run(truth_at, map_at, *, end: float = 10.0, config: MetricsConfig | None = None,
+         kinds=None) -> SceneMetrics:
     """Truth frames at 2 Hz, map frames at 10 Hz, from t = 0 to ``end``."""
-    scorer = SceneScorer(config)
+    scorer = SceneScorer(config, kinds=kinds)
     for k in range(int(round(end * 10)) + 1):
         t = k / 10
         if k % 5 == 0:
@@ -132,6 +132,38 @@ def test_metrics_round_trip_through_json():
     m = _run(lambda t: _truth(BOX), lambda t: _map(dict.fromkeys(BOX, 100)))
     again = SceneMetrics.from_dict(json.loads(m.to_json()))
     assert again == m
+
+
+# A door cell in front of the robot, a person cell behind it (both in view).
+DOOR, PERSON = (0.55, 0.05), (-0.45, 0.05)
+
+
+def _by_place(xy, t_before, t_after, pose, tolerance):
+    """Name an event by where it is: the door ahead, a person behind."""
+    assert t_after - t_before == pytest.approx(0.5) and pose == POSE and tolerance == RES
+    return ['door' if x > 0 else 'person' for x, _ in xy]
+
+
+def test_events_counted_by_kind_and_in_the_totals():
+    def truth_at(t):  # the door closes at 2 s and opens at 6 s; a person stands 4-8 s
+        return _truth(([DOOR] if 2.0 <= t < 6.0 else []) + ([PERSON] if 4.0 <= t < 8.0 else []))
+
+    def map_at(t):  # the door shown 1 s late, its opening 0.5 s late; the person never
+        return _map({DOOR: 100} if 3.0 <= t < 6.5 else {})
+
+    m = _run(truth_at, map_at, kinds=_by_place)
+    door, person = m.kinds['door'], m.kinds['person']
+    assert list(m.kinds) == ['door', 'person']
+    assert (door['tso'].events, door['tso'].median) == (1, pytest.approx(1.0))
+    assert (door['tsh'].events, door['tsh'].median) == (1, pytest.approx(0.5))
+    assert (person['tso'].events, person['tso'].never) == (1, 1)
+    assert person['tsh'].events == 1 and person['tsh'].median == 0.0   # shown free all along
+    assert m.tso.events == door['tso'].events + person['tso'].events == 2
+    assert m.tsh.events == 2 and m.tso.never == 1
+    assert SceneMetrics.from_dict(json.loads(m.to_json())) == m
+    # Without a labeller, the same totals and no kinds.
+    plain = _run(truth_at, map_at)
+    assert plain.kinds == {} and (plain.tso, plain.tsh) == (m.tso, m.tsh)
 
 
 # -- on the simulated scenes ---------------------------------------------------------

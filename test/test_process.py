@@ -111,6 +111,24 @@ def test_compare_table_and_plot(capsys, tmp_path, tmp_path_factory):
     assert status == 2 and 'nope' in err and len(err.strip().splitlines()) == 1
 
 
+def test_compare_by_kind_of_event(capsys, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'corridor')
+    status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'markov,majority')
+    assert status == 0, err
+    lines = stdout.splitlines()
+    start = next(i for i, line in enumerate(lines) if 'per kind of event' in line)
+    header = lines[start + 1].split()
+    # The door opens and closes within the 60 s; the person crosses in front of the robot.
+    assert header[:3] == ['rule', 'door', 'TSO'] and 'person' in header
+    assert [line.split()[0] for line in lines[start + 3:start + 5]] == ['markov', 'majority']
+    status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'markov', '--json')
+    markov = json.loads(stdout)['rules']['markov']
+    assert set(markov['kinds']) <= {'door', 'person', 'other'} and 'door' in markov['kinds']
+    for side in ('tso', 'tsh'):     # every event under one kind
+        assert sum(k[side]['events'] for k in markov['kinds'].values()) == \
+            markov[side]['events']
+
+
 def test_parameters_as_for_the_node(capsys, tmp_path, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     status, _, err = _run(capsys, 'process', str(bag), '--rule', 'majority', '--param',

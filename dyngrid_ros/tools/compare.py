@@ -13,8 +13,11 @@ under the robot and where it has just been, occupied among known cells. Every
 bag gets the echo test of :mod:`dyngrid_ros.echo_metrics` (the last three
 columns, in per cent of the fresh echoes: the map just before an echo showed
 its arc occupied, showed it free, showed an obstacle on its path).
-Prints a table, or JSON with ``--json``, and draws a plot with ``--plot``
-(scene metrics only).
+A bag of ``dyngrid simulate`` also gets the scene TSO and TSH per kind of
+event (what changed: the door, a person, a box; see
+:mod:`dyngrid_ros.sim.event_kinds`), as a second table and under ``kinds`` in
+the JSON. Prints the tables, or JSON with ``--json``, and draws a plot with
+``--plot`` (scene metrics only).
 """
 
 from __future__ import annotations
@@ -30,16 +33,18 @@ from typing import Any, Callable, Sequence
 from dyngrid_ros.bagio import bag_info, BagError, normalize_topic
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.echo_metrics import EchoScorer
-from dyngrid_ros.metrics import MetricsConfig, SceneMetrics, SceneScorer
+from dyngrid_ros.metrics import LatencyStats, MetricsConfig, SceneMetrics, SceneScorer
 from dyngrid_ros.params import ParamError
 from dyngrid_ros.path_metrics import PathMetrics, PathScorer
 from dyngrid_ros.replay import load_messages, ReadingFrame, replay_messages
 from dyngrid_ros.rosaria import CloudOptions
 from dyngrid_ros.rules import RULES
+from dyngrid_ros.sim.event_kinds import EventKinds, KINDS, OTHER
 from dyngrid_ros.tools.process import (add_config_arguments, build_config, cloud_options,
                                        sonar_plan)
 
-__all__ = ['compare', 'format_table', 'parse_rules', 'plot_comparison', 'register', 'run']
+__all__ = ['compare', 'format_kinds_table', 'format_table', 'parse_rules', 'plot_comparison',
+           'register', 'run']
 
 
 def parse_rules(text: str) -> list[str]:
@@ -87,9 +92,10 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
         truth = None
     plan = sonar_plan(first, info, truth=truth, sonar=sonar)
     messages = load_messages(bag, plan)
+    kinds = EventKinds.from_bag_info(info)
     results: dict[str, SceneMetrics | PathMetrics] = {}
     for rule, config in configs.items():
-        scorer = SceneScorer(metrics) if truth is not None else PathScorer()
+        scorer = SceneScorer(metrics, kinds=kinds) if truth is not None else PathScorer()
         echoes = EchoScorer()
         for frame in replay_messages(messages, config, plan=plan, readings=True):
             echoes.add(frame)
@@ -143,6 +149,38 @@ def format_table(results: dict[str, SceneMetrics]) -> str:
                      f'{m.tso.never}/{m.tso.events}',
                      _sec(m.tsh.median, m.tsh.events), _sec(m.tsh.p90, m.tsh.events),
                      f'{m.tsh.never}/{m.tsh.events}', *_echo_cells(m)))
+    return _table(rows)
+
+
+def _kinds(results: dict[str, SceneMetrics]) -> list[str]:
+    """The kinds of event any rule has, moving things in :data:`KINDS` order, other last."""
+    seen = {k for m in results.values() for k in m.kinds}
+    return [k for k in (*KINDS, OTHER) if k in seen] + sorted(seen - {*KINDS, OTHER})
+
+
+def _latency(stats: LatencyStats) -> str:
+    if stats.events == 0:
+        return '-'
+    return f'{_sec(stats.median, stats.events)} ({stats.never}/{stats.events})'
+
+
+def format_kinds_table(results: dict[str, SceneMetrics]) -> str | None:
+    """
+    Format the scene TSO/TSH per kind of event: median s (never/events); None if no kinds.
+
+    A kind shows only the sides it has events of (a door opens and closes, a box
+    that only leaves has TSH alone).
+    """
+    kinds = _kinds(results)
+    columns = [(kind, side) for kind in kinds for side in ('tso', 'tsh')
+               if any(m.kinds.get(kind, {}).get(side, LatencyStats()).events
+                      for m in results.values())]
+    if not columns:
+        return None
+    rows = [('rule', *(f'{kind} {side.upper()}' for kind, side in columns))]
+    for rule, m in results.items():
+        rows.append((rule, *(_latency(m.kinds.get(kind, {}).get(side, LatencyStats()))
+                             for kind, side in columns)))
     return _table(rows)
 
 
@@ -293,6 +331,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f'{args.bag}: scene metrics per rule (latencies in s; never/events)')
         print(format_table(results))
+        by_kind = format_kinds_table(results)
+        if by_kind is not None:
+            print(f'\nscene TSO/TSH per kind of event: median s (never/events)')
+            print(by_kind)
         if args.json:
             write_json(args.json, data)
             print(f'{args.json}: written')

@@ -463,6 +463,7 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     from dyngrid_ros.path_metrics import PathScorer
     from dyngrid_ros.render import FrameRecorder, render_gif, render_png
     from dyngrid_ros.replay import MapFrame, ReadingFrame, replay
+    from dyngrid_ros.sim.event_kinds import EventKinds
 
     metrics_path = _check_output(None if metrics is None else str(metrics), ('.json',),
                                  '--metrics', overwrite)
@@ -481,7 +482,8 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
         if truth not in info['topics']:
             truth = None            # --metrics: only the path metrics
     plan = replace(plan, truth=truth)
-    scorer = SceneScorer() if metrics_path is not None and truth is not None else None
+    scorer = (SceneScorer(kinds=EventKinds.from_bag_info(info))
+              if metrics_path is not None and truth is not None else None)
     path_scorer = PathScorer() if metrics_path is not None and truth is None else None
     echoes = EchoScorer() if metrics_path is not None else None
     gif = render_path is not None and render_path.suffix.lower() == '.gif'
