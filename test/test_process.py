@@ -117,13 +117,19 @@ def test_compare_by_kind_of_event(capsys, tmp_path_factory):
     assert status == 0, err
     lines = stdout.splitlines()
     start = next(i for i, line in enumerate(lines) if 'per kind of event' in line)
-    header = lines[start + 1].split()
-    # The door opens and closes within the 60 s; the person crosses in front of the robot.
-    assert header[:3] == ['rule', 'door', 'TSO'] and 'person' in header
+    header = lines[start + 1]
     assert [line.split()[0] for line in lines[start + 3:start + 5]] == ['markov', 'majority']
     status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'markov', '--json')
     markov = json.loads(stdout)['rules']['markov']
-    assert set(markov['kinds']) <= {'door', 'person', 'other'} and 'door' in markov['kinds']
+    # In 60 s the robot sees the door open (its leaf leaves the doorway: TSH) but is far
+    # away when it closes, and the person crosses in front of it: a column per kind and
+    # side that has events, and only those.
+    assert set(markov['kinds']) <= {'door', 'person', 'other'}
+    assert markov['kinds']['door']['tsh']['events'] > 0 and 'door TSH' in header
+    assert 'person' in markov['kinds'] and 'person TSH' in header
+    for kind, sides in markov['kinds'].items():
+        for side, stats in sides.items():
+            assert (f'{kind} {side.upper()}' in header) == (stats['events'] > 0)
     for side in ('tso', 'tsh'):     # every event under one kind
         assert sum(k[side]['events'] for k in markov['kinds'].values()) == \
             markov[side]['events']

@@ -4,11 +4,12 @@ What changed, for each scene event of a simulated bag: the door, a person, a box
 ``dyngrid simulate`` records the scene, its duration and whether odometry
 drifts in the bag's metadata (``custom_data`` key ``dyngrid.simulate``);
 :meth:`EventKinds.from_bag_info` rebuilds that scene and so knows its moving
-things (the scene's time 0 is the bag's first message, the odometry at 0). Called by :class:`dyngrid_ros.metrics.SceneScorer` with the cells whose
-true state has just changed, it names for each the kind of the moving thing
+things (the scene's time 0 is the bag's first message, the odometry at 0).
+Called by :class:`dyngrid_ros.metrics.SceneScorer` with the cells whose true
+state has just changed, it names for each the kind of the moving thing
 (``door``, ``person``, ``box``: a box that comes or goes) nearest to it, within
-the tolerance, in the truth frame before or at the change; ``other`` if none is
-(a change no moving thing explains). Cells are in the odometry frame, as the
+the tolerance, in the truth frame before or at the change; ``other`` if none
+is (a change no moving thing explains). Cells are in the odometry frame, as the
 ground truth is; with drift they are taken into the world with the robot's
 odometry pose and its true pose at the change.
 """

@@ -153,7 +153,7 @@ def format_table(results: dict[str, SceneMetrics]) -> str:
 
 
 def _kinds(results: dict[str, SceneMetrics]) -> list[str]:
-    """The kinds of event any rule has, moving things in :data:`KINDS` order, other last."""
+    """List the kinds of event any rule has, moving things in :data:`KINDS` order, other last."""
     seen = {k for m in results.values() for k in m.kinds}
     return [k for k in (*KINDS, OTHER) if k in seen] + sorted(seen - {*KINDS, OTHER})
 
@@ -333,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(results))
         by_kind = format_kinds_table(results)
         if by_kind is not None:
-            print(f'\nscene TSO/TSH per kind of event: median s (never/events)')
+            print('\nscene TSO/TSH per kind of event: median s (never/events)')
             print(by_kind)
         if args.json:
             write_json(args.json, data)
