@@ -21,7 +21,14 @@ the map, known in the truth, within ``view_range`` of the robot):
 - false-free rate: shown free among the truly occupied cells (the error that
   lets an avoidance node drive into things);
 - occupied fraction: truly occupied among the evaluated cells (the precision
-  of a map that marks cells occupied at random).
+  of a map that marks cells occupied at random);
+- face recall and face false-free: recall and false-free rate over the truly
+  occupied cells that a sonar could meet at that moment, the *visible faces*:
+  occupied cells with a free 4-neighbour (a surface, not the inside of a box or
+  door) that a straight ray from the robot reaches through the truth. The
+  inside of an obstacle that arrives where the map saw free space stays free in
+  the map for as long as nothing forgets it, and no reading can say otherwise:
+  the plain rates count it, the face rates do not.
 
 Scene TSO and TSH (seconds): an *event* is a change of a cell's true state
 (free to occupied: TSO; occupied to free: TSH), detected at the ground-truth
@@ -136,6 +143,8 @@ class SceneMetrics:
     occupied_precision: float | None = None
     occupied_recall: float | None = None
     false_free_rate: float | None = None
+    face_recall: float | None = None
+    face_false_free: float | None = None
     occupied_fraction: float | None = None
     tso: LatencyStats = field(default_factory=LatencyStats)
     tsh: LatencyStats = field(default_factory=LatencyStats)
@@ -169,6 +178,19 @@ def truth_classes(truth: TruthGrid) -> np.ndarray:
     data = truth.data.astype(np.int16)
     classes = np.where(data < 0, UNKNOWN, np.where(data >= 50, OCCUPIED, FREE)).astype(np.int8)
     return np.append(classes, np.int8(UNKNOWN))
+
+
+def truth_faces(truth: TruthGrid) -> np.ndarray:
+    """Tell per truth cell whether it is occupied with a free 4-neighbour; one extra False."""
+    data = truth.data.reshape(truth.height, truth.width)
+    occupied = data >= 50
+    free = (data >= 0) & (data < 50)
+    beside_free = np.zeros_like(free)
+    beside_free[1:, :] |= free[:-1, :]
+    beside_free[:-1, :] |= free[1:, :]
+    beside_free[:, 1:] |= free[:, :-1]
+    beside_free[:, :-1] |= free[:, 1:]
+    return np.append((occupied & beside_free).ravel(), False)
 
 
 def resample_truth(origin_x: float, origin_y: float, resolution: float, width: int,
@@ -229,8 +251,10 @@ class SceneScorer:
         self._true_occ = 0
         self._hits = 0
         self._false_free = 0
+        self._faces = self._face_hits = self._face_false_free = 0
         self._truth: TruthGrid | None = None
         self._truth_cls: np.ndarray | None = None
+        self._truth_faces: np.ndarray | None = None
         self._truth_time = 0.0
         self._index_key: tuple | None = None
         self._index: np.ndarray | None = None
@@ -258,6 +282,7 @@ class SceneScorer:
                   pose: tuple[float, float, float] | None) -> None:
         self._truth_frames += 1
         self._truth, self._truth_cls, self._truth_time = truth, truth_classes(truth), stamp
+        self._truth_faces = truth_faces(truth)
         self._last_time = max(self._last_time, stamp)
         if self._resolution is not None:
             self._track_changes(stamp, truth, pose)
@@ -290,6 +315,15 @@ class SceneScorer:
         self._true_occ += int(np.count_nonzero(true_occ))
         self._hits += int(np.count_nonzero(shown_occ & true_occ))
         self._false_free += int(np.count_nonzero(shown_free & true_occ))
+        faces = np.flatnonzero(known & self._truth_faces[self._index])
+        if faces.size:
+            xy = np.stack([xs[faces % grid.width], ys[faces // grid.width]], axis=1)
+            xy += (pose[0], pose[1])
+            faces = faces[_unoccluded(self._truth, self._truth_cls, pose[0], pose[1], xy,
+                                      clearance=max(grid.resolution, self._truth.resolution))]
+        self._faces += faces.size
+        self._face_hits += int(np.count_nonzero(shown_occ[faces]))
+        self._face_false_free += int(np.count_nonzero(shown_free[faces]))
         self._check_events(stamp, grid, data)
 
     # -- events --------------------------------------------------------------
@@ -450,6 +484,8 @@ class SceneScorer:
             occupied_precision=_ratio(self._hits, self._shown_occ),
             occupied_recall=_ratio(self._hits, self._true_occ),
             false_free_rate=_ratio(self._false_free, self._true_occ),
+            face_recall=_ratio(self._face_hits, self._faces),
+            face_false_free=_ratio(self._face_false_free, self._faces),
             occupied_fraction=_ratio(self._true_occ, self._evaluated),
             tso=LatencyStats.from_latencies(tso), tsh=LatencyStats.from_latencies(tsh),
             settings=asdict(self.config),

@@ -77,6 +77,24 @@ def test_a_perfect_map_and_an_inverted_one():
     assert unknown.cells_evaluated == 0 and unknown.occupied_precision is None
 
 
+def test_face_rates_count_only_the_faces_a_sonar_can_meet():
+    # A solid 3 x 3 box: from the robot only its near face (x = 0.55) is seen; the
+    # centre is inside, the far cells hide behind the near face.
+    box = [(x, y) for x in (0.55, 0.65, 0.75) for y in (0.05, 0.15, 0.25)]
+    truth = _truth(box)
+    inside_free = dict.fromkeys(box, 100)
+    inside_free[(0.65, 0.15)] = 0
+    m = _run(lambda t: truth, lambda t: _map(inside_free))
+    assert m.false_free_rate == pytest.approx(1 / 9)
+    assert m.face_false_free == 0.0 and m.face_recall == 1.0
+    face_free = dict.fromkeys(box, 100)
+    for y in (0.05, 0.15, 0.25):
+        face_free[(0.55, y)] = 0
+    m = _run(lambda t: truth, lambda t: _map(face_free))
+    assert m.false_free_rate == pytest.approx(3 / 9)
+    assert m.face_false_free == 1.0 and m.face_recall == 0.0
+
+
 def test_scene_tso_and_tsh_are_the_time_until_the_map_agrees():
     def truth_at(t):  # the box arrives at 3 s and leaves at 7 s
         return _truth(BOX if 3.0 <= t < 7.0 else [])

@@ -117,8 +117,8 @@ def _sec(value: float | None, events: int) -> str:
     return 'never' if value is None else f'{value:.2f}'
 
 
-COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'TSO med', 'TSO p90', 'TSO never',
-           'TSH med', 'TSH p90', 'TSH never', 'supported', 'contradicted', 'phantom')
+COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'face recall', 'face ff', 'TSO med',
+           'TSO p90', 'TSO never', 'TSH med', 'TSH p90', 'TSH never', 'supported', 'contradicted', 'phantom')
 #: The echo test's columns (:mod:`dyngrid_ros.echo_metrics`), in per cent.
 ECHO_COLUMNS = COLUMNS[-3:]
 
@@ -144,7 +144,7 @@ def format_table(results: dict[str, SceneMetrics]) -> str:
     rows = [COLUMNS]
     for rule, m in results.items():
         rows.append((rule, _num(m.occupied_precision), _num(m.occupied_recall),
-                     _num(m.false_free_rate),
+                     _num(m.false_free_rate), _num(m.face_recall), _num(m.face_false_free),
                      _sec(m.tso.median, m.tso.events), _sec(m.tso.p90, m.tso.events),
                      f'{m.tso.never}/{m.tso.events}',
                      _sec(m.tsh.median, m.tsh.events), _sec(m.tsh.p90, m.tsh.events),
