@@ -2,34 +2,28 @@
 The sonar observation model: which cells one reading touches (SPEC §5).
 
 A reading from a sensor at (x, y, yaw) with range r and half-angle a touches
-the cells whose centres lie in the cone: within bearing a of the acoustic axis
+the cells whose centres lie in the cone: within bearing a of the acoustic axis,
 and at distance d from the sensor with d < r - w/2 (emptiness evidence) or
-r - w/2 <= d <= r + w/2 (surface evidence, the *arc*), w the arc width.
+r - w/2 <= d <= r + w/2 (surface evidence, the *arc*), w the arc width. The
+cell on the axis at distance r always gets surface evidence, however narrow
+the cone.
 
-Nothing here computes a trigonometric function per cell per reading. For each
-grid geometry and field of view, a *polar template* lists every cell offset
-around a sensor placed at one of ``SUBCELL**2`` positions inside its cell, with
-the offset's distance and bearing, sorted by bearing. The cells of a cone are
-then one contiguous slice of the template (one search on the bearing), cut by
-distance with one comparison. The sensor position is rounded to the nearest of
-those sub-cell positions, at most ``resolution / (2 * SUBCELL)`` away, which
-is far below the accuracy of a sonar cone. Templates come in a few radii so
-that short readings only scan a short template; readings without echo that
-clear up to the maximum range (half of all readings) have a template of
-exactly that radius, so that they need no distance cut at all.
+One compiled loop, :func:`cone_cells`, walks the cells that can lie in the
+cone: row by row over the cone's bounding box cut to the window, in each row
+the columns within the cone's reach, and keeps a cell by those two tests. The
+sensor is where the reading says; nothing is kept between readings, so memory
+does not grow with the input.
 
-Cones near the window's sides are cut to the window. Each template tabulates,
-per bin of the cone's first bearing, the extreme columns and rows of the cells
-of such cones, so that only the sides a cone actually crosses are tested, and
-a cone inside the window is its slice as it is.
-
-Every array a footprint returns is new (nobody else holds it), except the
-shared read-only empty array of a footprint without cells.
-
-The ``tapered`` evidence profile gives a cell at angle theta from the axis
-and distance d the strength
-``|o| = max(0.05, (1 - (theta / a)**2) * (1 - d / (2 max_range)))``; the cell
-on the axis at distance r that is added to a narrow cone gets |o| = 1.
+The options of :class:`SonarParams` narrow what a cell gets: surface evidence
+only within ``arc_fraction`` of the half-angle, emptiness only within
+``clear_fraction`` of it and, off the axis, only inside the *lobe*
+``d < reach (1 - (1 - clear_edge) (theta / a)**2)`` (reach = r - w/2, or the
+range a reading without echo clears), theta the cell's angle from the axis.
+The ``tapered`` evidence profile gives a cell the strength
+``|o| = max(TAPER_FLOOR, (1 - (theta / a)**2) (1 - d / (2 max_range)))``; the
+cell on the axis at distance r, added when the cone does not hold it, gets
+|o| = 1. The ``axis`` beam keeps only the cells the acoustic axis passes
+through, with theta = 0 (no lobe, no fractions).
 """
 
 from __future__ import annotations
@@ -39,35 +33,20 @@ import math
 from typing import Any, NamedTuple
 
 from dyngrid_ros.params import param, ParamSet
+# Imported before the kernel below is defined: it points numba's cache at a writable place.
+import dyngrid_ros.rules.base  # noqa: F401
+from numba import njit
 import numpy as np
 
-__all__ = ['BEAMS', 'Footprint', 'PROFILES', 'SonarModel', 'SonarParams', 'SUBCELL',
+__all__ = ['BEAMS', 'cone_cells', 'Footprint', 'PROFILES', 'SonarModel', 'SonarParams',
            'TAPER_FLOOR']
 
 BEAMS = ('cone', 'axis')
 PROFILES = ('uniform', 'tapered')
 
-#: Sensor positions per cell side at which the polar templates are made.
-SUBCELL = 4
-_N_SUB = SUBCELL * SUBCELL
 #: Smallest |o| that the tapered profile gives (observations are never 0).
 TAPER_FLOOR = 0.05
-#: Bins of the cone's first bearing at which templates tabulate the cones' extent.
-_EXTENT_BINS = 1024
-#: Radii (metres) of the short templates; the last one covers the longest reading.
-_TIERS = (1.0, 2.0, 3.0, 4.0)
-#: Polar templates shared by every model, keyed by geometry, radius, fov, sub-cell
-#: and whether the radius is exact (tier 5, see ``SonarModel._template``).
-_TEMPLATES: dict[tuple, _Template] = {}
-#: Memory the shared templates may take before the oldest are dropped.
-_MAX_BYTES = 256 * 2**20
-_bytes = [0]
 _TWO_PI = 2.0 * math.pi
-_EXTENT_SCALE = _EXTENT_BINS / _TWO_PI
-_PI = math.pi
-_cos, _sin, _floor, _nextafter, _INF = math.cos, math.sin, math.floor, math.nextafter, math.inf
-_NO_CELLS = np.zeros(0, np.intp)
-_NO_CELLS.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -131,8 +110,7 @@ class Footprint(NamedTuple):
     :ivar arc_obs: +1.0, or one positive float per cell of ``arc``.
 
     The arrays of :meth:`SonarModel.footprint` are new ones that nobody else
-    holds (callers may keep them), except that an array without cells may be
-    one shared read-only empty array.
+    holds: callers may keep them.
 
     """
 
@@ -147,109 +125,210 @@ class Footprint(NamedTuple):
         return np.concatenate([self.empty, self.arc])
 
 
-#: The footprint of a reading that touches no cell.
-_NOTHING = Footprint(_NO_CELLS, _NO_CELLS, -1.0, 1.0)
-#: ``Footprint._make`` without its checks (the footprints are built in the hot path).
-_new_footprint = tuple.__new__
+#: Cones at most this half-angle (atan 0.66, 33 degrees) take :func:`_atan` for their angles.
+_NEAR_AXIS = math.atan(0.66)
 
 
-class _Template(NamedTuple):
-    # Cells around a sensor at one sub-cell position, sorted by bearing, with
-    # the first cells repeated at bearing + 2 pi so that any cone is a slice.
-    bearing: np.ndarray     # float64, non-decreasing, from -pi
-    dist: np.ndarray        # float64, distance of the cell centre from the sensor
-    flat: np.ndarray        # intp, row offset * width + column offset
-    col: np.ndarray         # int16 column offset from the sensor's cell
-    row: np.ndarray         # int16 row offset
-    pos: np.ndarray         # int32 [(row + pos_k) * (2 pos_k + 1) + col + pos_k] -> index,
-    pos_k: int              # -1 if absent (the position table, flattened)
-    n_main: int             # cells before the repeated ones
-    radius: float           # reach of the template (m)
-    dist_max: float         # distance of its farthest cell (at most radius)
-    # [None] until a cone of this template nears the window's sides, then
-    # [int16 [4 b + (0, 1, 2, 3)]]: min col, max col, min row and max row of
-    # the cells of any cone whose lo lies in bin b of _EXTENT_BINS.
-    extent: list
+@njit(cache=True, error_model='numpy')
+def _atan(t: float) -> float:
+    """
+    Give ``atan(t)`` for |t| <= 0.66, as exact as the C library's and vectorisable.
+
+    The core of Cephes' ``atan`` (S. L. Moshier): a rational function of t.
+    """
+    z = t * t
+    p = ((((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
+           - 7.500855792314704667340e1) * z - 1.228866684490136173410e2) * z
+         - 6.485021904942025371773e1)
+    q = (((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z
+           + 4.328810604912902668951e2) * z + 4.853903996359136964868e2) * z
+         + 1.945506571482613964425e2)
+    return t + t * z * p / q
 
 
-def _build_template(fx: float, fy: float, radius: float, resolution: float, width: int,
-                    wrap: float) -> _Template:
-    k = int(math.ceil(radius / resolution)) + 1
-    offsets = np.arange(-k, k + 1)
-    col, row = np.meshgrid(offsets, offsets)
-    col = col.ravel()
-    row = row.ravel()
-    cx = (col + 0.5 - fx) * resolution
-    cy = (row + 0.5 - fy) * resolution
-    dist = np.hypot(cx, cy)
-    keep = dist <= radius
-    col, row, cx, cy, dist = col[keep], row[keep], cx[keep], cy[keep], dist[keep]
-    bearing = np.arctan2(cy, cx)
-    order = np.argsort(bearing, kind='stable')
-    # Repeat the cells of the first `wrap` radians after the end, 2 pi later.
-    extra = order[: np.searchsorted(bearing[order], -math.pi + wrap, 'right')]
-    index = np.concatenate([order, extra])
-    bearing = np.concatenate([bearing[order], bearing[extra] + _TWO_PI])
-    col = col[index].astype(np.int16)
-    row = row[index].astype(np.int16)
-    flat = (row.astype(np.intp) * width + col).astype(np.intp)
-    pos = np.full((2 * k + 1, 2 * k + 1), -1, np.int32)
-    pos[row[:len(order)] + k, col[:len(order)] + k] = np.arange(len(order), dtype=np.int32)
-    dist_max = float(dist.max()) if len(dist) else 0.0
-    return _Template(bearing, dist[index], flat, col, row, pos.ravel(), k, len(order), radius,
-                     dist_max, [None])
+@njit(cache=True, error_model='numpy')
+def _row(x, dy, col_lo, n, resolution, ux, uy, half, dist, along, angle):
+    """
+    Give the distance of the ``n`` cells of a row from ``col_lo`` on, along the axis, and angle.
+
+    Into ``dist``, ``along`` (d cos(theta)) and ``angle`` (theta, the signed
+    angle from the axis; not computed when ``half`` < 0). In loops without
+    branches, which the compiler turns into vector instructions: the angle
+    of a cone within 33 degrees of its axis by :func:`_atan`, clipped (cells
+    beyond that are outside the cone, whatever their angle says).
+    """
+    for k in range(n):
+        dx = (col_lo + k + 0.5) * resolution - x
+        dist[k] = math.sqrt(dx * dx + dy * dy)
+        along[k] = dx * ux + dy * uy
+    if 0.0 <= half <= _NEAR_AXIS:
+        for k in range(n):
+            across = dy * ux - ((col_lo + k + 0.5) * resolution - x) * uy
+            t = across / along[k] if along[k] > 0.0 else 0.0
+            angle[k] = _atan(min(max(t, -0.66), 0.66))
+    elif half >= 0.0:
+        for k in range(n):
+            dx = (col_lo + k + 0.5) * resolution - x
+            angle[k] = math.atan2(dy * ux - dx * uy, along[k])
 
 
-def _nearer(tpl: _Template, reach: float, wrap: float) -> _Template:
-    # The cells of `tpl` nearer than `reach`, in the same order (`reach` at most
-    # its radius): all of them are nearer than the radius of the result.
-    near = tpl.dist < reach
-    index = np.cumsum(near, dtype=np.int32) - 1
-    pos = np.where(tpl.pos >= 0, index[tpl.pos], -1).astype(np.int32)
-    pos[(tpl.pos >= 0) & ~near[tpl.pos]] = -1
-    bearing, dist = tpl.bearing[near], tpl.dist[near]
-    col, row = tpl.col[near], tpl.row[near]
-    dist_max = float(dist.max()) if len(dist) else 0.0
-    return _Template(bearing, dist, tpl.flat[near], col, row, pos, tpl.pos_k,
-                     int(np.count_nonzero(near[:tpl.n_main])), reach, dist_max, [None])
+@njit(cache=True, error_model='numpy')
+def _on_axis(dx: float, dy: float, ux: float, uy: float, far: float, half_cell: float) -> bool:
+    """Whether the axis, from the sensor to distance ``far``, crosses the cell at (dx, dy)."""
+    t0, t1 = 0.0, far                   # the part of the axis inside both slabs of the cell
+    for centre, u in ((dx, ux), (dy, uy)):
+        if u == 0.0:
+            if abs(centre) > half_cell:
+                return False
+        else:
+            a, b = (centre - half_cell) / u, (centre + half_cell) / u
+            t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+    return t0 <= t1
 
 
-def _extent_table(bearing: np.ndarray, col: np.ndarray, row: np.ndarray,
-                  wrap: float) -> memoryview:
-    # The cones whose lo is in bin b (width h) lie within bearings [a_b, a_b+1 +
-    # wrap]: the cells of fine bins b - 1 to b + 1 + ceil(wrap / h) of the
-    # bearings (one more each side for rounding), whose extremes are taken.
-    # Fine bin j holds the bearings in [a_j-1, a_j) (sorted: a slice each).
-    h = _TWO_PI / _EXTENT_BINS
-    span = int(math.ceil(wrap / h)) + 3
-    n_fine = _EXTENT_BINS + span + 1
-    first = np.searchsorted(bearing, (np.arange(n_fine) - 1) * h - math.pi)
-    filled = np.flatnonzero(np.diff(first, append=len(bearing)))
-    extent = np.empty((_EXTENT_BINS, 4), np.int16)
-    for i, (values, sign) in enumerate(((col, 1), (col, -1), (row, 1), (row, -1))):
-        low = np.full(n_fine, 32767, np.int32)
-        if len(filled):
-            low[filled] = np.minimum.reduceat(sign * values.astype(np.int32), first[filled])
-        window = np.lib.stride_tricks.sliding_window_view(low, span + 1)[:_EXTENT_BINS]
-        extent[:, i] = sign * window.min(axis=1)
-    return memoryview(extent.ravel())
+@njit(cache=True, error_model='numpy')
+def _floor_within(v: float, lo: int, hi: int) -> int:
+    """Give ``floor(v)`` clipped to [lo, hi]; ``v`` may be far beyond either."""
+    return int(math.floor(min(max(v, float(lo)), float(hi))))
 
 
-def _size(tpl: _Template) -> int:
-    return sum(a.nbytes for a in tpl if isinstance(a, np.ndarray))   # + 8 kB of extent
+@njit(cache=True, error_model='numpy')
+def _crossing(dy: float, yaw: float, half: float, far: float, axis_beam: bool,
+              resolution: float) -> tuple[float, float]:
+    """
+    Give the interval of x where the line at height ``dy`` above the sensor crosses the cone.
+
+    An empty interval (lo > hi) when it does not. A cone of at most a half-turn
+    is convex: its crossing runs between the points where the line meets its
+    edges and its arc. A wider one, and the axis beam (whose cells reach
+    beyond the line), get the crossing of the circle of radius ``far``,
+    widened by a cell.
+    """
+    if axis_beam or half > 0.5 * math.pi:
+        if abs(dy) > far + resolution:
+            return 1.0, -1.0
+        reach = math.sqrt(max(far * far - dy * dy, 0.0)) + resolution
+        return -reach, reach
+    lo, hi = math.inf, -math.inf
+    for edge in (yaw - half, yaw + half):
+        ex, ey = math.cos(edge), math.sin(edge)
+        if ey != 0.0 and 0.0 <= dy / ey <= far:
+            lo, hi = min(lo, dy / ey * ex), max(hi, dy / ey * ex)
+    if abs(dy) <= far:
+        s = math.sqrt(far * far - dy * dy)
+        for sx in (-s, s):
+            if sx * math.cos(yaw) + dy * math.sin(yaw) >= far * math.cos(half):
+                lo, hi = min(lo, sx), max(hi, sx)
+    return lo, hi
 
 
-def _keep(key: tuple, tpl: _Template) -> None:
-    _TEMPLATES[key] = tpl
-    _bytes[0] += _size(tpl)
-    while _bytes[0] > _MAX_BYTES and len(_TEMPLATES) > 1:
-        _drop(next(iter(_TEMPLATES)))           # the oldest; models keep theirs alive
+@njit(cache=True, error_model='numpy')
+def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, width, c0, c1,
+               r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge):
+    """
+    Give the cells of one reading's cone inside the window, and their observations.
 
+    The sensor is at (x, y) metres from the corner of cell (0, 0), its axis
+    at ``yaw``, the cone's half-angle ``half``. Cells nearer than ``near``
+    (inside the lobe) get emptiness evidence, those from ``near`` to ``far``
+    surface evidence when ``axis_range`` >= 0, and so does the cell on the
+    axis at ``axis_range``. Only cells with c0 <= column < c1 and r0 <= row <
+    r1 count; flat index = row * width + column.
 
-def _drop(key: tuple) -> None:
-    tpl = _TEMPLATES.pop(key, None)
-    if tpl is not None:
-        _bytes[0] -= _size(tpl)
+    :returns: (empty, empty_obs, arc, arc_obs): distinct flat indices, and
+        with ``tapered`` one observation per cell (else empty arrays).
+    """
+    echo = axis_range >= 0.0
+    ux, uy = math.cos(yaw), math.sin(yaw)
+    if axis_beam:
+        half = 0.0
+    cos_half = math.cos(half)
+    # The fractions' bearing limits as cosines: |theta| <= b when along >= d cos(b).
+    cos_clear = -1.0 if axis_beam else math.cos(half * clear_fraction)
+    cos_arc = -1.0 if axis_beam else math.cos(half * arc_fraction)
+    inv_half = 1.0 / half if half > 0.0 else 0.0        # a cone too narrow to taper
+    need_angle = not axis_beam and (tapered or clear_edge < 1.0)     # else theta = 0
+    axis_cell = -1
+    if echo:
+        col = _floor_within((x + axis_range * ux) / resolution, c0 - 1, c1)
+        row = _floor_within((y + axis_range * uy) / resolution, r0 - 1, r1)
+        if c0 <= col < c1 and r0 <= row < r1:
+            axis_cell = row * width + col
+    # The rows of the cone's bounding box around the sensor (its apex, the
+    # ends of its edges, the points of its arc that face along a grid axis),
+    # and in each row the columns where the row's line crosses the cone.
+    ys = (0.0, far * math.sin(yaw - half), far * math.sin(yaw + half))
+    y_lo = -far if -uy >= cos_half else min(ys)
+    y_hi = far if uy >= cos_half else max(ys)
+    row_lo = _floor_within((y + y_lo) / resolution - 0.5, r0, r1)
+    row_hi = _floor_within((y + y_hi) / resolution + 0.5, r0 - 1, r1 - 1)
+    n_rows = max(row_hi - row_lo + 1, 0)
+    columns = np.empty((n_rows, 2), np.int64)
+    n = 1                                               # room for the axis cell
+    for i in range(n_rows):
+        dy = (row_lo + i + 0.5) * resolution - y
+        x_lo, x_hi = _crossing(dy, yaw, half, far, axis_beam, resolution)
+        # One cell more on each side: the tests below decide.
+        columns[i, 0] = _floor_within((x + x_lo) / resolution - 0.5, c0, c1)
+        columns[i, 1] = _floor_within((x + x_hi) / resolution + 0.5, c0 - 1, c1 - 1)
+        n += max(columns[i, 1] - columns[i, 0] + 1, 0)
+    n_obs = n if tapered else 0
+    empty, empty_obs = np.empty(n, np.intp), np.empty(n_obs)
+    arc, arc_obs = np.empty(n if echo else 0, np.intp), np.empty(n_obs if echo else 0)
+    n_empty = n_arc = 0
+    longest = max((columns[:, 1] - columns[:, 0]).max() + 1, 0) if n_rows else 0
+    dist, along, angle = np.empty(longest), np.empty(longest), np.zeros(longest)
+    half_cell = 0.5 * resolution
+    for i in range(n_rows):
+        row = row_lo + i
+        dy = (row + 0.5) * resolution - y
+        col_lo, n_cols = columns[i, 0], columns[i, 1] - columns[i, 0] + 1
+        if n_cols <= 0:
+            continue
+        _row(x, dy, col_lo, n_cols, resolution, ux, uy, half if need_angle else -1.0, dist,
+             along, angle)
+        for k in range(n_cols):
+            col = col_lo + k
+            d = dist[k]
+            if d > far:
+                continue
+            if axis_beam:
+                if not _on_axis(col * resolution + half_cell - x, dy, ux, uy, far, half_cell):
+                    continue
+            elif along[k] < d * cos_half:
+                continue                                # bearing beyond the half-angle
+            off = (angle[k] * inv_half) ** 2            # (theta / a)^2
+            cell = row * width + col
+            if cell == axis_cell:
+                on_arc = True
+                axis_cell = -1                          # the cone holds it
+            elif d < near:
+                if along[k] < d * cos_clear or d >= near * (1.0 - (1.0 - clear_edge) * off):
+                    continue                            # beyond clear_fraction or the lobe
+                on_arc = False
+            elif echo and along[k] >= d * cos_arc:
+                on_arc = True
+            else:
+                continue
+            if on_arc:
+                arc[n_arc] = cell
+                if tapered:
+                    arc_obs[n_arc] = max((1.0 - off) * (1.0 - d * (0.5 / max_range)),
+                                         TAPER_FLOOR)
+                n_arc += 1
+            else:
+                empty[n_empty] = cell
+                if tapered:
+                    empty_obs[n_empty] = -max((1.0 - off) * (1.0 - d * (0.5 / max_range)),
+                                              TAPER_FLOOR)
+                n_empty += 1
+    if axis_cell >= 0:
+        arc[n_arc] = axis_cell
+        if tapered:
+            arc_obs[n_arc] = 1.0
+        n_arc += 1
+    return (empty[:n_empty], empty_obs[:n_empty if tapered else 0], arc[:n_arc],
+            arc_obs[:n_arc if tapered else 0])
 
 
 class SonarModel:
@@ -258,7 +337,8 @@ class SonarModel:
 
     Positions given to :meth:`footprint` are in metres from the corner of cell
     (0, 0); flat index = row * width + column, row 0 at the lowest y. A model
-    keeps scratch scalars for :meth:`footprint`: use one model per thread.
+    compiles (or loads from numba's cache) its kernel when it is made, so the
+    first reading is not late.
 
     :ivar params: The :class:`SonarParams`.
     :ivar resolution: Metres per cell.
@@ -273,25 +353,11 @@ class SonarModel:
         self.width = int(width)
         self.height = self.width if height is None else int(height)
         self.set_window(0, self.width, 0, self.height)
-        # Farther than this from a sensor inside the grid there are no cells.
-        self._max_reach = math.hypot(self.width + 2, self.height + 2) * self.resolution
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
-        self._w2 = 0.5 * self.arc_width
-        self._inv_res = 1.0 / self.resolution
-        # This model's templates per field of view, at [tier * _N_SUB + sub-cell].
-        self._cache: dict[float, list[_Template | None]] = {}
-        self._tapered = self.params.evidence_profile == 'tapered'
-        self._axis = self.params.beam == 'axis'
-        self._clear_fraction = float(self.params.clear_fraction)
-        self._arc_fraction = float(self.params.arc_fraction)
-        self._clear_edge = float(self.params.clear_edge)
-        # What footprint() needs, in one attribute; the arrays are scratch
-        # scalars for the cone's bearings, the base offset and the thresholds.
-        self._state = (self.resolution, self._inv_res, self._w2, self.width, self._max_reach,
-                       self._axis, self._cache, self._tapered, np.zeros(2), np.zeros((), np.intp),
-                       np.zeros(()), np.zeros(()))
-
-    # -- public -----------------------------------------------------------
+        p = self.params
+        self._options = (p.beam == 'axis', p.evidence_profile == 'tapered',
+                         float(p.arc_fraction), float(p.clear_fraction), float(p.clear_edge))
+        self.footprint(0.0, 0.0, 0.0, self.resolution, 0.5, max_range=1.0)
 
     def set_window(self, c0: int, c1: int, r0: int, r1: int) -> None:
         """
@@ -322,326 +388,20 @@ class SonarModel:
         :param echo: True for an echo at ``range_`` (empty cells before the arc,
             the arc); false for no echo (empty cells up to ``range_``, no arc).
         :param clear: False to give only the arc (an object too close).
-        :returns: A :class:`Footprint`; every index is inside the grid and no
+        :returns: A :class:`Footprint`; every index is inside the window and no
             cell appears twice.
 
         """
-        (res, inv, w2, width, max_reach, axis, cache, tapered, bounds, base_0d, near_0d,
-         far_0d) = self._state
-        if echo:
-            near, far = range_ - w2, range_ + w2
-        else:
-            near = far = range_
+        w2 = 0.5 * self.arc_width
+        near, far = (range_ - w2, range_ + w2) if echo else (range_, range_)
         if not clear:
             near = -1.0
-        gx, gy = x / res, y / res
+        axis_beam, tapered, arc_fraction, clear_fraction, clear_edge = self._options
         c0, c1, r0, r1 = self._window
-        if far > max_reach:
-            # No cell of the window is that far: the template need not be longer.
-            reach = math.hypot(max(abs(gx - c0), abs(c1 - gx)),
-                               max(abs(gy - r0), abs(r1 - gy))) * res
-            reach += 2.0 * res
-            far = min(far, reach)        # empty cells stay empty: near is kept
-        if axis:
-            return self._axis_footprint(x, y, yaw, range_, near, far, echo, max_range)
-        base_c, base_r = _floor(gx), _floor(gy)
-        # The template made for this sub-cell position, field of view and reach.
-        qx, qy = int((gx - base_c) * SUBCELL), int((gy - base_r) * SUBCELL)
-        q = ((qx if qx < SUBCELL else SUBCELL - 1) * SUBCELL
-             + (qy if qy < SUBCELL else SUBCELL - 1))
-        tier = 0 if far <= 1.0 else 1 if far <= 2.0 else 2 if far <= 3.0 else (
-            3 if far <= 4.0 else 4 if echo or far != max_range else 5)
-        templates = cache.get(field_of_view)
-        tpl = None if templates is None else templates[tier * _N_SUB + q]
-        if tpl is None or far > tpl.radius:
-            tpl = self._template(tier, field_of_view, q, far, max_range)
-        bearing, dist, flat, col, row, pos, k, n_main, _, dist_max, extent = tpl
-        half = 0.5 * field_of_view
-        lo = (yaw - half + _PI) % _TWO_PI - _PI
-        hi = lo + 2.0 * half
-        # i0, i1 = bearing.searchsorted(lo, 'left'), bearing.searchsorted(hi, 'right')
-        # in one call: no float lies between hi and the next one up.
-        bounds[0] = lo
-        bounds[1] = _nextafter(hi, _INF)
-        i0, i1 = bearing.searchsorted(bounds).tolist()
-        # Emptiness and surface evidence only within clear_fraction and
-        # arc_fraction of the cone around the axis (None: the whole cone).
-        narrow = None if self._clear_fraction == 1.0 else self._central(
-            bearing, bounds, lo, half, i0, i1, self._clear_fraction)
-        narrow_arc = None if self._arc_fraction == 1.0 or not echo else self._central(
-            bearing, bounds, lo, half, i0, i1, self._arc_fraction)
-        # The cone is the slice [i0, i1) of the template, cut at distance `far`
-        # (no cut when the whole template is that close) and by the window.
-        reach = int(far * inv) + 2
-        keep = None
-        if not (c0 + reach <= base_c < c1 - reach and r0 + reach <= base_r < r1 - reach):
-            if not (c0 - reach <= base_c < c1 + reach and r0 - reach <= base_r < r1 + reach):
-                return _NOTHING
-            # Test only the sides of the window that the cells of the cone's
-            # bin of lo (a superset of the slice) cross.
-            table = extent[0]
-            if table is None:
-                table = extent[0] = _extent_table(bearing, col, row, field_of_view)
-            b = 4 * min(int((lo + _PI) * _EXTENT_SCALE), _EXTENT_BINS - 1)
-            if table[b] < c0 - base_c:
-                keep = col[i0:i1] >= c0 - base_c
-            if table[b + 1] >= c1 - base_c:
-                if keep is None:
-                    keep = col[i0:i1] < c1 - base_c
-                else:
-                    keep &= col[i0:i1] < c1 - base_c
-            if table[b + 2] < r0 - base_r:
-                if keep is None:
-                    keep = row[i0:i1] >= r0 - base_r
-                else:
-                    keep &= row[i0:i1] >= r0 - base_r
-            if table[b + 3] >= r1 - base_r:
-                if keep is None:
-                    keep = row[i0:i1] < r1 - base_r
-                else:
-                    keep &= row[i0:i1] < r1 - base_r
-        base_0d[()] = base_r * width + base_c
-        if not echo and self._clear_edge < 1.0:
-            lobe = self._lobe(bearing[i0:i1] - (lo + half), dist[i0:i1], half, far)
-            narrow = lobe if narrow is None else narrow & lobe
-        if not echo and narrow is not None:
-            keep = narrow if keep is None else keep & narrow
-        if not echo:
-            if dist_max < far:
-                # Boolean indexing beats compress on the window's masks, which
-                # come in long runs along the bearing order.
-                within = keep
-                if keep is None:
-                    empty = flat[i0:i1] + base_0d
-                else:
-                    empty = flat[i0:i1][keep]
-                    empty += base_0d
-            else:
-                cells = flat[i0:i1] + base_0d
-                within = dist[i0:i1] < far
-                if keep is not None:
-                    within &= keep
-                empty = cells.compress(within)
-            if not tapered:
-                return _new_footprint(Footprint, (empty, _NO_CELLS, -1.0, 1.0))
-            strength = self._taper(bearing[i0:i1] - (lo + half), dist[i0:i1], half, max_range)
-            if within is not None:
-                strength = strength.compress(within)
-            return _new_footprint(Footprint, (empty, _NO_CELLS, -strength, 1.0))
-        cells = flat[i0:i1] + base_0d
-        dist = dist[i0:i1]
-        # The thresholds as 0-d arrays: numpy compares against them faster.
-        near_0d[()] = near
-        is_empty = dist < near_0d
-        if dist_max <= far:
-            if keep is None:
-                is_arc = ~is_empty
-            else:
-                is_empty &= keep
-                is_arc = keep ^ is_empty
-        else:
-            far_0d[()] = far
-            is_arc = dist <= far_0d
-            if keep is not None:
-                is_arc &= keep
-            if keep is not None or near > far:
-                is_empty &= is_arc
-            is_arc ^= is_empty
-        if narrow is not None:
-            is_empty &= narrow
-        if self._clear_edge < 1.0:
-            is_empty &= self._lobe(bearing[i0:i1] - (lo + half), dist, half, near)
-        if narrow_arc is not None:
-            is_arc &= narrow_arc
-        # At least the cell on the axis at distance r gets surface evidence: if
-        # the cone has it, move it from the empty cells to the arc, else add it.
-        # The cell is inside the window, so the cone has it if it is in the
-        # slice no farther than `far`; then it is empty if nearer than `near`.
-        extra = -1
-        ac = _floor((x + range_ * _cos(yaw)) / res)
-        ar = _floor((y + range_ * _sin(yaw)) / res)
-        if c0 <= ac < c1 and r0 <= ar < r1:
-            extra = ar * width + ac
-            side = 2 * k + 1
-            dc, dr = ac - base_c + k, ar - base_r + k
-            if 0 <= dc < side and 0 <= dr < side:
-                j = pos.item(dr * side + dc)
-                if 0 <= j < i0:
-                    j += n_main
-                j -= i0
-                if 0 <= j < i1 - i0:
-                    d = dist.item(j)
-                    if d <= far:
-                        # (On the arc already, unless arc_fraction left it out.)
-                        is_empty[j] = False
-                        is_arc[j] = True
-                        extra = -1
-        if i1 - i0 < 300:
-            # Boolean indexing costs less than compress on short slices (but
-            # more on long ones: the distance cut gives no long runs).
-            empty = cells[is_empty]
-            arc = cells[is_arc]
-        else:
-            empty = cells.compress(is_empty)
-            arc = cells.compress(is_arc)
-        if extra >= 0:
-            arc = np.append(arc, extra)
+        empty, empty_obs, arc, arc_obs = cone_cells(
+            float(x), float(y), float(yaw), 0.5 * field_of_view, near, far,
+            float(range_) if echo else -1.0, float(max_range), self.resolution, self.width,
+            c0, c1, r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge)
         if not tapered:
-            return _new_footprint(Footprint, (empty, arc, -1.0, 1.0))
-        strength = self._taper(bearing[i0:i1] - (lo + half), dist, half, max_range)
-        arc_obs = strength.compress(is_arc)
-        if extra >= 0:
-            arc_obs = np.append(arc_obs, 1.0)
-        return _new_footprint(Footprint, (empty, arc, -strength.compress(is_empty), arc_obs))
-
-    # -- internals ----------------------------------------------------------
-
-    def _lobe(self, angle: np.ndarray, dist: np.ndarray, half: float,
-              reach: float) -> np.ndarray:
-        # Cells nearer than reach * (1 - (1 - clear_edge) (angle / half)^2).
-        limit = angle * (1.0 / half if half > 0.0 else 0.0)     # a cone too narrow to taper
-        np.square(limit, out=limit)
-        limit *= -(1.0 - self._clear_edge) * reach
-        limit += reach
-        return dist < limit
-
-    @staticmethod
-    def _central(bearing: np.ndarray, bounds: np.ndarray, lo: float, half: float, i0: int,
-                 i1: int, fraction: float) -> np.ndarray:
-        # The cells of the cone's slice [i0, i1) within fraction * half of its axis.
-        side = (1.0 - fraction) * half
-        bounds[0] = lo + side
-        bounds[1] = _nextafter(lo + 2.0 * half - side, _INF)
-        j0, j1 = bearing.searchsorted(bounds).tolist()
-        mask = np.zeros(i1 - i0, bool)
-        mask[max(j0 - i0, 0):max(j1 - i0, 0)] = True
-        return mask
-
-    def _template(self, tier: int, fov: float, q: int, far: float,
-                  max_range: float) -> _Template:
-        # Tiers 0-3 reach 1, 2, 3 and 4 m. Tier 4 reaches the longest echo
-        # seen so far, and at least the longest one the sensor can give
-        # (max_range + w / 2) if the grid is that large, rounded up to a
-        # quarter metre. Tier 5, for readings without echo that clear up to the
-        # maximum range, holds the cells of tier 4 nearer than the longest such
-        # range, so that no distance cut is needed at that range.
-        if tier < len(_TIERS):
-            radius = _TIERS[tier]
-        elif tier == len(_TIERS):
-            longest = max_range + self._w2
-            radius = math.ceil((far if longest > self._max_reach else max(far, longest)) * 4.0
-                               + 1e-9) / 4.0
-        else:
-            radius = far
-        key = (self.resolution, self.width, radius, fov, q, tier > len(_TIERS))
-        templates = self._cache.get(fov)
-        if templates is None:
-            if len(self._cache) >= 64:
-                self._cache.clear()
-            templates = self._cache[fov] = [None] * ((len(_TIERS) + 2) * _N_SUB)
-        old = templates[tier * _N_SUB + q]
-        if old is not None and old.radius != radius:
-            _drop(key[:2] + (old.radius,) + key[3:])     # outgrown
-        tpl = _TEMPLATES.get(key)
-        if tpl is None:
-            if tier > len(_TIERS):
-                tpl = _nearer(self._template(len(_TIERS), fov, q, far, max_range), far, fov)
-            else:
-                tpl = _build_template((q // SUBCELL + 0.5) / SUBCELL,
-                                      (q % SUBCELL + 0.5) / SUBCELL, radius, self.resolution,
-                                      self.width, fov)
-            _keep(key, tpl)
-        templates[tier * _N_SUB + q] = tpl
-        return tpl
-
-    def sensor_cell_position(self, x: float, y: float) -> tuple[float, float]:
-        """
-        Where the templates place a sensor given at (x, y): the sub-cell rounding.
-
-        Tests use it to check the model against a brute-force cone.
-        """
-        res = self.resolution
-        gx, gy = x / res, y / res
-        base_c, base_r = math.floor(gx), math.floor(gy)
-        qx = min(int((gx - base_c) * SUBCELL), SUBCELL - 1)
-        qy = min(int((gy - base_r) * SUBCELL), SUBCELL - 1)
-        return ((base_c + (qx + 0.5) / SUBCELL) * res, (base_r + (qy + 0.5) / SUBCELL) * res)
-
-    @staticmethod
-    def _taper(angle: np.ndarray, dist: np.ndarray, half: float,
-               max_range: float) -> np.ndarray:
-        # 1 - (angle / a)^2 across the cone, times 1 - d / (2 max_range) along it.
-        strength = angle * (1.0 / half if half > 0.0 else 0.0)  # a cone too narrow to taper
-        np.square(strength, out=strength)
-        np.subtract(1.0, strength, out=strength)
-        strength *= 1.0 - dist * (0.5 / max_range)
-        np.clip(strength, TAPER_FLOOR, 1.0, out=strength)
-        return strength
-
-    def _axis_cell(self, x: float, y: float, yaw: float, range_: float) -> int:
-        res = self.resolution
-        c = math.floor((x + range_ * math.cos(yaw)) / res)
-        r = math.floor((y + range_ * math.sin(yaw)) / res)
-        c0, c1, r0, r1 = self._window
-        if c0 <= c < c1 and r0 <= r < r1:
-            return r * self.width + c
-        return -1
-
-    def _with_axis_cell(self, x: float, y: float, yaw: float, range_: float, near: float,
-                        empty: np.ndarray, arc: np.ndarray, empty_obs: float | np.ndarray,
-                        arc_obs: float | np.ndarray) -> tuple:
-        # At least the cell on the axis at distance r gets surface evidence.
-        axis = self._axis_cell(x, y, yaw, range_)
-        if axis < 0 or (arc == axis).any():
-            return empty, arc, empty_obs, arc_obs
-        if near > 0.0:
-            keep = empty != axis
-            if not keep.all():
-                empty = empty[keep]
-                if not isinstance(empty_obs, float):
-                    empty_obs = empty_obs[keep]
-        arc = np.append(arc, axis)
-        if not isinstance(arc_obs, float):
-            arc_obs = np.append(arc_obs, 1.0)
-        return empty, arc, empty_obs, arc_obs
-
-    def _axis_footprint(self, x: float, y: float, yaw: float, range_: float, near: float,
-                        far: float, echo: bool, max_range: float) -> Footprint:
-        # Cells the acoustic axis passes through, sampled finely along the ray.
-        res = self.resolution
-        step = res / 8.0
-        t = np.arange(0.0, far + step, step)
-        t[-1] = min(t[-1], far)
-        px = x + t * math.cos(yaw)
-        py = y + t * math.sin(yaw)
-        col = np.floor(px / res).astype(np.intp)
-        row = np.floor(py / res).astype(np.intp)
-        c0, c1, r0, r1 = self._window
-        ok = (col >= c0) & (col < c1) & (row >= r0) & (row < r1)
-        flat = (row * self.width + col)[ok]
-        cx, cy = (col[ok] + 0.5) * res, (row[ok] + 0.5) * res
-        if len(flat):
-            # The ray enters each cell once: drop repeats of the previous sample.
-            first = np.ones(len(flat), bool)
-            first[1:] = flat[1:] != flat[:-1]
-            flat, cx, cy = flat[first], cx[first], cy[first]
-        dist = np.hypot(cx - x, cy - y)
-        if echo:
-            is_empty = dist < near
-            is_arc = ~is_empty & (dist <= far)
-            empty, arc = flat[is_empty], flat[is_arc]
-        else:
-            is_empty = dist < far
-            empty, arc = flat[is_empty], flat[:0]
-        empty_obs: float | np.ndarray = -1.0
-        arc_obs: float | np.ndarray = 1.0
-        if self._tapered:
-            # On the axis only range tapers the evidence.
-            strength = np.clip(1.0 - dist * (0.5 / max_range), TAPER_FLOOR, 1.0)
-            empty_obs = -strength[is_empty]
-            if echo:
-                arc_obs = strength[is_arc]
-        if echo:
-            empty, arc, empty_obs, arc_obs = self._with_axis_cell(
-                x, y, yaw, range_, near, empty, arc, empty_obs, arc_obs)
+            return Footprint(empty, arc, -1.0, 1.0)
         return Footprint(empty, arc, empty_obs, arc_obs)

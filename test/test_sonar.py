@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.sonar import SonarModel, SonarParams, SUBCELL, TAPER_FLOOR
+from dyngrid_ros.sonar import SonarModel, SonarParams, TAPER_FLOOR
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -18,14 +18,14 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
                 echo: bool = True, window: tuple[int, int, int, int] = (0, N, 0, N)
                 ) -> tuple[set[int], set[int], set[int]]:
     """
-    Compute the cone cell by cell from the definition, at the template's sensor position.
+    Compute the cone cell by cell from the definition (SPEC §5).
 
     Only cells of ``window`` (c0, c1, r0, r1) count.
 
     :returns: (empty, arc, ambiguous): cells within 1e-9 of a boundary are ambiguous.
 
     """
-    sx, sy = model.sensor_cell_position(x, y)
+    sx, sy = x, y
     w2 = model.arc_width / 2
     near, far = (r - w2, r + w2) if echo else (r, r)
     fraction = model.params.clear_fraction
@@ -56,7 +56,7 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
 def tapered_strength(model: SonarModel, x: float, y: float, yaw: float, fov: float,
                      max_range: float) -> np.ndarray:
     """Compute |o| of the tapered profile for every cell of the grid, from its definition."""
-    sx, sy = model.sensor_cell_position(x, y)
+    sx, sy = x, y
     col, row = np.meshgrid(np.arange(N), np.arange(N))
     cx, cy = (col + 0.5) * RES - sx, (row + 0.5) * RES - sy
     off = np.abs((np.arctan2(cy, cx) - yaw + math.pi) % (2 * math.pi) - math.pi)
@@ -110,18 +110,10 @@ def test_touched_cells_are_the_cone_inside_the_grid_once(pose, r, fov, profile, 
         assert fp.empty_obs == -1.0 and fp.arc_obs == 1.0
 
 
-@given(x=st.floats(0, 6), y=st.floats(0, 6))
-def test_sensor_position_is_rounded_less_than_a_sub_cell(x, y):
-    model = SonarModel(SonarParams.paper(), RES, N)
-    sx, sy = model.sensor_cell_position(x, y)
-    assert abs(sx - x) <= RES / (2 * SUBCELL) + 1e-12
-    assert abs(sy - y) <= RES / (2 * SUBCELL) + 1e-12
-
-
 def test_arc_is_a_band_of_arc_width_around_the_range():
     model = SonarModel(SonarParams.paper(arc_width=0.2), RES, N)
     fp = model.footprint(3.0, 3.0, 0.0, 2.0, math.radians(30), max_range=5.0)
-    sx, sy = model.sensor_cell_position(3.0, 3.0)
+    sx, sy = 3.0, 3.0
     for cells, lo, hi in ((fp.arc, 1.9, 2.1), (fp.empty, 0.0, 1.9)):
         cx = (cells % N + 0.5) * RES - sx
         cy = (cells // N + 0.5) * RES - sy
@@ -147,8 +139,8 @@ def test_too_close_gives_only_the_arc():
 
 def test_tapered_evidence_falls_off_from_the_axis_and_with_range():
     model = SonarModel(SonarParams.paper(evidence_profile='tapered'), RES, N)
-    fp = model.footprint(3.0, 3.0, 0.0, 2.5, math.radians(30), max_range=5.0)
-    sx, sy = model.sensor_cell_position(3.0, 3.0)
+    sx, sy = 3.025, 3.025                                   # a cell's centre: a row on the axis
+    fp = model.footprint(sx, sy, 0.0, 2.5, math.radians(30), max_range=5.0)
     cx = (fp.empty % N + 0.5) * RES - sx
     cy = (fp.empty // N + 0.5) * RES - sy
     strength = -fp.empty_obs
@@ -294,8 +286,8 @@ def test_clearing_to_the_maximum_range_inside_and_across_the_window(profile, yaw
 @given(readings=st.lists(st.tuples(poses, st.floats(0.05, 9.0), st.booleans(),
                                    st.sampled_from([0.4, 0.5236, 1.0])), min_size=2, max_size=8))
 def test_footprints_do_not_depend_on_the_readings_before(readings):
-    # Templates grow, are shared, and the no-echo ones are cut from the longer
-    # ones: in whatever order two models see the readings, they give the same.
+    # Nothing carries over from one reading to the next: in whatever order two
+    # models see the readings, they give the same.
     def run(model: SonarModel, order: list) -> list:
         return [model.footprint(x, y, yaw, r, fov, max_range=9.0 if echo else r, echo=echo)
                 for (x, y, yaw), r, echo, fov in order]
@@ -313,7 +305,7 @@ def test_footprints_do_not_depend_on_the_readings_before(readings):
 def test_cones_crossing_a_side_of_the_window_by_a_few_cells(yaw, sweep):
     # The sides are tested only where the cone's cells may cross them: move the
     # sensor in small steps until the cone crosses the side it faces (or the
-    # one beside it) by a few cells, for cones as long as their template.
+    # one beside it) by a few cells, short cones and long ones.
     window = (5, 115, 10, 110)
     model = SonarModel(SonarParams.paper(), RES, N)
     model.set_window(*window)
@@ -368,8 +360,8 @@ def test_a_window_cuts_the_cone_exactly_where_the_whole_grid_has_it():
 @pytest.mark.parametrize('profile', ['uniform', 'tapered'])
 @pytest.mark.parametrize('r', [0.97, 0.999, 1.0, 1.001, 1.99, 2.0, 2.98, 3.0, 3.99, 4.0, 4.01,
                                4.5, 4.9999])
-def test_ranges_at_the_reach_of_a_template(profile, r):
-    # A template needs no distance cut only when all its cells are near enough.
+def test_ranges_at_whole_metres_and_at_the_maximum_range(profile, r):
+    # Ranges just below, at and above whole metres, the maximum range among them.
     model = SonarModel(SonarParams.paper(evidence_profile=profile), RES, N)
     for x, y in ((3.0, 3.0), (3.013, 2.991), (2.97, 3.04)):
         for yaw in (0.0, 0.7, 2.0, -2.6):
