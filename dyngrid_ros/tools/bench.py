@@ -23,6 +23,7 @@ second run uses only 5 m echoes, the worst case. The figures:
   cell changed since the last one;
 - ``cone_us_p50`` and ``update_us_p50``: where a reading's time goes, the
   cone model alone and the rule's two updates alone (median over the mix);
+  ``cone_update_us_p50_5m`` the two together for a 5 m echo (median);
   ``cells_per_reading`` how many cells a reading of the mix touches;
 - ``update_2600_us_p50``: one rule update of 2,600 distinct cells on a
   200 x 200 grid (median); ``forget_200x200_us``: forgetting on that grid,
@@ -196,7 +197,7 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
     t = 0.0
     for label, five in (('', False), ('_5m', True)):
         ranges, sensors = _scenario(readings, seed, five)
-        # A warm-up lap builds the cone templates and fills the grid.
+        # A warm-up lap fills the grid.
         _, _, _, t = _drive(mapper, ranges[:500], sensors[:500], t)
         best = None
         for _ in range(rounds):
@@ -233,7 +234,9 @@ def bench_rule(name: str, *, readings: int = 4000, seed: int = 1,
     out['publish_us'] = _median_after_us(mapper.forget, mapper.occupancy, 200)
     out['publish_unchanged_us'] = _median_us(mapper.occupancy, 200)
     out['belief_us'] = _median_us(mapper.rule.belief, 200)
-    out['cone_us_p50'], out['update_us_p50'] = _cone_and_update_us(mapper, readings, seed)
+    out['cone_us_p50'], out['update_us_p50'], _ = _cone_and_update_us(mapper, readings, seed)
+    _, _, out['cone_update_us_p50_5m'] = _cone_and_update_us(mapper, readings, seed,
+                                                             five_metres=True)
     out.update(_rule_figures(name, seed))
     out['cells'] = float(grid.n * grid.n)
     return {k: round(v, 3) for k, v in out.items()}
@@ -253,9 +256,10 @@ def _mean_cells(mapper: Mapper, n: int, seed: int) -> float:
     return total / len(ranges)
 
 
-def _cone_and_update_us(mapper: Mapper, n: int, seed: int) -> tuple[float, float]:
-    """Median times of the cone model alone and of the two rule updates of a reading."""
-    ranges, _ = _scenario(min(n, 2000), seed, False)
+def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
+                        five_metres: bool = False) -> tuple[float, float, float]:
+    """Median times of the cone model, of the two rule updates, and of both, per reading."""
+    ranges, _ = _scenario(min(n, 2000), seed, five_metres)
     sonar, half, rule = mapper.sonar, 0.5 * mapper.grid.side * mapper.grid.resolution, mapper.rule
     clock = time.perf_counter_ns
     cone, update = [], []
@@ -270,7 +274,8 @@ def _cone_and_update_us(mapper: Mapper, n: int, seed: int) -> tuple[float, float
         t2 = clock()
         cone.append(t1 - t0)
         update.append(t2 - t1)
-    return float(np.median(cone)) / 1000.0, float(np.median(update)) / 1000.0
+    both = np.add(cone, update)
+    return tuple(float(np.median(t)) / 1000.0 for t in (cone, update, both))
 
 
 def _rule_figures(name: str, seed: int) -> dict[str, float]:
@@ -328,11 +333,13 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
     for name, figures in results.items():
         print(f'{name:<14}' + ' '.join(fmt.format(figures[key]) for key, _, fmt in columns))
     print('where a reading goes (median us): cone model | two rule updates | the rest '
-          '(pose, scroll, bookkeeping); cells per reading; CPU-time readings/s')
+          '(pose, scroll, bookkeeping); cells per reading; CPU-time readings/s; cone and '
+          'updates of a 5 m echo')
     for name, f in results.items():
         rest = f['reading_us_p50'] - f['cone_us_p50'] - f['update_us_p50']
         print(f'{name:<14}{f["cone_us_p50"]:>8.1f} {f["update_us_p50"]:>8.1f} {rest:>8.1f}'
-              f'{f["cells_per_reading"]:>10.0f}{f["cpu_readings_per_s"]:>10.0f}')
+              f'{f["cells_per_reading"]:>10.0f}{f["cpu_readings_per_s"]:>10.0f}'
+              f'{f["cone_update_us_p50_5m"]:>8.1f}')
     print('targets: ' + ', '.join(f'{k} {op} {v:g}' for k, (op, v) in TARGETS.items()))
     missed = missed_targets(results)
     print('all targets met' if not missed else 'missed: ' + '; '.join(missed))
