@@ -10,9 +10,9 @@ the cone.
 
 One compiled loop, :func:`cone_cells`, walks the cells that can lie in the
 cone: row by row over the cone's bounding box cut to the window, in each row
-the columns within the cone's reach, and keeps a cell by those two tests. The
-sensor is where the reading says; nothing is kept between readings, so memory
-does not grow with the input.
+the columns where the row's line crosses the cone (one more each side), and
+keeps a cell by those two tests. The sensor is where the reading says;
+nothing is kept between readings, so memory does not grow with the input.
 
 The options of :class:`SonarParams` narrow what a cell gets: surface evidence
 only within ``arc_fraction`` of the half-angle, emptiness only within
