@@ -310,17 +310,18 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
                 on_arc = True
             else:
                 continue
+            # The tapered profile's |o|: across the cone, times along it.
+            strength = max((1.0 - off) * (1.0 - d * (0.5 / max_range)), TAPER_FLOOR) \
+                if tapered else 1.0
             if on_arc:
                 arc[n_arc] = cell
                 if tapered:
-                    arc_obs[n_arc] = max((1.0 - off) * (1.0 - d * (0.5 / max_range)),
-                                         TAPER_FLOOR)
+                    arc_obs[n_arc] = strength
                 n_arc += 1
             else:
                 empty[n_empty] = cell
                 if tapered:
-                    empty_obs[n_empty] = -max((1.0 - off) * (1.0 - d * (0.5 / max_range)),
-                                              TAPER_FLOOR)
+                    empty_obs[n_empty] = -strength
                 n_empty += 1
     if axis_cell >= 0:
         arc[n_arc] = axis_cell

@@ -20,10 +20,10 @@ that every process using numba shares. ``VmRSS``, both together, is printed.
 
 from __future__ import annotations
 
+from contextlib import closing
 import math
 from pathlib import Path
 import time
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -43,16 +43,6 @@ FLOOD_S = 15.0
 MAX_RSS_MB = 150.0
 #: How much more (MB) the node may hold after the flood than before it.
 MAX_GROWTH_MB = 20.0
-
-
-@pytest.fixture
-def listener(ros_env: dict[str, str]) -> Iterator[Listener]:
-    """Give this process's listening node on the run's domain."""
-    node = Listener()
-    try:
-        yield node
-    finally:
-        node.close()
 
 
 def resident_mb(pid: int) -> dict[str, float]:
@@ -97,9 +87,9 @@ def reading(rng: np.random.Generator, now_ns: int) -> tuple[Range, bool]:
     return msg, valid
 
 
-def test_a_flood_of_readings_leaves_the_node_within_150_mb(listener, ros_env, tmp_path):
+def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     log = tmp_path / 'node.log'
-    with mapper_node(ros_env, log) as node:
+    with closing(Listener()) as listener, mapper_node(ros_env, log) as node:
         wait_node_up(listener, node, log)
         sonars = [listener.node.create_publisher(Range, f'sonar_{i}',
                                                  qos_profile_sensor_data)
