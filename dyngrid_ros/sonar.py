@@ -193,31 +193,30 @@ def _floor_within(v: float, lo: int, hi: int) -> int:
 
 
 @njit(cache=True, error_model='numpy')
-def _crossing(dy: float, yaw: float, half: float, far: float, axis_beam: bool,
-              resolution: float) -> tuple[float, float]:
+def _crossing(dy: float, far: float, ux: float, uy: float, cos_half: float, edges: tuple,
+              convex: bool, resolution: float) -> tuple[float, float]:
     """
     Give the interval of x where the line at height ``dy`` above the sensor crosses the cone.
 
-    An empty interval (lo > hi) when it does not. A cone of at most a half-turn
-    is convex: its crossing runs between the points where the line meets its
-    edges and its arc. A wider one, and the axis beam (whose cells reach
-    beyond the line), get the crossing of the circle of radius ``far``,
-    widened by a cell.
+    An empty interval (lo > hi) when it does not. A ``convex`` cone (at most a
+    half-turn) crosses it between the points where the line meets its
+    ``edges`` (their unit vectors) and its arc. Any other (a wider cone, the
+    axis beam, whose cells reach beyond the line) gets the crossing of the
+    circle of radius ``far``, widened by a cell.
     """
-    if axis_beam or half > 0.5 * math.pi:
+    if not convex:
         if abs(dy) > far + resolution:
             return 1.0, -1.0
         reach = math.sqrt(max(far * far - dy * dy, 0.0)) + resolution
         return -reach, reach
     lo, hi = math.inf, -math.inf
-    for edge in (yaw - half, yaw + half):
-        ex, ey = math.cos(edge), math.sin(edge)
+    for ex, ey in edges:
         if ey != 0.0 and 0.0 <= dy / ey <= far:
             lo, hi = min(lo, dy / ey * ex), max(hi, dy / ey * ex)
     if abs(dy) <= far:
         s = math.sqrt(far * far - dy * dy)
         for sx in (-s, s):
-            if sx * math.cos(yaw) + dy * math.sin(yaw) >= far * math.cos(half):
+            if sx * ux + dy * uy >= far * cos_half:
                 lo, hi = min(lo, sx), max(hi, sx)
     return lo, hi
 
@@ -257,7 +256,10 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     # The rows of the cone's bounding box around the sensor (its apex, the
     # ends of its edges, the points of its arc that face along a grid axis),
     # and in each row the columns where the row's line crosses the cone.
-    ys = (0.0, far * math.sin(yaw - half), far * math.sin(yaw + half))
+    edges = ((math.cos(yaw - half), math.sin(yaw - half)),
+             (math.cos(yaw + half), math.sin(yaw + half)))
+    convex = not axis_beam and half <= 0.5 * math.pi
+    ys = (0.0, far * edges[0][1], far * edges[1][1])
     y_lo = -far if -uy >= cos_half else min(ys)
     y_hi = far if uy >= cos_half else max(ys)
     row_lo = _floor_within((y + y_lo) / resolution - 0.5, r0, r1)
@@ -267,7 +269,7 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     n = 1                                               # room for the axis cell
     for i in range(n_rows):
         dy = (row_lo + i + 0.5) * resolution - y
-        x_lo, x_hi = _crossing(dy, yaw, half, far, axis_beam, resolution)
+        x_lo, x_hi = _crossing(dy, far, ux, uy, cos_half, edges, convex, resolution)
         # One cell more on each side: the tests below decide.
         columns[i, 0] = _floor_within((x + x_lo) / resolution - 0.5, c0, c1)
         columns[i, 1] = _floor_within((x + x_hi) / resolution + 0.5, c0 - 1, c1 - 1)
