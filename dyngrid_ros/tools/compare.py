@@ -118,7 +118,8 @@ def _sec(value: float | None, events: int) -> str:
 
 
 COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'face recall', 'face ff', 'TSO med',
-           'TSO p90', 'TSO never', 'TSH med', 'TSH p90', 'TSH never', 'supported', 'contradicted', 'phantom')
+           'TSO p90', 'TSO never', 'TSH med', 'TSH p90', 'TSH never', 'supported', 'contradicted',
+           'phantom')
 #: The echo test's columns (:mod:`dyngrid_ros.echo_metrics`), in per cent.
 ECHO_COLUMNS = COLUMNS[-3:]
 
