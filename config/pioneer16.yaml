@@ -37,11 +37,13 @@ dyngrid_mapper:
       beam: 'cone'
       # uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off with the angle from the axis and with range
       evidence_profile: 'tapered'
+      # share of the arc width that lies beyond the range (0.5 = centred on it, the paper): the echo is the nearest surface in the cone, so the obstacle is at the range or behind it
+      arc_behind: 0.75
       # fraction of the cone angle, centred on the acoustic axis, that gets surface evidence on the arc (1 = the whole cone, the paper; the cell on the axis always does)
       arc_fraction: 0.75
       # fraction of the cone angle, centred on the acoustic axis, that gets emptiness evidence (1 = the whole cone, the paper); the arc always spans the whole cone
       clear_fraction: 1.0
-      # how far emptiness evidence reaches at the edge of the cone, as a fraction of how far it reaches on the axis (the range less half the arc); in between it falls with the square of the angle (1 = the whole cone, the paper)
+      # how far emptiness evidence reaches at the edge of the cone, as a fraction of how far it reaches on the axis (up to the arc); in between it falls with the square of the angle (1 = the whole cone, the paper)
       clear_edge: 0.5
       # how far (m) a reading without echo clears, at most max_range; 0 = up to max_range
       no_echo_range: 2.0

@@ -69,6 +69,10 @@ class SonarParams(ParamSet):
     evidence_profile: str = param(
         'tapered', 'uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off '
         'with the angle from the axis and with range', choices=PROFILES)
+    arc_behind: float = param(
+        0.75, 'share of the arc width that lies beyond the range (0.5 = centred on it, the '
+        'paper): the echo is the nearest surface in the cone, so the obstacle is at the range '
+        'or behind it', low=0.0, high=1.0)
     arc_fraction: float = param(
         0.75, 'fraction of the cone angle, centred on the acoustic axis, that gets surface '
         'evidence on the arc (1 = the whole cone, the paper; the cell on the axis always does)',
@@ -79,7 +83,7 @@ class SonarParams(ParamSet):
         low=0.0, low_open=True, high=1.0)
     clear_edge: float = param(
         0.5, 'how far emptiness evidence reaches at the edge of the cone, as a fraction of '
-        'how far it reaches on the axis (the range less half the arc); in between it falls '
+        'how far it reaches on the axis (up to the arc); in between it falls '
         'with the square of the angle (1 = the whole cone, the paper)', low=0.0, low_open=True,
         high=1.0)
     no_echo_range: float = param(
@@ -92,7 +96,8 @@ class SonarParams(ParamSet):
     @classmethod
     def paper(cls, **changes: Any) -> SonarParams:
         """Give the paper's cone: a one-cell arc, |o| = 1, the whole cone to max range."""
-        values = {'arc_width': 0.0, 'evidence_profile': 'uniform', 'arc_fraction': 1.0,
+        values = {'arc_width': 0.0, 'arc_behind': 0.5, 'evidence_profile': 'uniform',
+                  'arc_fraction': 1.0,
                   'clear_fraction': 1.0, 'clear_edge': 1.0, 'no_echo_range': 0.0,
                   'echo_hold': 0.0}
         values.update(changes)
@@ -357,6 +362,9 @@ class SonarModel:
         self.height = self.width if height is None else int(height)
         self.set_window(0, self.width, 0, self.height)
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
+        # The arc runs from the range less _arc_before to the range plus _arc_beyond.
+        self._arc_beyond = self.arc_width * self.params.arc_behind
+        self._arc_before = self.arc_width - self._arc_beyond
         p = self.params
         self._options = (p.beam == 'axis', p.evidence_profile == 'tapered',
                          float(p.arc_fraction), float(p.clear_fraction), float(p.clear_edge))
@@ -395,8 +403,8 @@ class SonarModel:
             cell appears twice.
 
         """
-        w2 = 0.5 * self.arc_width
-        near, far = (range_ - w2, range_ + w2) if echo else (range_, range_)
+        near, far = (range_ - self._arc_before, range_ + self._arc_beyond) if echo else (
+            range_, range_)
         if not clear:
             near = -1.0
         axis_beam, tapered, arc_fraction, clear_fraction, clear_edge = self._options

@@ -26,8 +26,8 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
 
     """
     sx, sy = x, y
-    w2 = model.arc_width / 2
-    near, far = (r - w2, r + w2) if echo else (r, r)
+    beyond = model.arc_width * model.params.arc_behind
+    near, far = (r - (model.arc_width - beyond), r + beyond) if echo else (r, r)
     fraction = model.params.clear_fraction
     arc_fraction = model.params.arc_fraction
     col, row = np.meshgrid(np.arange(N), np.arange(N))
@@ -120,6 +120,15 @@ def test_arc_is_a_band_of_arc_width_around_the_range():
         d = np.hypot(cx, cy)
         assert d.min() >= lo - 1e-9 and d.max() <= hi + 1e-9
     assert len(fp.arc) > 3 * 2.0 * math.radians(30) / RES      # about 4 cells deep
+
+
+def test_arc_behind_shifts_the_arc_beyond_the_range():
+    model = SonarModel(SonarParams.paper(arc_width=0.2, arc_behind=0.75), RES, N)
+    fp = model.footprint(3.0, 3.0, 0.0, 2.0, math.radians(30), max_range=5.0)
+    for cells, lo, hi in ((fp.arc, 1.95, 2.15), (fp.empty, 0.0, 1.95)):
+        d = np.hypot((cells % N + 0.5) * RES - 3.0, (cells // N + 0.5) * RES - 3.0)
+        assert d.min() >= lo - 1e-9 and d.max() <= hi + 1e-9
+    assert SonarParams().arc_behind == 0.75 and SonarParams.paper().arc_behind == 0.5
 
 
 def test_auto_arc_width_is_resolution_but_at_least_5_cm():
