@@ -38,7 +38,7 @@ dyngrid_mapper:
       # uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off with the angle from the axis and with range
       evidence_profile: 'tapered'
       # share of the arc width that lies beyond the range (0.5 = centred on it, the paper): the echo is the nearest surface in the cone, so the obstacle is at the range or behind it
-      arc_behind: 0.75
+      arc_behind: 0.625
       # fraction of the cone angle, centred on the acoustic axis, that gets surface evidence on the arc (1 = the whole cone, the paper; the cell on the axis always does)
       arc_fraction: 0.75
       # fraction of the cone angle, centred on the acoustic axis, that gets emptiness evidence (1 = the whole cone, the paper); the arc always spans the whole cone

@@ -70,7 +70,7 @@ class SonarParams(ParamSet):
         'tapered', 'uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off '
         'with the angle from the axis and with range', choices=PROFILES)
     arc_behind: float = param(
-        0.75, 'share of the arc width that lies beyond the range (0.5 = centred on it, the '
+        0.625, 'share of the arc width that lies beyond the range (0.5 = centred on it, the '
         'paper): the echo is the nearest surface in the cone, so the obstacle is at the range '
         'or behind it', low=0.0, high=1.0)
     arc_fraction: float = param(

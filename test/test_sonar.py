@@ -128,7 +128,7 @@ def test_arc_behind_shifts_the_arc_beyond_the_range():
     for cells, lo, hi in ((fp.arc, 1.95, 2.15), (fp.empty, 0.0, 1.95)):
         d = np.hypot((cells % N + 0.5) * RES - 3.0, (cells // N + 0.5) * RES - 3.0)
         assert d.min() >= lo - 1e-9 and d.max() <= hi + 1e-9
-    assert SonarParams().arc_behind == 0.75 and SonarParams.paper().arc_behind == 0.5
+    assert SonarParams().arc_behind == 0.625 and SonarParams.paper().arc_behind == 0.5
 
 
 def test_auto_arc_width_is_resolution_but_at_least_5_cm():
