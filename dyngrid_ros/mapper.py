@@ -2,10 +2,12 @@
 The mapper pipeline: odometry and range readings in, the local grid out (SPEC §5–§7).
 
 The same code path serves the live node and offline bag processing: both call
-:meth:`Mapper.add_odometry` and :meth:`Mapper.add_range` with plain values in
-stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
-:meth:`Mapper.occupancy` when they publish. Every reading ends in exactly one
-outcome, counted in :attr:`Mapper.counts`.
+:meth:`Mapper.add_odometry_message` and :meth:`Mapper.add_range` with plain
+values in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
+:meth:`Mapper.occupancy` when they publish. Every reading and every odometry
+message ends in exactly one outcome, counted in :attr:`Mapper.counts`; what is
+done with a message before it reaches the grid (a bad quaternion, a stamp far
+ahead of the clock, time going back) is decided here, once, for both.
 """
 
 from __future__ import annotations
@@ -17,13 +19,13 @@ from typing import Any, Callable, NamedTuple
 
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.grid import ScrollingGrid
-from dyngrid_ros.odometry import OdometryHistory, Pose
+from dyngrid_ros.odometry import odometry_yaw, OdometryHistory, Pose
 from dyngrid_ros.rules.base import SonarReading
 from dyngrid_ros.sonar import Footprint, SonarModel
 import numpy as np
 
 __all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_FUTURE_LIMIT',
-           'ODOM_OUTCOMES']
+           'ODOM_NOTES', 'ODOM_OUTCOMES', 'TIME_JUMP_BACK', 'TIME_JUMP_CONFIRM']
 
 #: Outcomes of a reading that changed the grid.
 APPLIED = ('echo', 'no_echo', 'too_close')
@@ -41,15 +43,22 @@ DROPPED = {
     'bad_stamp': 'stamp is not finite',
 }
 #: Outcomes of an odometry message, counted in the same Counter. The last two are
-#: checked before the mapper sees the message, by its caller (the offline replay;
-#: the node counts them among its own): a quaternion that is zero or not finite,
-#: and a stamp more than :data:`ODOM_FUTURE_LIMIT` after the clock.
+#: only given by :meth:`Mapper.add_odometry_message`: a quaternion that is zero or
+#: not finite, and a stamp more than :data:`ODOM_FUTURE_LIMIT` after the clock.
 ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order',
                  'odom_bad_quaternion', 'odom_future')
+#: Counted besides an outcome: an orientation quaternion whose norm was not 1
+#: (it is normalised, and the message used).
+ODOM_NOTES = ('odom_normalised',)
 #: Odometry stamped this much (s) after the clock (the node's; offline, the bag's
 #: log time) is dropped: accepting it would make every later message look out
 #: of order.
 ODOM_FUTURE_LIMIT = 10.0
+#: Odometry this much (s) older than the last one, :data:`TIME_JUMP_CONFIRM`
+#: messages in a row, means time went back (a bag replayed in a loop, a restarted
+#: simulator): the mapper starts afresh. A single such message is dropped.
+TIME_JUMP_BACK = 1.0
+TIME_JUMP_CONFIRM = 3
 
 _LOG = logging.getLogger('dyngrid_ros.mapper')
 
@@ -141,11 +150,14 @@ class Mapper:
 
     :param config: The :class:`MapperConfig`.
     :param on_warning: Called with a one-line message on an odometry jump
-        (the grid is reset); logs a warning when None.
+        or when time went back (the grid is reset); logs a warning when None.
 
     :ivar counts: Counter of reading outcomes (:data:`APPLIED` and the keys of
-        :data:`DROPPED`) and of odometry outcomes (:data:`ODOM_OUTCOMES`).
+        :data:`DROPPED`) and of odometry outcomes (:data:`ODOM_OUTCOMES`,
+        :data:`ODOM_NOTES`).
     :ivar resets: Number of grid resets caused by odometry jumps.
+    :ivar time_jumps: Number of fresh starts because time went back
+        (:data:`TIME_JUMP_BACK`).
     :ivar last_stamp: Newest stamp of accepted odometry or an applied reading.
 
     """
@@ -161,7 +173,9 @@ class Mapper:
         self.on_warning = on_warning or _LOG.warning
         self.counts: Counter[str] = Counter()
         self.resets = 0
+        self.time_jumps = 0
         self.last_stamp: float | None = None
+        self._back_in_time: list[float] = []
         self._placed = False
         self._centre_stamp = -math.inf
         self._sensors = [(s.x, s.y, s.yaw) for s in c.sensors]
@@ -218,12 +232,46 @@ class Mapper:
 
     # -- input ----------------------------------------------------------------
 
+    def add_odometry_message(self, stamp: float, x: float, y: float, qx: float, qy: float,
+                             qz: float, qw: float, *, clock: float | None = None) -> str | None:
+        """
+        Add a ``nav_msgs/Odometry`` pose as it comes: position and orientation quaternion.
+
+        The yaw is that of the normalised quaternion (one whose norm is not 1
+        is counted as ``odom_normalised``); a quaternion that is zero or not
+        finite is dropped (``odom_bad_quaternion``), and so is a stamp more than
+        :data:`ODOM_FUTURE_LIMIT` after ``clock`` (``odom_future``; the node's
+        clock, the bag's log time offline, None for no clock yet). The rest is
+        :meth:`add_odometry`.
+
+        :returns: None when accepted, else the reason it was dropped.
+
+        """
+        try:
+            yaw = odometry_yaw(float(qx), float(qy), float(qz), float(qw))
+        except (TypeError, ValueError):
+            yaw = None
+        if yaw is None:
+            outcome = 'odom_bad_quaternion'
+        elif clock is not None and stamp > clock + ODOM_FUTURE_LIMIT:
+            outcome = 'odom_future'
+        else:
+            if abs(math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) - 1.0) > 1e-3:
+                self.counts['odom_normalised'] += 1
+            return self.add_odometry(stamp, x, y, yaw)
+        self.counts[outcome] += 1
+        return outcome
+
     def add_odometry(self, stamp: float, x: float, y: float, yaw: float) -> str | None:
         """
         Add one robot pose (map frame) at ``stamp`` seconds.
 
         A move of more than ``size / 2`` from the previous pose resets the grid
-        (counted in :attr:`resets`, with a warning).
+        (counted in :attr:`resets`, with a warning). :data:`TIME_JUMP_CONFIRM`
+        poses in a row more than :data:`TIME_JUMP_BACK` older than the last
+        one start a fresh grid and odometry from the last of them (counted in
+        :attr:`time_jumps`, with a warning); each of them counts as
+        ``odom_out_of_order``.
 
         :returns: None when accepted, else the reason it was dropped
             (``'odom_not_finite'``, ``'odom_out_of_order'``).
@@ -241,18 +289,17 @@ class Mapper:
                 f'odometry jumped to ({x:.3f}, {y:.3f}) at t={stamp:.3f}: '
                 f'more than size/2 = {0.5 * self.grid.size:g} m in one message; grid reset '
                 f'({self.resets} reset(s) so far)')
-            self.grid.place(x, y)
-            self.sonar.set_window(*self.grid.window)
-            self._centre_stamp = stamp
+            self._place(x, y, stamp)
             outcome = None
         elif outcome is not None:
             self.counts[outcome] += 1
+            if outcome == 'odom_out_of_order' and self._went_back(stamp):
+                self._start_afresh(stamp)
+                return self.add_odometry(stamp, x, y, yaw)
             return outcome
+        self._back_in_time.clear()
         if not self._placed:
-            self.grid.place(x, y)
-            self.sonar.set_window(*self.grid.window)
-            self._placed = True
-            self._centre_stamp = stamp
+            self._place(x, y, stamp)
         elif self.grid.centre_on(x, y) != (0, 0):
             # Odometry comes in stamp order: the newest pose (or a correction of
             # it at the same stamp) is where the robot is, so the window follows
@@ -262,6 +309,60 @@ class Mapper:
         self.counts['odom'] += 1
         self._seen(stamp)
         return None
+
+    def _place(self, x: float, y: float, stamp: float) -> None:
+        # A fresh grid centred on (x, y), following the poses from `stamp` on.
+        self.grid.place(x, y)
+        self.sonar.set_window(*self.grid.window)
+        self._placed = True
+        self._centre_stamp = stamp
+
+    def _went_back(self, stamp: float) -> bool:
+        # Whether odometry at `stamp` confirms that time went back (TIME_JUMP_BACK).
+        latest = self.odometry.latest
+        streak = self._back_in_time
+        if latest is None or latest[0] - stamp <= TIME_JUMP_BACK:
+            streak.clear()
+            return False
+        if streak and stamp < streak[-1]:
+            streak.clear()
+        streak.append(stamp)
+        return len(streak) >= TIME_JUMP_CONFIRM
+
+    def _start_afresh(self, stamp: float) -> None:
+        # Time went back: an empty grid and odometry (the counts are kept).
+        back = self.odometry.latest[0] - self._back_in_time[0]
+        self.time_jumps += 1
+        self.on_warning(
+            f'odometry went back in time by {back:.3f} s ({TIME_JUMP_CONFIRM} messages in a '
+            'row: a bag replayed in a loop, or a restarted clock): started a fresh grid')
+        self._back_in_time.clear()
+        self.odometry.clear()
+        self.grid.clear()
+        self._placed = False
+        self._centre_stamp = -math.inf
+        self.last_stamp = None
+
+    def with_config(self, config: MapperConfig) -> Mapper:
+        """
+        Give a new mapper for ``config`` that goes on from this one's odometry.
+
+        The grid is fresh (centred on the last pose); the counts, resets and
+        time jumps and the odometry history carry over, with ``config``'s
+        tolerance.
+        """
+        fresh = Mapper(config, on_warning=self.on_warning)
+        fresh.counts, fresh.resets, fresh.time_jumps = self.counts, self.resets, self.time_jumps
+        latest = self.odometry.latest
+        if latest is not None:
+            history = self.odometry
+            history.tolerance = fresh.odometry.tolerance
+            history.jump = fresh.odometry.jump
+            fresh.odometry = history
+            stamp, (x, y, _) = latest
+            fresh._place(x, y, stamp)
+            fresh._seen(stamp)
+        return fresh
 
     def add_range(self, stamp: float, sensor: int, range_: float, *, field_of_view: float,
                   min_range: float, max_range: float) -> str:

@@ -31,19 +31,17 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
-from dyngrid_ros.mapper import APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_OUTCOMES
-from dyngrid_ros.odometry import odometry_yaw
+from dyngrid_ros.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
+                                ODOM_OUTCOMES)
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.ros_params import (describe, parameter_lines, plain as _plain, refusal,
-                                    ros_value as _ros_value, run_node,
-                                    stamp_seconds as _stamp_seconds, StartupError,
+from dyngrid_ros.ros_params import (declare_parameters, parameter_lines, plain as _plain,
+                                    run_node, stamp_seconds as _stamp_seconds, StartupError,
                                     WarningThrottle)
 from dyngrid_ros.rosaria import cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS, CloudError
 from dyngrid_ros.rules import warm_up
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -64,21 +62,12 @@ WARN_PERIOD = 5.0
 SILENT_AFTER = 1.0
 #: Period of ``/diagnostics`` (seconds, steady clock).
 DIAGNOSTICS_PERIOD = 1.0
-#: Odometry stamped this much (s) after the node's clock is dropped: accepting it
-#: would make every later message look out of order (the offline replay does the same).
-FUTURE_LIMIT = ODOM_FUTURE_LIMIT
-#: Odometry this much (s) older than the last one, :data:`TIME_JUMP_CONFIRM`
-#: messages in a row, means time went back (a bag replayed in a loop, a restarted
-#: simulator): the node starts afresh. A single such message is dropped.
-TIME_JUMP_BACK = 1.0
-TIME_JUMP_CONFIRM = 3
-
 #: Why a message was dropped, for the warnings.
 _WHY = dict(DROPPED, **{
     'odom_not_finite': 'the pose holds NaN or infinity',
     'odom_out_of_order': 'its stamp is older than the last odometry',
     'odom_bad_quaternion': 'the orientation quaternion is not finite or is zero',
-    'odom_future': f'its stamp is more than {FUTURE_LIMIT:g} s after the clock of the node',
+    'odom_future': f'its stamp is more than {ODOM_FUTURE_LIMIT:g} s after the clock of the node',
 })
 
 
@@ -115,9 +104,11 @@ class MapperNode(Node):
     """
 
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        # Every given parameter declared as given, to be read and checked (ros_params).
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
-            self._declare_parameters()
+            unknown = self._declare_parameters()
             self.config = MapperConfig.from_parameters(self._parameter_values())
             self._cloud_values = self._cloud_parameter_values()
             self._converter = cloud_converter_from_parameters(
@@ -128,14 +119,12 @@ class MapperNode(Node):
         except StartupError:
             self.destroy_node()
             raise
-        self._warn_unknown_overrides()
+        self._warn_unknown(unknown)
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         # The rule's compiled kernels, before the first reading.
         kernels_s = warm_up(self.config.rule, self.config.rule_params)
         self._pending: MapperConfig | None = None
         self._fresh_grids = 0
-        self._time_jumps = 0
-        self._back_in_time: list[float] = []
 
         # Bookkeeping for diagnostics and throttled warnings.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -171,20 +160,11 @@ class MapperNode(Node):
 
     # -- parameters -------------------------------------------------------
 
-    def _declare_parameters(self) -> None:
-        overrides = getattr(self, '_parameter_overrides', {})
-        for name, info in {**NODE_PARAMETERS, **CLOUD_NODE_PARAMETERS}.items():
-            kind, default, spec = info[0], info[1], info[2]
-            descriptor = describe(name, kind, default, spec)
-            try:
-                self.declare_parameter(name, _ros_value(descriptor.type, default), descriptor)
-            except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-                given = overrides.get(name)
-                value = given.value if given is not None else default
-                raise StartupError(
-                    self._refusal(name, _plain(value), kind, spec, descriptor, error)) from None
-
-    _refusal = staticmethod(refusal)
+    def _declare_parameters(self) -> list[str]:
+        declared = {name: (info.kind, info.default, info.spec)
+                    for name, info in NODE_PARAMETERS.items()}
+        declared.update(CLOUD_NODE_PARAMETERS)
+        return declare_parameters(self, declared)
 
     def _parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
@@ -192,10 +172,7 @@ class MapperNode(Node):
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
 
-    def _warn_unknown_overrides(self) -> None:
-        overrides = getattr(self, '_parameter_overrides', {})
-        unknown = sorted(n for n in overrides if not self.has_parameter(n)
-                         and not n.startswith('qos_overrides.'))
+    def _warn_unknown(self, unknown: list[str]) -> None:
         if unknown:
             self.get_logger().warning(
                 'ignoring unknown parameter(s): ' + ', '.join(unknown)
@@ -267,7 +244,7 @@ class MapperNode(Node):
                         config.odom_tolerance, config.sonar, config.sensors]:
             why = ('new rule or grid geometry' if old.needs_fresh_grid(config)
                    else 'pipeline rebuilt for the new sonar, ring or odometry parameters')
-            self._fresh_mapper(keep_odometry=True)
+            self._fresh_mapper()
             self._rebuild_converter()
             self._fresh_grids += 1
             self.get_logger().info(
@@ -281,21 +258,10 @@ class MapperNode(Node):
                 or old.forgetting_period != config.forgetting_period):
             self._start_timers()
 
-    def _fresh_mapper(self, *, keep_odometry: bool) -> None:
-        """Replace the pipeline by a new one for :attr:`config`, keeping the counts."""
-        old = self.mapper
-        fresh = Mapper(self.config, on_warning=self._pipeline_warning)
+    def _fresh_mapper(self) -> None:
+        """Replace the pipeline by a new one for :attr:`config`, going on from its odometry."""
+        self.mapper = self.mapper.with_config(self.config)
         warm_up(self.config.rule, self.config.rule_params)
-        fresh.counts = old.counts
-        fresh.resets = old.resets
-        latest = old.odometry.latest if keep_odometry else None
-        if latest is not None:
-            history = old.odometry
-            history.tolerance = fresh.odometry.tolerance
-            history.jump = fresh.odometry.jump
-            fresh.odometry = history
-            fresh.add_odometry(latest[0], *latest[1])
-        self.mapper = fresh
 
     def _pipeline_warning(self, text: str) -> None:
         self.get_logger().warning(text)
@@ -411,58 +377,29 @@ class MapperNode(Node):
 
     def _on_odometry(self, msg: Odometry) -> None:
         pose = msg.pose.pose
-        q = pose.orientation
-        yaw = odometry_yaw(q.x, q.y, q.z, q.w)      # as the offline replay takes it
-        if yaw is None:
-            self._drop_odometry('odom_bad_quaternion', msg)
-            return
-        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-        if abs(norm - 1.0) > 1e-3:
-            self._node_counts['odom_normalised'] += 1
-            self._throttled('odom_normalised',
-                            f'normalised an odometry quaternion of norm {norm:.6g}')
-        stamp = _stamp_seconds(msg.header.stamp)
+        p, q = pose.position, pose.orientation
         now = self.get_clock().now().nanoseconds * 1e-9
-        if now > 0.0 and stamp > now + FUTURE_LIMIT:
-            self._drop_odometry('odom_future', msg)
-            return
+        mapper = self.mapper
+        counts = mapper.counts
+        normalised, time_jumps = counts['odom_normalised'], mapper.time_jumps
         try:
-            reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
-            if reason is None:
-                self._back_in_time.clear()
-            elif reason == 'odom_out_of_order' and self._went_back(stamp):
-                back = self.mapper.odometry.latest[0] - self._back_in_time[0]
-                self.get_logger().warning(
-                    f'odometry went back in time by {back:.3f} s '
-                    f'({TIME_JUMP_CONFIRM} messages in a row: a bag replayed in a loop, or a '
-                    'restarted clock): started a fresh grid')
-                self._back_in_time.clear()
-                self._fresh_mapper(keep_odometry=False)
-                self._time_jumps += 1
-                self._newest = None
-                reason = self.mapper.add_odometry(stamp, pose.position.x, pose.position.y, yaw)
+            reason = mapper.add_odometry_message(
+                _stamp_seconds(msg.header.stamp), p.x, p.y, q.x, q.y, q.z, q.w,
+                clock=now if now > 0.0 else None)
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             self._node_counts['odom_error'] += 1
             self._throttled('odom_error', f'odometry raised {type(error).__name__}: {error}')
             return
+        if mapper.time_jumps != time_jumps:
+            self._newest = None             # a fresh grid: no reading applied to it yet
+        if counts['odom_normalised'] != normalised:
+            norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+            self._throttled('odom_normalised',
+                            f'normalised an odometry quaternion of norm {norm:.6g}')
         if reason is not None:
-            self._drop_odometry(reason, msg, counted=True)
+            self._drop_odometry(reason, msg)
 
-    def _went_back(self, stamp: float) -> bool:
-        """Whether odometry at ``stamp`` confirms that time went back (see TIME_JUMP_BACK)."""
-        latest = self.mapper.odometry.latest
-        streak = self._back_in_time
-        if latest is None or latest[0] - stamp <= TIME_JUMP_BACK:
-            streak.clear()
-            return False
-        if streak and stamp < streak[-1]:
-            streak.clear()
-        streak.append(stamp)
-        return len(streak) >= TIME_JUMP_CONFIRM
-
-    def _drop_odometry(self, reason: str, msg: Odometry, *, counted: bool = False) -> None:
-        if not counted:
-            self._node_counts[reason] += 1
+    def _drop_odometry(self, reason: str, msg: Odometry) -> None:
         p = msg.pose.pose
         self._throttled(
             reason,
@@ -540,7 +477,7 @@ class MapperNode(Node):
             values += [(f'cloud.{k}', n) for k, n in stats.dropped().items()]
             if self._node_counts.get('cloud_unreadable'):
                 values.append(('cloud.unreadable', self._node_counts['cloud_unreadable']))
-        odometry = {k: counts[k] for k in ODOM_OUTCOMES if counts.get(k)}
+        odometry = {k: counts[k] for k in ODOM_OUTCOMES + ODOM_NOTES if counts.get(k)}
         odometry.update((k, n) for k, n in self._node_counts.items()
                         if k.startswith('odom') and n)
         values.append(('odometry accepted', odometry.pop('odom', 0)))
@@ -550,7 +487,7 @@ class MapperNode(Node):
         values += [
             ('grid resets by odometry jumps', mapper.resets),
             ('fresh grids by parameter changes', self._fresh_grids),
-            ('fresh grids by time going back', self._time_jumps),
+            ('fresh grids by time going back', mapper.time_jumps),
             ('update time per reading mean (ms)', self._update_stats.mean_ms()),
             ('update time per reading max (ms)', self._update_stats.peak_ms()),
             ('publish time mean (ms)', self._publish_stats.mean_ms()),

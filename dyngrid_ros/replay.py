@@ -8,11 +8,10 @@ Messages are taken in the bag's order (log time, the order in which
 
 - ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_range(header stamp,
   i, range, field_of_view=, min_range=, max_range=)``;
-- ``nav_msgs/msg/Odometry``: ``add_odometry(header stamp, x, y, yaw)`` with the
-  yaw of the normalised orientation quaternion; as the node, a message whose
-  quaternion is zero or not finite, or whose stamp is more than
-  :data:`~dyngrid_ros.mapper.ODOM_FUTURE_LIMIT` after its log time (the clock),
-  is dropped and counted instead (``odom_bad_quaternion``, ``odom_future``);
+- ``nav_msgs/msg/Odometry``: ``add_odometry_message(header stamp, x, y, qx, qy,
+  qz, qw, clock=log time)``, as the node calls it with its clock (a bad
+  quaternion, a stamp far ahead of the clock, time going back: the mapper's
+  policy, one copy for both);
 - a RosAria sonar cloud (``sensor_msgs/msg/PointCloud`` or ``PointCloud2``
   on :attr:`TopicPlan.cloud`, as ROS 1 Pioneer logs hold it): first turned
   into one Range message per transducer by
@@ -53,8 +52,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
-from dyngrid_ros.mapper import APPLIED, Mapper, ODOM_FUTURE_LIMIT
-from dyngrid_ros.odometry import odometry_yaw, yaw_from_quaternion
+from dyngrid_ros.mapper import APPLIED, Mapper
+from dyngrid_ros.odometry import yaw_from_quaternion
 from dyngrid_ros.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format
 from dyngrid_ros.rosaria_log import expand_clouds
 import numpy as np
@@ -422,7 +421,6 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     odom_topic = plan.odom
     truth_topic = plan.truth
     forget_ns = int(round(config.forgetting_period * 1e9))
-    future_ns = int(ODOM_FUTURE_LIMIT * 1e9)
     publish_ns = int(round(1e9 / config.publish_rate))
     checked: set[str] = set()
     timers: _Timers | None = None
@@ -431,7 +429,7 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     n_range = n_odom = 0
     count = 0
     last_ns = 0
-    add_range = mapper.add_range
+    add_range, add_odometry = mapper.add_range, mapper.add_odometry_message
     applied = frozenset(APPLIED)
     for topic, log_ns, msg in messages:
         if topic not in checked:
@@ -470,15 +468,8 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
             if msg.__class__ is not tuple:
                 msg = _odometry_fields(msg)
             stamp, x, y, qx, qy, qz, qw = msg
-            # As the node: a bad quaternion is dropped, and so is a stamp far
-            # ahead of the clock (the log time), which would stall the odometry.
-            yaw = odometry_yaw(qx, qy, qz, qw)
-            if yaw is None:
-                mapper.counts['odom_bad_quaternion'] += 1
-            elif stamp > log_ns + future_ns:
-                mapper.counts['odom_future'] += 1
-            elif mapper.add_odometry(stamp * 1e-9, x, y, yaw) is None:
-                pose = (x, y, yaw)
+            if add_odometry(stamp * 1e-9, x, y, qx, qy, qz, qw, clock=log_ns * 1e-9) is None:
+                pose = mapper.pose
             n_odom += 1
         elif topic == truth_topic:
             yield TruthFrame(log_ns, truth_grid(msg), pose)

@@ -23,12 +23,13 @@ from dyngrid_ros.params import ParamError, ParamSpec
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
 from rclpy.executors import ExternalShutdownException
 
-__all__ = ['StartupError', 'TYPE_WORDS', 'describe', 'missing_params_file', 'parameter_lines',
-           'plain', 'refusal', 'ros_type', 'ros_value', 'run_node', 'stamp_seconds',
-           'WarningThrottle']
+__all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
+           'missing_params_file', 'parameter_lines', 'plain', 'refusal', 'ros_type',
+           'ros_value', 'run_node', 'stamp_seconds', 'WarningThrottle']
 
 
 class StartupError(Exception):
@@ -133,6 +134,41 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
         except ParamError as refused:
             return str(refused)
     return f'{name}={value!r} is not allowed: {error}'
+
+
+#: Parameters rclpy declares on every node itself.
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]
+                       ) -> list[str]:
+    """
+    Declare a node's parameters ``name -> (kind, default, spec)`` with their descriptors.
+
+    The node is built with ``automatically_declare_parameters_from_overrides``,
+    so that what was given (``-p``, ``--params-file``) is there to read: each
+    of ``declared`` is declared again with its descriptor (rclpy takes the
+    given value and checks its type and range), the rest is undeclared.
+
+    :returns: The names given that are none of ``declared`` nor rclpy's own
+        (``qos_overrides.*`` left out), to warn about.
+    :raises StartupError: for a given value that rclpy refuses, naming it.
+    """
+    given = node.get_parameters_by_prefix('')
+    for name, (kind, default, spec) in declared.items():
+        descriptor = describe(name, kind, default, spec)
+        if name in given:
+            node.undeclare_parameter(name)
+        try:
+            node.declare_parameter(name, ros_value(descriptor.type, default), descriptor)
+        except (InvalidParameterTypeException, InvalidParameterValueException) as error:
+            value = given[name].value if name in given else default
+            raise StartupError(
+                refusal(name, plain(value), kind, spec, descriptor, error)) from None
+    unknown = sorted(n for n in given if n not in declared and n not in RCLPY_PARAMETERS)
+    for name in unknown:
+        node.undeclare_parameter(name)
+    return [n for n in unknown if not n.startswith('qos_overrides.')]
 
 
 def parameter_lines(declared: Mapping[str, tuple[Any, Any, ParamSpec]]) -> list[str]:

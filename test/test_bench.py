@@ -45,12 +45,18 @@ def test_missed_targets_names_each_figure_on_the_wrong_side():
         'majority publish_us=501 (target <= 500)']
 
 
-def test_bench_table_says_which_targets_it_missed(capsys):
-    assert main(['bench', '--rules', 'probabilistic', '--readings', '100']) == 0
-    out = capsys.readouterr().out
-    assert 'probabilistic' in out and 'targets:' in out
-    last = out.strip().splitlines()[-1]
-    missed = [part.split()[1].split('=')[0] for part in last[len('missed: '):].split('; ')
-              ] if last.startswith('missed: ') else []
-    assert last == 'all targets met' or missed
-    assert set(missed) <= set(TARGETS)
+def test_bench_table_says_which_targets_it_missed(capsys, monkeypatch):
+    # Real figures of one rule, with one of them put past its target: the
+    # table's last line names exactly that one; within every target, it says so.
+    import dyngrid_ros.tools.bench as bench
+
+    figures = bench_rule('probabilistic', readings=100, rounds=1)
+    within = dict(figures, **{key: value for key, (_, value) in TARGETS.items()})
+    for given, last in ((within, 'all targets met'),
+                        (dict(within, publish_us=501.0),
+                         'missed: probabilistic publish_us=501 (target <= 500)')):
+        monkeypatch.setattr(bench, 'bench_rule', lambda name, **kwargs: dict(given))
+        assert main(['bench', '--rules', 'probabilistic', '--readings', '100']) == 0
+        out = capsys.readouterr().out
+        assert 'probabilistic' in out and 'targets:' in out
+        assert out.strip().splitlines()[-1] == last

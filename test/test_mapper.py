@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from dyngrid_ros.config import MapperConfig
-from dyngrid_ros.mapper import APPLIED, DROPPED, GridMessage, Mapper
+from dyngrid_ros.mapper import APPLIED, DROPPED, GridMessage, Mapper, TIME_JUMP_CONFIRM
 from dyngrid_ros.ring import PIONEER_16, SensorPose
 from dyngrid_ros.rules import CELL_RULES
 from dyngrid_ros.sonar import SonarParams
@@ -223,6 +223,57 @@ def test_bad_odometry_is_refused_and_counted():
     assert mapper.add_odometry(0.5, 0.0, 0.0, 0.0) == 'odom_out_of_order'
     assert mapper.counts['odom_not_finite'] == 2 and mapper.counts['odom_out_of_order'] == 1
     assert mapper.pose == (0.0, 0.0, 0.0) and mapper.dropped == 0
+
+
+def test_odometry_messages_as_they_come():
+    # The quaternion's yaw, normalised; bad quaternions and stamps far ahead of the clock dropped.
+    mapper = Mapper(MapperConfig())
+    half = 0.5 * math.pi / 2
+    assert mapper.add_odometry_message(1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0) == 'odom_bad_quaternion'
+    assert mapper.add_odometry_message(1.0, 0.5, 0.0, 0.0, 0.0, math.nan, 1.0,
+                                       clock=0.0) == 'odom_bad_quaternion'
+    assert mapper.add_odometry_message(11.5, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0,
+                                       clock=1.0) == 'odom_future'
+    assert mapper.pose is None
+    assert mapper.add_odometry_message(1.0, 0.5, 0.0, 0.0, 0.0, 2 * math.sin(half),
+                                       2 * math.cos(half), clock=1.0) is None
+    assert mapper.pose.x == 0.5 and mapper.pose.yaw == pytest.approx(math.pi / 2)
+    assert mapper.add_odometry_message(10.9, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, clock=1.0) is None
+    counts = mapper.counts
+    assert (counts['odom_bad_quaternion'], counts['odom_future'], counts['odom_normalised'],
+            counts['odom']) == (2, 1, 1, 2)
+
+
+def test_time_going_back_starts_afresh():
+    # One message from the past is dropped; TIME_JUMP_CONFIRM in a row start a fresh grid.
+    warnings = []
+    config = MapperConfig(sensors=FRONT, sonar_topics=('s',))
+    mapper = Mapper(config, on_warning=warnings.append)
+    mapper.add_odometry(100.0, 0.0, 0.0, 0.0)
+    assert mapper.add_range(100.0, 0, 2.0, **LIMITS) == 'echo'
+    assert mapper.add_odometry(50.0, 0.5, 0.0, 0.0) == 'odom_out_of_order'
+    assert mapper.add_odometry(100.5, 0.0, 0.0, 0.0) is None        # the streak is broken
+    assert (mapper.occupancy().data >= 0).any() and mapper.time_jumps == 0
+    for k in range(TIME_JUMP_CONFIRM):
+        outcome = mapper.add_odometry(10.0 + k, 0.25, 0.0, 0.0)
+    assert outcome is None and mapper.time_jumps == 1
+    assert 'went back in time' in warnings[-1]
+    assert mapper.pose.x == 0.25 and (mapper.occupancy().data == -1).all()
+    assert mapper.counts['odom_out_of_order'] == 1 + TIME_JUMP_CONFIRM
+    assert mapper.add_range(10.0 + TIME_JUMP_CONFIRM - 1, 0, 2.0, **LIMITS) == 'echo'
+    assert mapper.add_range(11.0 + TIME_JUMP_CONFIRM, 0, 2.0, **LIMITS) == 'too_new'
+
+
+def test_a_new_config_goes_on_from_the_odometry():
+    mapper = one_sensor('differential')
+    mapper.add_odometry(0.5, 1.0, 0.0, 0.0)
+    mapper.add_range(0.5, 0, 2.0, **LIMITS)
+    fresh = mapper.with_config(MapperConfig(rule='majority', size=8.0, sensors=FRONT,
+                                            sonar_topics=('sonar',), sonar=mapper.config.sonar))
+    assert fresh.config.rule == 'majority' and (fresh.occupancy().data == -1).all()
+    assert fresh.counts == mapper.counts and fresh.pose == mapper.pose
+    assert fresh.add_range(0.5, 0, 2.0, **LIMITS) == 'echo'
+    assert fresh.counts['echo'] == 2
 
 
 def test_forget_clear_and_the_message_shape():

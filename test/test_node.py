@@ -718,11 +718,16 @@ def test_malformed_messages_in_process(context):
         node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.5))
         now -= 100 * 10**9
         node._on_odometry(odom((0.0, 0.0, 0.0, 1.0)))
-        assert node.mapper.pose.x == 0.5 and node._time_jumps == 0
+
+        def time_jumps() -> str:
+            values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
+            return values['fresh grids by time going back']
+
+        assert node.mapper.pose.x == 0.5 and time_jumps() == '0'
         for _ in range(2):
             now += 10**8
             node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.25))
-        assert node.mapper.pose.x == 0.25 and node._time_jumps == 1
+        assert node.mapper.pose.x == 0.25 and time_jumps() == '1'
         assert node.mapper.counts['odom_out_of_order'] == 3   # the third confirmed it
         sensors = node.diagnostics().status[1:]
         assert len(sensors) == 16

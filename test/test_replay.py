@@ -28,8 +28,9 @@ class RecordingMapper:
         self.calls.append(('range', stamp, sensor, range_, field_of_view, min_range, max_range))
         return 'echo'
 
-    def add_odometry(self, stamp, x, y, yaw):
-        self.calls.append(('odom', stamp, x, y, yaw))
+    def add_odometry_message(self, stamp, x, y, qx, qy, qz, qw, *, clock=None):
+        self.calls.append(('odom', stamp, x, y, (qx, qy, qz, qw), clock))
+        self.pose = (x, y, 0.0)
         return None
 
     def forget(self):
@@ -93,7 +94,7 @@ def test_a_message_at_a_deadline_is_applied_before_that_deadline_fires():
     assert [c[0] for c in mapper.calls] == ['odom', 'odom', 'range', 'publish']
 
 
-def test_readings_go_to_the_sensor_of_their_topic_and_yaw_comes_from_the_quaternion():
+def test_readings_go_to_the_sensor_of_their_topic_and_odometry_as_it_comes():
     config = MapperConfig.from_parameters({'sonar_topics': ['front', '/robot/back'],
                                            'sensor_x': [0.1, -0.1], 'sensor_y': [0.0, 0.0],
                                            'sensor_yaw': [0.0, math.pi],
@@ -109,7 +110,9 @@ def test_readings_go_to_the_sensor_of_their_topic_and_yaw_comes_from_the_quatern
     mapper = RecordingMapper()
     list(replay_messages(messages, config, plan=plan, mapper=mapper))
     odom, back, front = mapper.calls
-    assert odom[2:4] == (1.0, 2.0) and odom[4] == pytest.approx(2.5)
+    # The pose as it comes, with the log time as the clock (the mapper's policy decides).
+    assert odom[2:4] == (1.0, 2.0) and odom[5] == pytest.approx(t / SEC)
+    assert odom[4] == pytest.approx((0.0, 0.0, math.sin(1.25), math.cos(1.25)))
     assert back[2] == 1 and back[3:] == pytest.approx((1.5, 0.3, 0.2, 4.0))
     assert front[2] == 0 and front[1] == pytest.approx((t + 2) / SEC)
 
