@@ -48,9 +48,10 @@ timer's time as its own time (:attr:`MapFrame.stamp_ns`, the log time).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
+from dyngrid_ros.bagio import bag_info, BagError, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.mapper import APPLIED, Mapper
 from dyngrid_ros.odometry import yaw_from_quaternion
@@ -59,8 +60,8 @@ from dyngrid_ros.rosaria_log import expand_clouds
 import numpy as np
 
 __all__ = ['MapFrame', 'RANGE_TYPE', 'ODOMETRY_TYPE', 'GRID_TYPE', 'ReadingFrame', 'ReplayError',
-           'TruthFrame', 'TruthGrid', 'TopicPlan', 'load_messages', 'replay', 'replay_messages',
-           'resolve_topic']
+           'StageTimer', 'TruthFrame', 'TruthGrid', 'TopicPlan', 'load_messages', 'replay',
+           'replay_messages', 'resolve_topic']
 
 RANGE_TYPE = 'sensor_msgs/msg/Range'
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
@@ -115,11 +116,53 @@ class MapFrame:
     header_ns: int
 
 
-def _publish(mapper: Mapper, stamp_ns: int, newest_ns: int | None,
+class StageTimer:
+    """
+    Seconds spent in each stage of a replay, added up by label (``--bench --stages``).
+
+    The replay times its own calls with it: ``read bag`` (reading and
+    deserialising), ``readings`` (the cone and the rule's update of every
+    reading), ``odometry + scroll``, ``publish``, ``forgetting``; the caller
+    adds its own (``dyngrid process``: ``write bag``). Each timed call costs a
+    few hundred nanoseconds more.
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def timed(self, label: str, function: Callable[..., Any]) -> Callable[..., Any]:
+        """Give ``function`` with its time added to ``label``."""
+        seconds, clock = self.seconds, time.perf_counter
+        seconds.setdefault(label, 0.0)
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            start = clock()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                seconds[label] += clock() - start
+        return call
+
+    def timed_items(self, label: str, items: Iterable[Any]) -> Iterator[Any]:
+        """Give ``items`` with the time of getting each added to ``label``."""
+        seconds, clock = self.seconds, time.perf_counter
+        seconds.setdefault(label, 0.0)
+        items = iter(items)
+        while True:
+            start = clock()
+            try:
+                item = next(items)
+            except StopIteration:
+                seconds[label] += clock() - start
+                return
+            seconds[label] += clock() - start
+            yield item
+
+
+def _publish(occupancy: Callable[[], Any], stamp_ns: int, newest_ns: int | None,
              pose: tuple[float, float, float] | None) -> MapFrame:
     # As the node: centred on the latest odometry, stamped with the newest reading.
-    return MapFrame(stamp_ns, mapper.occupancy(), pose,
-                    stamp_ns if newest_ns is None else newest_ns)
+    return MapFrame(stamp_ns, occupancy(), pose, stamp_ns if newest_ns is None else newest_ns)
 
 
 @dataclass(frozen=True)
@@ -296,7 +339,7 @@ def _span(names: Sequence[str]) -> str:
 
 
 def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any:
-    """Check the bag's topics against ``plan`` and open it for reading."""
+    """Check the bag's topics against ``plan`` and open it (or read an open Bag)."""
     info = info if info is not None else bag_info(path)
     topics = info['topics']
     plan.check({t: normalize_type(v['type']) for t, v in topics.items()},
@@ -307,18 +350,16 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
         optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
-    # Ranges and odometry come as the few fields the mapper takes (see replay_messages).
-    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional, fields=FIELDS)
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
 
 
 def _range_fields(msg: Any) -> tuple[int, float, float, float, float]:
-    # As bagio.range_fields reads them from the bytes.
+    # What the mapper takes of a Range message (a cloud's readings come as these).
     return (_stamp_ns(msg.header), float(msg.range), float(msg.field_of_view),
             float(msg.min_range), float(msg.max_range))
 
 
 def _odometry_fields(msg: Any) -> tuple[int, float, float, float, float, float, float]:
-    # As bagio.odometry_fields reads them from the bytes.
     p = msg.pose.pose
     q = p.orientation
     return (_stamp_ns(msg.header), float(p.position.x), float(p.position.y), float(q.x),
@@ -348,14 +389,16 @@ def _expanded(messages: Iterable[tuple[str, int, Any]], plan: TopicPlan
 def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
            progress: Callable[[int], None] | None = None,
            mapper: Mapper | None = None, info: dict[str, Any] | None = None,
-           readings: bool = False) -> Iterator[MapFrame | TruthFrame | ReadingFrame]:
+           readings: bool = False, timer: StageTimer | None = None,
+           ) -> Iterator[MapFrame | TruthFrame | ReadingFrame]:
     """
-    Replay the bag at ``path`` through a new mapper built from ``config``.
+    Replay the bag at ``path`` (or an open :class:`~dyngrid_ros.bagio.Bag`) through a mapper.
 
     Yields a :class:`MapFrame` for every publish and a :class:`TruthFrame`
     for every ground-truth message, in time order, and with ``readings`` a
     :class:`ReadingFrame` for every sonar reading. ``info`` is the bag's
-    :func:`~dyngrid_ros.bagio.bag_info`, if already known.
+    :func:`~dyngrid_ros.bagio.bag_info`, if already known; ``timer`` a
+    :class:`StageTimer` to time the stages with (see :func:`replay_messages`).
 
     :raises BagError: for a bad bag (:class:`ReplayError`, a subclass, for
         missing topics or topics of the wrong type).
@@ -363,7 +406,7 @@ def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
     plan = plan or TopicPlan.from_config(config)
     with _open(path, plan, info) as messages:
         yield from replay_messages(messages, config, plan=plan, progress=progress,
-                                   mapper=mapper, readings=readings)
+                                   mapper=mapper, readings=readings, timer=timer)
 
 
 class _Timers:
@@ -396,27 +439,36 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
                     plan: TopicPlan | None = None,
                     progress: Callable[[int], None] | None = None,
                     mapper: Mapper | None = None, readings: bool = False,
+                    timer: StageTimer | None = None,
                     ) -> Iterator[MapFrame | TruthFrame | ReadingFrame]:
     """
     Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
 
-    ``msg`` is a message, or for a range or odometry what
-    :func:`~dyngrid_ros.bagio.range_fields` or
-    :func:`~dyngrid_ros.bagio.odometry_fields` read from its bytes.
+    ``msg`` is a message, or for a range the tuple ``(stamp_ns, range,
+    field_of_view, min_range, max_range)`` (a RosAria cloud's readings come so).
 
     :param progress: Called with the log time of every 1000th message.
     :param mapper: The mapper to feed (a new one from ``config`` by default);
         after the generator is exhausted it holds the final state and counts.
     :param readings: Also yield a :class:`ReadingFrame` after every sonar
         reading (for the echo test).
+    :param timer: Time the stages with this :class:`StageTimer`.
     :raises ReplayError: if a topic carries the wrong message type, or when
         the log has no odometry or no sonar message at all
         (:class:`~dyngrid_ros.rosaria.CloudError` for a cloud that cannot be
         read or a log of clouds that does not fit the ring).
     """
     plan = plan or TopicPlan.from_config(config)
-    messages = _expanded(messages, plan)
     mapper = mapper if mapper is not None else Mapper(config)
+    add_range, add_odometry = mapper.add_range, mapper.add_odometry_message
+    occupancy, forget = mapper.occupancy, mapper.forget
+    if timer is not None:
+        messages = timer.timed_items('read bag', messages)
+        add_range = timer.timed('readings', add_range)
+        add_odometry = timer.timed('odometry + scroll', add_odometry)
+        occupancy = timer.timed('publish', occupancy)
+        forget = timer.timed('forgetting', forget)
+    messages = _expanded(messages, plan)
     sonars = plan.sonars
     odom_topic = plan.odom
     truth_topic = plan.truth
@@ -429,7 +481,6 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     n_range = n_odom = 0
     count = 0
     last_ns = 0
-    add_range, add_odometry = mapper.add_range, mapper.add_odometry_message
     applied = frozenset(APPLIED)
     for topic, log_ns, msg in messages:
         if topic not in checked:
@@ -446,9 +497,9 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         if timers.next_ns < log_ns:
             for deadline in timers.due(log_ns, inclusive=False):
                 if deadline is None:
-                    mapper.forget()
+                    forget()
                 else:
-                    yield _publish(mapper, deadline, newest, pose)
+                    yield _publish(occupancy, deadline, newest, pose)
         last_ns = log_ns
         sensor = sonars.get(topic)
         if sensor is not None:
@@ -465,9 +516,7 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
                                    outcome)
             n_range += 1
         elif topic == odom_topic:
-            if msg.__class__ is not tuple:
-                msg = _odometry_fields(msg)
-            stamp, x, y, qx, qy, qz, qw = msg
+            stamp, x, y, qx, qy, qz, qw = _odometry_fields(msg)
             if add_odometry(stamp * 1e-9, x, y, qx, qy, qz, qw, clock=log_ns * 1e-9) is None:
                 pose = mapper.pose
             n_odom += 1
@@ -479,9 +528,9 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     # The clock stops at the last message: the deadlines up to it still fire.
     for deadline in (timers.due(last_ns, inclusive=True) if timers is not None else ()):
         if deadline is None:
-            mapper.forget()
+            forget()
         else:
-            yield _publish(mapper, deadline, newest, pose)
+            yield _publish(occupancy, deadline, newest, pose)
     if n_odom == 0:
         raise ReplayError(f'no odometry messages on {odom_topic}')
     if n_range == 0:

@@ -7,10 +7,9 @@ from pathlib import Path
 import re
 import shutil
 
-from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, FIELDS, MAP_QOS,
-                               normalize_topic, normalize_type, ns_to_stamp, OCCUPANCY_GRID,
-                               occupancy_grid_cdr, occupancy_grid_msg, ODOMETRY, odometry_fields,
-                               odometry_msg, RANGE, range_fields, range_msg, read_messages,
+from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, MAP_QOS, normalize_topic,
+                               normalize_type, OCCUPANCY_GRID, occupancy_grid_msg, ODOMETRY,
+                               odometry_msg, open_bag, RANGE, range_msg, read_messages,
                                SENSOR_QOS, stamp_to_ns, TYPESTORE)
 from hypothesis import given, settings, strategies as st
 from mcap.reader import make_reader
@@ -213,77 +212,36 @@ def test_compression_makes_bags_smaller(tmp_path):
         assert all(_same(x[2], y[2]) for x, y in zip(a, b))
 
 
-def _through_rosbags(monkeypatch) -> None:
-    # Every bag opened by rosbags, as before the direct MCAP reader.
-    import dyngrid_ros.bagio as bagio
-    monkeypatch.setattr(bagio._McapBag, 'try_open', classmethod(lambda cls, path: None))
-
-
-def test_direct_mcap_reader_gives_what_rosbags_gives(tmp_path, monkeypatch):
-    from dyngrid_ros.bagio import _McapBag
-
+def test_one_open_bag_gives_what_the_functions_give(tmp_path):
     messages = _messages()
     path = tmp_path / 'bag'
-    with BagWriter(path, custom_data={'dyngrid.test': 'yes'}) as bag:
-        for topic in ('/odom', '/sonar_0', '/sonar_15', '/ground_truth'):
-            bag.add_topic(topic, {'/odom': ODOMETRY, '/ground_truth': OCCUPANCY_GRID}.get(
-                topic, RANGE))
-        for topic, stamp, msg in messages:
-            bag.write(topic, stamp, msg)
-    direct = _McapBag.try_open(path)
-    assert direct is not None                     # this bag is read without rosbags
-    direct.close()
-
-    def read_all() -> tuple:
-        info = bag_info(path)
-        with read_messages(path) as stream:
-            plain = list(stream)
-        with read_messages(path, {'/odom': ODOMETRY}, optional={'/sonar_0': RANGE},
-                           fields=FIELDS) as stream:
-            fields = list(stream)
-        with read_messages(path, raw=True) as stream:
-            raw = list(stream)
-        return info, plain, fields, raw
-
-    info, plain, fields, raw = read_all()
-    _through_rosbags(monkeypatch)
-    info_r, plain_r, fields_r, raw_r = read_all()
-    assert info == info_r and info['custom_data'] == {'dyngrid.test': 'yes'}
-    assert [(t, s) for t, s, _ in plain] == [(t, s) for t, s, _ in plain_r]
-    assert all(_same(a[2], b[2]) for a, b in zip(plain, plain_r))
-    assert fields == fields_r and raw == raw_r
-    assert len(plain) == len(messages) and len(fields) == 40      # 20 odometry, 20 sonar_0
+    _write(path, messages)
+    with open_bag(path) as bag:
+        info = bag.info()
+        plain = list(bag.messages())
+        raw = list(bag.messages(raw=True))                 # read twice, one open
+        with read_messages(bag, {'/odom': ODOMETRY}) as stream:
+            odometry = list(stream)
+        assert open_bag(bag) is bag
+    assert info == bag_info(path)
+    with read_messages(path) as stream:
+        assert [(t, s) for t, s, _ in stream] == [(t, s) for t, s, _ in plain]
+    assert len(plain) == len(raw) == len(messages)
+    odometry_plain = [m for m in plain if m[0] == '/odom']
+    assert [m[1] for m in odometry_plain] == [m[1] for m in odometry]
+    assert all(_same(a[2], b[2]) for a, b in zip(odometry_plain, odometry, strict=True))
 
 
-def test_direct_mcap_reader_leaves_other_bags_to_rosbags(tmp_path, good_bag):
-    from dyngrid_ros.bagio import _McapBag
-
-    path, _ = good_bag
-    # A truncated file, a bag without metadata, a sqlite3 bag: not read directly.
-    broken = tmp_path / 'broken'
-    shutil.copytree(path, broken)
-    mcap = next(broken.glob('*.mcap'))
-    mcap.write_bytes(mcap.read_bytes()[:-100])
-    bare = tmp_path / 'bare'
-    shutil.copytree(path, bare)
-    (bare / 'metadata.yaml').unlink()
-    sqlite = tmp_path / 'sqlite'
-    with Writer(sqlite, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
-        writer.add_connection('/odom', ODOMETRY, typestore=TYPESTORE)
-    for other in (broken, bare, sqlite, tmp_path / 'missing'):
-        assert _McapBag.try_open(other) is None
-
-
-def test_many_chunks_compressed_ahead_come_back_in_order(tmp_path):
+def test_many_chunks_come_back_in_order(tmp_path):
     # Grids of 40,000 cells fill a 1 MiB chunk every 26 messages: 200 of them make
-    # 8 chunks, compressed in a thread while the next ones fill; every message
-    # must come back, in order, to both readers, and the summary must count them.
+    # 8 chunks; every message must come back, in order, to both readers, and the
+    # summary must count them.
     rng = np.random.default_rng(5)
     grids = [rng.integers(-1, 101, 40_000).astype(np.int8) for _ in range(4)]
     with BagWriter(tmp_path / 'out') as bag:
         bag.add_topic('/local_map', OCCUPANCY_GRID)
         for i in range(200):
-            bag.write_raw('/local_map', 1_000 + i, occupancy_grid_cdr(
+            bag.write('/local_map', 1_000 + i, occupancy_grid_msg(
                 1_000 + i, 'odom', 0.0, 0.0, 0.05, 200, 200, grids[i % 4]))
     with read_messages(tmp_path / 'out') as messages:
         got = [(stamp, msg) for _, stamp, msg in messages]
@@ -302,33 +260,6 @@ def test_many_chunks_compressed_ahead_come_back_in_order(tmp_path):
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert [c.message_start_time for c in chunks] == sorted(
         c.message_start_time for c in chunks)
-
-
-def test_fast_chunk_writing_gives_the_bytes_rosbags_writes(tmp_path, monkeypatch):
-    # Records written straight into the chunk and chunks compressed ahead must
-    # make the very file rosbags' own McapWriter makes (several chunks, two topics).
-    import hashlib
-    import dyngrid_ros.bagio as bagio
-
-    rng = np.random.default_rng(1)
-    grids = [rng.integers(-1, 101, 40_000).astype(np.int8) for _ in range(3)]
-
-    def make() -> list[str]:
-        path = tmp_path / 'bag'
-        with BagWriter(path) as bag:
-            bag.add_topic('/local_map', OCCUPANCY_GRID)
-            bag.add_topic('/sonar_0', RANGE)
-            for i in range(120):
-                bag.write_raw('/local_map', 10 + 2 * i, occupancy_grid_cdr(
-                    i, 'odom', 0.0, 0.0, 0.05, 200, 200, grids[i % 3]))
-                bag.write('/sonar_0', 11 + 2 * i, range_msg(11 + 2 * i, 's', 1.0, 0.5, 0.1, 5.0))
-        digests = [hashlib.sha1(f.read_bytes()).hexdigest() for f in sorted(path.iterdir())]
-        shutil.rmtree(path)
-        return digests
-
-    fast = make()
-    monkeypatch.setattr(bagio._AsyncChunks, 'attach', classmethod(lambda cls, storage: None))
-    assert make() == fast
 
 
 # --------------------------------------------------------------------------- writer safety
@@ -517,61 +448,23 @@ frame_ids = st.text(st.characters(min_codepoint=32, max_codepoint=0x2FF), max_si
 numbers = st.floats(allow_nan=False, width=32)
 
 
-@given(frame=frame_ids, child=frame_ids, little=st.booleans(),
-       stamp=st.integers(0, 2**31 * 10**9 - 1), values=st.lists(numbers, min_size=8, max_size=8))
-@settings(max_examples=200, deadline=None)
-def test_fields_read_from_the_bytes_are_the_deserialised_ones(frame, child, little, stamp,
-                                                              values):
-    rng, fov, lo, hi, x, y, z, w = values
-    msg = range_msg(stamp, frame, rng, fov, lo, hi, variance=0.25)
-    cdr = bytes(TYPESTORE.serialize_cdr(msg, RANGE, little_endian=little))
-    back = TYPESTORE.deserialize_cdr(cdr, RANGE)
-    assert range_fields(cdr) == (stamp, back.range, back.field_of_view, back.min_range,
-                                 back.max_range)
-    assert range_fields(cdr[:-1]) is None                  # truncated: not read
-    odom = odometry_msg(stamp, x, y, 0.0, 0.5, 0.1, frame=frame, child=child)
-    odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = z, w
-    cdr = bytes(TYPESTORE.serialize_cdr(odom, ODOMETRY, little_endian=little))
-    back = TYPESTORE.deserialize_cdr(cdr, ODOMETRY)
-    p = back.pose.pose
-    assert odometry_fields(cdr) == (stamp, p.position.x, p.position.y, p.orientation.x,
-                                    p.orientation.y, p.orientation.z, p.orientation.w)
-    assert odometry_fields(cdr[:-1]) is None
-    assert range_fields(b'\x00\x07' + cdr[2:]) is None          # not plain CDR
-
-
-def test_read_messages_with_fields_gives_the_same_values(tmp_path):
-    path = tmp_path / 'bag'
-    _write(path, _messages())
-    with read_messages(path) as whole, read_messages(path, fields=FIELDS) as fields:
-        pairs = list(zip(whole, fields, strict=True))
-    assert {type(b[2]) for _, b in pairs if b[0] != '/ground_truth'} == {tuple}
-    for (topic, t, msg), (topic_b, t_b, values) in pairs:
-        assert (topic, t) == (topic_b, t_b)
-        if topic.startswith('/sonar'):
-            assert values == (stamp_to_ns(msg.header.stamp), msg.range, msg.field_of_view,
-                              msg.min_range, msg.max_range)
-        elif topic == '/odom':
-            p = msg.pose.pose
-            assert values[:3] == (stamp_to_ns(msg.header.stamp), p.position.x, p.position.y)
-        else:
-            assert values.__msgtype__ == msg.__msgtype__
-
-
 @given(frame=frame_ids, width=st.integers(0, 9), height=st.integers(0, 7),
        stamp=st.integers(0, 2**31 * 10**9 - 1), load=st.integers(0, 2**31 * 10**9 - 1),
        origin=st.tuples(numbers, numbers), resolution=st.floats(0.0625, 10.0, width=32))
 @settings(max_examples=100, deadline=None)
-def test_grid_serialised_directly_is_the_serialised_message(frame, width, height, stamp, load,
-                                                            origin, resolution):
+def test_grid_message_round_trip(frame, width, height, stamp, load, origin, resolution):
     data = np.arange(width * height, dtype=np.int64) % 102 - 1
-    msg = occupancy_grid_msg(stamp, frame, origin[0], origin[1], resolution, width, height, data)
-    msg.info.map_load_time = ns_to_stamp(load)
-    expected = bytes(TYPESTORE.serialize_cdr(msg, OCCUPANCY_GRID))
-    assert occupancy_grid_cdr(stamp, frame, origin[0], origin[1], resolution, width, height,
-                              data, map_load_ns=load) == expected
+    msg = occupancy_grid_msg(stamp, frame, origin[0], origin[1], resolution, width, height, data,
+                             map_load_ns=load)
+    back = TYPESTORE.deserialize_cdr(TYPESTORE.serialize_cdr(msg, OCCUPANCY_GRID),
+                                     OCCUPANCY_GRID)
+    assert (stamp_to_ns(back.header.stamp), stamp_to_ns(back.info.map_load_time)) == (stamp,
+                                                                                      load)
+    assert (back.header.frame_id, back.info.width, back.info.height) == (frame, width, height)
+    assert (back.info.origin.position.x, back.info.origin.position.y) == origin
+    assert np.array_equal(back.data, data.astype(np.int8))
     with pytest.raises(ValueError, match='values, expected'):
-        occupancy_grid_cdr(stamp, frame, 0.0, 0.0, 0.05, width + 1, height + 1, data)
+        occupancy_grid_msg(stamp, frame, 0.0, 0.0, 0.05, width + 1, height + 1, data)
 
 
 def test_a_bag_changed_after_bag_info_is_read_afresh(tmp_path):
@@ -595,9 +488,7 @@ def test_a_bag_changed_after_bag_info_is_read_afresh(tmp_path):
 
 
 @pytest.mark.parametrize('order', ['sorted', 'shuffled', 'reversed'])
-def test_reading_the_chunks_directly_gives_what_rosbags_gives(tmp_path, order):
-    from rosbags.highlevel import AnyReader
-    from dyngrid_ros.bagio import _mcap_messages
+def test_messages_come_in_log_time_order(tmp_path, order):
     # Grids of 200 kB: several chunks; out of order within and across chunks too.
     rng = np.random.default_rng(4)
     messages = []
@@ -615,27 +506,5 @@ def test_reading_the_chunks_directly_gives_what_rosbags_gives(tmp_path, order):
     elif order == 'reversed':
         messages = messages[::-1]
     _write(tmp_path / 'bag', messages)
-    with AnyReader([tmp_path / 'bag'], default_typestore=TYPESTORE) as reader:
-        for topics in ({'/odom', '/sonar_0', '/ground_truth'}, {'/sonar_0'}):
-            selected = [c for c in reader.connections if c.topic in topics]
-            expected = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(selected)]
-            direct = _mcap_messages(reader, selected)
-            if order == 'sorted':
-                assert direct is not None
-            if direct is not None:
-                assert [(c.topic, t, bytes(d)) for c, t, d in direct] == expected
-    with read_messages(tmp_path / 'bag', fields=FIELDS) as read:
+    with read_messages(tmp_path / 'bag') as read:
         assert [t for _, t, _ in read] == sorted(t for _, t, _ in messages)
-
-
-def test_one_chunk_out_of_order_is_read_directly_in_rosbags_order(tmp_path):
-    from rosbags.highlevel import AnyReader
-    from dyngrid_ros.bagio import _mcap_messages
-    messages = _messages()
-    rng = np.random.default_rng(2)
-    _write(tmp_path / 'bag', [messages[i] for i in rng.permutation(len(messages))])
-    with AnyReader([tmp_path / 'bag'], default_typestore=TYPESTORE) as reader:
-        expected = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(reader.connections)]
-        direct = _mcap_messages(reader, reader.connections)
-        assert direct is not None
-        assert [(c.topic, t, bytes(d)) for c, t, d in direct] == expected

@@ -285,25 +285,29 @@ def test_bench_prints_the_figures_as_json(capsys, tmp_path_factory):
         majority['process_s'] / figures['read_s'])
 
 
-def test_bench_stages_time_every_stage_and_leave_the_code_as_it_was(capsys, tmp_path_factory):
-    from dyngrid_ros.bagio import BagWriter
-    from dyngrid_ros.rules.differential import Differential
-    from dyngrid_ros.sonar import SonarModel
-
-    before = (SonarModel.footprint, BagWriter.write_raw, vars(Differential).get('update_reading'))
+def test_bench_stages_time_every_stage(capsys, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     status, stdout, err = _run(capsys, 'process', str(bag), '--bench', '--rule', 'differential',
                                '--json', '--repeat', '1', '--stages')
     assert status == 0, err
     stages = json.loads(stdout)['rules']['differential']['stages']
-    for label in ('read bag', 'cone model', 'rule update', 'publish',
-                  'odometry + scroll', 'forgetting', 'write bag'):
+    for label in ('read bag', 'readings', 'publish', 'odometry + scroll', 'forgetting',
+                  'write bag'):
         assert stages[label] > 0, label          # every stage ran, and was timed
     parts = sum(v for k, v in stages.items() if k not in ('other', 'total'))
     assert parts + stages['other'] == pytest.approx(stages['total'])
     assert 0 < parts < stages['total']
-    after = (SonarModel.footprint, BagWriter.write_raw, vars(Differential).get('update_reading'))
-    assert after == before
+
+
+def test_a_stage_timer_adds_up_what_it_times():
+    from dyngrid_ros.replay import StageTimer
+
+    timer = StageTimer()
+    double = timer.timed('double', lambda x: 2 * x)
+    assert [double(k) for k in range(3)] == [0, 2, 4]
+    assert list(timer.timed_items('items', iter('ab'))) == ['a', 'b']
+    assert set(timer.seconds) == {'double', 'items'}
+    assert all(seconds > 0 for seconds in timer.seconds.values())
 
 
 def test_bench_refuses_a_repeat_below_one(capsys, tmp_path_factory):

@@ -16,7 +16,7 @@ error or Ctrl-C leaves nothing behind.
 from __future__ import annotations
 
 import argparse
-from contextlib import contextmanager, ExitStack
+from contextlib import ExitStack
 from dataclasses import replace
 import json
 import math
@@ -24,10 +24,10 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
-from dyngrid_ros.bagio import (bag_info, BagError, BagWriter, normalize_topic, normalize_type,
-                               OCCUPANCY_GRID, occupancy_grid_cdr)
+from dyngrid_ros.bagio import (Bag, BagError, BagWriter, normalize_topic, normalize_type,
+                               OCCUPANCY_GRID, occupancy_grid_msg, open_bag)
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.echo_metrics import EchoMetrics
 from dyngrid_ros.params import ParamError
@@ -238,18 +238,20 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
     topic of the bag (the ground truth too), the issue's "read the same bag".
     ``process_s`` is the whole of :func:`process` (open, check, read, map,
     write the MCAP output) for one rule, as ``dyngrid process`` runs it. The
-    targets: ``realtime_factor`` (bag seconds per wall second) at least 200,
-    ``read_ratio`` (``process_s / read_all_topics_s``) at most 3;
-    ``read_ratio_replayed`` divides by ``read_s`` instead, the stricter figure.
-    With ``stages``, one more run per rule times each stage (``stages``:
-    label -> seconds, ``other`` the rest), see :func:`_stage_timers`.
+    targets (:data:`TARGETS`): ``realtime_factor`` (bag seconds per wall
+    second) at least 200, ``read_ratio`` (``process_s / read_all_topics_s``)
+    at most 2; ``read_ratio_replayed`` divides by ``read_s`` instead, the
+    stricter figure. With ``stages``, one more run per rule times each stage
+    with a :class:`~dyngrid_ros.replay.StageTimer` (``stages``: label ->
+    seconds, ``other`` the rest).
     """
     import shutil
     import tempfile
-    from dyngrid_ros.replay import TopicPlan
+    from dyngrid_ros.replay import StageTimer, TopicPlan
 
     repeat = max(1, int(repeat))
-    info = bag_info(bag)
+    with open_bag(bag) as source:
+        info = source.info()
     results: dict[str, Any] = {'bag': str(bag), 'duration_s': info['duration'],
                                'messages': info['message_count'], 'repeat': repeat,
                                'rules': {}}
@@ -267,17 +269,18 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
             times = []
             for _ in range(repeat):
                 start = time.perf_counter()
-                summary = process(bag, config, scratch / rule, info=bag_info(bag))
+                summary = process(bag, config, scratch / rule)
                 times.append(time.perf_counter() - start)
                 shutil.rmtree(scratch / rule, ignore_errors=True)
             elapsed = min(times)
             if stages:
-                with _stage_timers(rule) as totals:
-                    start = time.perf_counter()
-                    process(bag, config, scratch / rule, info=bag_info(bag))
-                    total = time.perf_counter() - start
+                timer = StageTimer()
+                start = time.perf_counter()
+                process(bag, config, scratch / rule, timer=timer)
+                total = time.perf_counter() - start
                 shutil.rmtree(scratch / rule, ignore_errors=True)
-                totals = dict(totals, other=total - sum(totals.values()), total=total)
+                totals = dict(timer.seconds, other=total - sum(timer.seconds.values()),
+                              total=total)
             results['rules'][rule] = {
                 'process_s': elapsed, 'process_runs_s': times, 'maps': summary['frames'],
                 'realtime_factor': info['duration'] / elapsed if elapsed else None,
@@ -291,79 +294,8 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
     return results
 
 
-#: The stages ``--bench --stages`` times: (label, module, class or None, attribute).
-_STAGES = (
-    ('read bag', 'dyngrid_ros.bagio', None, '_iterate'),
-    ('cone model', 'dyngrid_ros.sonar', 'SonarModel', 'footprint'),
-    ('rule update', None, None, 'update_reading'),
-    ('odometry + scroll', 'dyngrid_ros.mapper', 'Mapper', 'add_odometry'),
-    ('publish', 'dyngrid_ros.mapper', 'Mapper', 'occupancy'),
-    ('forgetting', 'dyngrid_ros.mapper', 'Mapper', 'forget'),
-    ('write bag', 'dyngrid_ros.bagio', 'BagWriter', 'write_raw'),
-    ('write bag', 'dyngrid_ros.tools.process', None, 'occupancy_grid_cdr'),
-)
-
-
-@contextmanager
-def _stage_timers(rule: str) -> Iterator[dict[str, float]]:
-    """
-    Time the stages of :data:`_STAGES` while the block runs (seconds, by label).
-
-    Each is wrapped in a timer for the block only: the figures add up the
-    time spent in each (the rest is the mapper's own bookkeeping, the replay
-    loop and setup), and the timers add a few per cent.
-    """
-    import importlib
-    from dyngrid_ros.rules import rule_class
-
-    totals = {label: 0.0 for label, *_ in _STAGES}
-    clock = time.perf_counter
-    undo = []
-
-    def timed(label: str, function: Callable[..., Any]) -> Callable[..., Any]:
-        def call(*args: Any, **kwargs: Any) -> Any:
-            start = clock()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                totals[label] += clock() - start
-        return call
-
-    def timed_iterator(label: str, function: Callable[..., Any]) -> Callable[..., Any]:
-        def call(*args: Any, **kwargs: Any) -> Iterator[Any]:
-            items = iter(function(*args, **kwargs))
-            while True:
-                start = clock()
-                try:
-                    item = next(items)
-                except StopIteration:
-                    totals[label] += clock() - start
-                    return
-                totals[label] += clock() - start
-                yield item
-        return call
-
-    for label, module, owner, name in _STAGES:
-        if module is None:
-            target = rule_class(rule)
-            # A rule with its own sensor model (nav2) takes whole readings.
-            name = 'update_sonar' if target.models_sensor else name
-        else:
-            target = importlib.import_module(module)
-            target = getattr(target, owner) if owner else target
-        own = name in vars(target)
-        original = getattr(target, name)
-        wrap = timed_iterator if name == '_iterate' else timed
-        setattr(target, name, wrap(label, original))
-        undo.append((target, name, original if own else None))
-    try:
-        yield totals
-    finally:
-        for target, name, original in reversed(undo):
-            if original is None:
-                delattr(target, name)
-            else:
-                setattr(target, name, original)
+#: What ``--bench`` holds each rule to: (figure, comparison, value).
+TARGETS = (('realtime_factor', '>=', 200.0), ('read_ratio', '<=', 2.0))
 
 
 def _print_stages(results: dict[str, Any]) -> None:
@@ -371,7 +303,7 @@ def _print_stages(results: dict[str, Any]) -> None:
     if not rules:
         return
     labels = list(results['rules'][rules[0]]['stages'])
-    print(f'\nwhere the time goes (s; one more run each, with timers){"":s}')
+    print('\nwhere the time goes (s; one more run each, with timers)')
     print(f'{"stage":18s}' + ''.join(f'{r:>14s}' for r in rules))
     for label in labels:
         print(f'{label:18s}' + ''.join(
@@ -384,9 +316,10 @@ def _print_bench(results: dict[str, Any]) -> None:
           f'{results["read_all_topics_s"]:.2f} s, only the replayed topics '
           f'{results["read_s"]:.2f} s (shortest of {results["repeat"]} runs, as below)')
     print(f'{"rule":14s} {"process s":>9s} {"x real time":>11s} {"x read (bag)":>12s} '
-          f'{"x read (replayed)":>17s}  targets: >= 200x real time, <= 3x read time')
+          f'{"x read (replayed)":>17s}  targets: >= 200x real time, <= 2x read time')
     for rule, r in results['rules'].items():
-        ok = r['realtime_factor'] >= 200 and r['read_ratio'] <= 3
+        ok = all(r[key] >= value if op == '>=' else r[key] <= value
+                 for key, op, value in TARGETS)
         print(f'{rule:14s} {r["process_s"]:9.2f} {r["realtime_factor"]:11.0f} '
               f'{r["read_ratio"]:12.2f} {r["read_ratio_replayed"]:17.2f}  '
               f'{"ok" if ok else "MISSED"}')
@@ -437,17 +370,19 @@ def _check_output(path: str | None, suffixes: Sequence[str], what: str,
     return target
 
 
-def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.PathLike[str], *,
-            metrics: str | os.PathLike[str] | None = None,
+def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
+            out: str | os.PathLike[str], *, metrics: str | os.PathLike[str] | None = None,
             render: str | os.PathLike[str] | None = None, overwrite: bool = False,
             truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
             progress: Callable[[int], None] | None = None,
-            info: dict[str, Any] | None = None,
-            sonar: CloudOptions | None = None) -> dict[str, Any]:
+            sonar: CloudOptions | None = None, timer: Any = None) -> dict[str, Any]:
     """
-    Replay ``bag`` into ``out`` (see the module docstring).
+    Replay ``bag`` (a path, or a :class:`~dyngrid_ros.bagio.Bag` open already) into ``out``.
+
+    See the module docstring.
 
     :param sonar: How the sonar comes (Range topics or a RosAria cloud).
+    :param timer: A :class:`~dyngrid_ros.replay.StageTimer` to time the stages with.
     :returns: A summary: ``frames`` written, reading ``counts``, the
         ``metrics`` as a dict (or None; for a bag without ground truth the
         path metrics under ``'path'``),
@@ -457,13 +392,6 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
         topics, wrong types) or an output that exists already; nothing is left
         behind then.
     """
-    from dyngrid_ros.echo_metrics import EchoScorer
-    from dyngrid_ros.mapper import Mapper, ODOM_OUTCOMES
-    from dyngrid_ros.metrics import SceneScorer
-    from dyngrid_ros.path_metrics import PathScorer
-    from dyngrid_ros.render import FrameRecorder, render_gif, render_png
-    from dyngrid_ros.replay import MapFrame, ReadingFrame, replay
-
     metrics_path = _check_output(None if metrics is None else str(metrics), ('.json',),
                                  '--metrics', overwrite)
     render_path = _check_output(None if render is None else str(render), ('.png', '.gif'),
@@ -471,7 +399,29 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
     out = Path(out)
     if out.exists() and not overwrite:
         raise BagError(f'output {out} exists already (use --overwrite)')
-    info = info if info is not None else bag_info(bag)
+    source = open_bag(bag)
+    try:
+        return _process(source, config, out, metrics_path=metrics_path, render_path=render_path,
+                        overwrite=overwrite, truth_topic=truth_topic, gif_interval=gif_interval,
+                        progress=progress, sonar=sonar, timer=timer)
+    finally:
+        if source is not bag:
+            source.close()
+
+
+def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path | None,
+             render_path: Path | None, overwrite: bool, truth_topic: str | None,
+             gif_interval: float, progress: Callable[[int], None] | None,
+             sonar: CloudOptions | None, timer: Any) -> dict[str, Any]:
+    from dyngrid_ros.echo_metrics import EchoScorer
+    from dyngrid_ros.mapper import Mapper, ODOM_OUTCOMES
+    from dyngrid_ros.metrics import SceneScorer
+    from dyngrid_ros.path_metrics import PathScorer
+    from dyngrid_ros.render import FrameRecorder, render_gif, render_png
+    from dyngrid_ros.replay import MapFrame, ReadingFrame, replay
+
+    bag = source.path
+    info = source.info()
     if info['message_count'] == 0:
         raise BagError(f'bag {bag} is empty (no messages)')
     plan = sonar_plan(config, info, sonar=sonar)
@@ -496,19 +446,22 @@ def process(bag: str | os.PathLike[str], config: MapperConfig, out: str | os.Pat
             writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
             writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
             frame_id = config.map_frame
-            for frame in replay(bag, config, plan=plan, progress=progress, mapper=mapper,
-                                info=info, readings=echoes is not None):
+
+            def write(frame: MapFrame) -> None:
+                g = frame.grid
+                writer.write(MAP_TOPIC, frame.stamp_ns, occupancy_grid_msg(
+                    frame.header_ns, frame_id, g.origin_x, g.origin_y, g.resolution, g.width,
+                    g.height, g.data, map_load_ns=frame.stamp_ns))
+            if timer is not None:
+                write = timer.timed('write bag', write)
+            for frame in replay(source, config, plan=plan, progress=progress, mapper=mapper,
+                                info=info, readings=echoes is not None, timer=timer):
                 if echoes is not None:
                     echoes.add(frame)
                     if isinstance(frame, ReadingFrame):
                         continue
                 if isinstance(frame, MapFrame):
-                    g = frame.grid
-                    # Serialised directly: the bytes of occupancy_grid_msg's message.
-                    cdr = occupancy_grid_cdr(frame.header_ns, frame_id, g.origin_x, g.origin_y,
-                                             g.resolution, g.width, g.height, g.data,
-                                             map_load_ns=frame.stamp_ns)
-                    writer.write_raw(MAP_TOPIC, frame.stamp_ns, cdr)
+                    write(frame)
                     frames += 1
                 if scorer is not None:
                     scorer.add(frame)
@@ -588,12 +541,13 @@ def run(args: argparse.Namespace) -> int:
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
     progress = None
     try:
-        info = bag_info(args.bag)
-        progress = _Progress(info['start_ns'], info['end_ns'])
-        summary = process(args.bag, config, args.out, metrics=args.metrics,
-                          render=args.render, overwrite=args.overwrite,
-                          truth_topic=args.truth_topic, gif_interval=args.gif_interval,
-                          progress=progress, info=info, sonar=cloud_options(args))
+        with open_bag(args.bag) as source:
+            info = source.info()
+            progress = _Progress(info['start_ns'], info['end_ns'])
+            summary = process(source, config, args.out, metrics=args.metrics,
+                              render=args.render, overwrite=args.overwrite,
+                              truth_topic=args.truth_topic, gif_interval=args.gif_interval,
+                              progress=progress, sonar=cloud_options(args))
     except BagError as error:
         if progress is not None and progress.enabled:
             sys.stderr.write('\n')
