@@ -282,12 +282,12 @@ class MapperNode(Node):
         # were created, so a reading that arrives with the odometry of its stamp
         # (RosAria publishes both at once) is applied after that odometry.
         self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
-                                                  self._on_odometry, qos_profile_sensor_data)
+                                                  self.on_odometry, qos_profile_sensor_data)
         cloud = self._cloud_values['sonar_cloud_topic']
         if cloud:
             kind = PointCloud2 if self._cloud_values['sonar_cloud_type'] == 'PointCloud2' \
                 else PointCloud
-            self._sonar_subs = [self.create_subscription(kind, cloud, self._on_cloud,
+            self._sonar_subs = [self.create_subscription(kind, cloud, self.on_cloud,
                                                          qos_profile_sensor_data)]
         else:
             self._sonar_subs = [
@@ -309,14 +309,15 @@ class MapperNode(Node):
         self._publish_timer = self.create_timer(1.0 / self.config.publish_rate, self._publish)
         self._forget_timer = self.create_timer(self.config.forgetting_period, self._forget)
 
-    # -- input ------------------------------------------------------------
+    # -- input: what the subscriptions call (the tests call them directly) --
 
     def _range_callback(self, sensor: int) -> Any:
         def callback(msg: Range) -> None:
-            self._on_range(sensor, msg)
+            self.on_range(sensor, msg)
         return callback
 
-    def _on_range(self, sensor: int, msg: Range) -> None:
+    def on_range(self, sensor: int, msg: Range) -> None:
+        """Apply a ``Range`` reading of sensor ``sensor`` (what its subscription calls)."""
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
         stamp = msg.header.stamp
@@ -347,7 +348,7 @@ class MapperNode(Node):
                 f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
                 f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
 
-    def _on_cloud(self, msg: Any) -> None:
+    def on_cloud(self, msg: Any) -> None:
         """Apply a sonar cloud as the Range readings of its transducers (dyngrid_ros.rosaria)."""
         stats = self._converter.stats
         before = stats.dropped()
@@ -373,9 +374,10 @@ class MapperNode(Node):
             reading.min_range = r.min_range
             reading.max_range = r.max_range
             reading.range = r.range_
-            self._on_range(r.sensor, reading)
+            self.on_range(r.sensor, reading)
 
-    def _on_odometry(self, msg: Odometry) -> None:
+    def on_odometry(self, msg: Odometry) -> None:
+        """Add an ``Odometry`` message's pose (what the odometry subscription calls)."""
         pose = msg.pose.pose
         p, q = pose.position, pose.orientation
         now = self.get_clock().now().nanoseconds * 1e-9

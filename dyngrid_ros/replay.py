@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-from dyngrid_ros.bagio import bag_info, BagError, normalize_type, read_messages
+from dyngrid_ros.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.config import MapperConfig
 from dyngrid_ros.mapper import APPLIED, Mapper
 from dyngrid_ros.odometry import yaw_from_quaternion
@@ -350,16 +350,18 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
         optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
-    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
+    # Ranges and odometry come as the few fields the mapper takes (see replay_messages).
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional, fields=FIELDS)
 
 
 def _range_fields(msg: Any) -> tuple[int, float, float, float, float]:
-    # What the mapper takes of a Range message (a cloud's readings come as these).
+    # As bagio.range_fields reads them from the bytes.
     return (_stamp_ns(msg.header), float(msg.range), float(msg.field_of_view),
             float(msg.min_range), float(msg.max_range))
 
 
 def _odometry_fields(msg: Any) -> tuple[int, float, float, float, float, float, float]:
+    # As bagio.odometry_fields reads them from the bytes.
     p = msg.pose.pose
     q = p.orientation
     return (_stamp_ns(msg.header), float(p.position.x), float(p.position.y), float(q.x),
@@ -444,8 +446,9 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     """
     Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
 
-    ``msg`` is a message, or for a range the tuple ``(stamp_ns, range,
-    field_of_view, min_range, max_range)`` (a RosAria cloud's readings come so).
+    ``msg`` is a message, or for a range or odometry what
+    :func:`~dyngrid_ros.bagio.range_fields` or
+    :func:`~dyngrid_ros.bagio.odometry_fields` read from its bytes.
 
     :param progress: Called with the log time of every 1000th message.
     :param mapper: The mapper to feed (a new one from ``config`` by default);
@@ -516,7 +519,9 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
                                    outcome)
             n_range += 1
         elif topic == odom_topic:
-            stamp, x, y, qx, qy, qz, qw = _odometry_fields(msg)
+            if msg.__class__ is not tuple:
+                msg = _odometry_fields(msg)
+            stamp, x, y, qx, qy, qz, qw = msg
             if add_odometry(stamp * 1e-9, x, y, qx, qy, qz, qw, clock=log_ns * 1e-9) is None:
                 pose = mapper.pose
             n_odom += 1

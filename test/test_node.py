@@ -696,16 +696,16 @@ def test_malformed_messages_in_process(context):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now + 1000, 10**9)
             return msg
 
-        node._on_range(3, reading(1.0))
-        node._on_odometry(odom((0.0, 0.0, 0.0, 0.0)))
-        node._on_odometry(odom((0.0, 0.0, math.nan, 1.0)))
-        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=math.nan))
+        node.on_range(3, reading(1.0))
+        node.on_odometry(odom((0.0, 0.0, 0.0, 0.0)))
+        node.on_odometry(odom((0.0, 0.0, math.nan, 1.0)))
+        node.on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=math.nan))
         assert node.mapper.pose is None
         # Not normalised: normalised, and its yaw kept (90 degrees here).
-        node._on_odometry(odom((0.0, 0.0, 2.0, 2.0)))
+        node.on_odometry(odom((0.0, 0.0, 2.0, 2.0)))
         assert node.mapper.pose.yaw == pytest.approx(math.pi / 2)
         for r, fov in ((math.nan, 0.5), (1.0, 0.0), (1.0, -1.0), (0.01, 0.5), (1.0, 0.5)):
-            node._on_range(3, reading(r, fov))
+            node.on_range(3, reading(r, fov))
         counts = node.mapper.counts
         assert (counts['no_odometry'], counts['nan'], counts['bad_fov'], counts['below_min'],
                 counts['echo']) == (1, 1, 2, 1, 1)
@@ -715,9 +715,9 @@ def test_malformed_messages_in_process(context):
         assert values['odometry.normalised'] == '1'
         assert values['readings applied'] == '1' and values['readings dropped'] == '5'
         # One odometry from the past is dropped; three in a row are time going back.
-        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.5))
+        node.on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.5))
         now -= 100 * 10**9
-        node._on_odometry(odom((0.0, 0.0, 0.0, 1.0)))
+        node.on_odometry(odom((0.0, 0.0, 0.0, 1.0)))
 
         def time_jumps() -> str:
             values = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
@@ -726,7 +726,7 @@ def test_malformed_messages_in_process(context):
         assert node.mapper.pose.x == 0.5 and time_jumps() == '0'
         for _ in range(2):
             now += 10**8
-            node._on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.25))
+            node.on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.25))
         assert node.mapper.pose.x == 0.25 and time_jumps() == '1'
         assert node.mapper.counts['odom_out_of_order'] == 3   # the third confirmed it
         sensors = node.diagnostics().status[1:]

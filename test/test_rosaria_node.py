@@ -73,7 +73,7 @@ def test_node_maps_a_cloud_as_the_replay_does(context, tmp_path, cloud2):
         assert node.count_subscribers(topic) == 1
         assert node.count_subscribers('sonar_0') == 0
         for name, msg in _rclpy_messages(log.path):
-            (node._on_odometry if name == '/RosAria/pose' else node._on_cloud)(msg)
+            (node.on_odometry if name == '/RosAria/pose' else node.on_cloud)(msg)
         live = node.mapper.occupancy().data
         np.testing.assert_array_equal(live, _offline_grid(log.path, topic))
         assert (live >= 65).sum() > 10
@@ -100,9 +100,9 @@ def test_bad_clouds_are_counted_and_survived(context, tmp_path):
         Parameter(k, value=v) for k, v in CLOUD_PARAMS.items()])
     try:
         for name, msg in _rclpy_messages(log.path):
-            (node._on_odometry if name == '/RosAria/pose' else node._on_cloud)(msg)
+            (node.on_odometry if name == '/RosAria/pose' else node.on_cloud)(msg)
         broken = PointCloud2(width=16, height=1, point_step=12, row_step=192)
-        node._on_cloud(broken)                           # no fields: unreadable
+        node.on_cloud(broken)                           # no fields: unreadable
         status = {kv.key: kv.value for kv in node.diagnostics().status[0].values}
         assert status['cloud.clouds'] == '10' and status['cloud.cloud_wrong_size'] == '1'
         assert status['cloud.unreadable'] == '1'
@@ -119,7 +119,10 @@ def test_bad_clouds_are_counted_and_survived(context, tmp_path):
 ])
 def test_bad_cloud_parameters(context, name, value, words):
     from dyngrid_ros.node import MapperNode, StartupError
+    from geometry_msgs.msg import Point32
+    from nav_msgs.msg import Odometry
     from rclpy.parameter import Parameter
+    from sensor_msgs.msg import PointCloud
 
     with pytest.raises(StartupError, match=words.replace('(', r'\(')):
         MapperNode(context=context, parameter_overrides=[Parameter(name, value=value)])
@@ -129,8 +132,21 @@ def test_bad_cloud_parameters(context, name, value, words):
         assert not result.successful and words in result.reason
         assert node.set_parameters([Parameter('sonar_cloud_topic', value='/cloud')])[0].successful
         assert node.count_subscribers('/cloud') == 1 and node.count_subscribers('sonar_3') == 0
-        assert node.set_parameters([Parameter('sonar_max_range', value=3.0)])[0].successful
-        assert node._converter.max_range == 3.0
+        # A cloud of points 4 m out along each transducer: echoes at 5 m, no echoes at 3 m.
+        cloud = PointCloud(points=[Point32(x=s.x + 4.0 * math.cos(s.yaw),
+                                           y=s.y + 4.0 * math.sin(s.yaw))
+                                   for s in node.config.sensors])
+        for max_range, kind in ((None, 'echo'), (3.0, 'no_echo')):
+            if max_range is not None:
+                assert node.set_parameters([Parameter('sonar_max_range',
+                                                      value=max_range)])[0].successful
+            before = node.mapper.counts[kind]
+            cloud.header.stamp.sec += 1
+            odometry = Odometry()
+            odometry.header.stamp = cloud.header.stamp
+            node.on_odometry(odometry)
+            node.on_cloud(cloud)
+            assert node.mapper.counts[kind] == before + len(node.config.sensors), kind
         assert node.set_parameters([Parameter('sonar_cloud_topic', value='')])[0].successful
         assert node.count_subscribers('sonar_3') == 1
     finally:
