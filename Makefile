@@ -4,6 +4,8 @@
 #                again in .venv-stock, a stock ROS 2 Jazzy machine's versions
 #   make demo    the main job; writes into out/
 #   make bench   print the speed figures
+#   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
+#                (out/drive_table.txt and .json; about 15 min on one core)
 
 PYTHON ?= python3
 VENV := .venv
@@ -23,7 +25,7 @@ STOCK_TESTS := test/test_dependencies.py test/test_domain.py test/test_rules.py 
 	test/test_avoider_node.py
 STOCK_MARKS := (not slow or stock) and not hypothesis
 
-.PHONY: setup setup-stock test test-stock test-fast demo bench lint clean
+.PHONY: setup setup-stock test test-stock test-fast demo bench drive-table lint clean
 
 setup: $(STAMP)
 
@@ -62,6 +64,12 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/dyngrid bench
+
+# One process, the runs one after the other (the README's "Closed loop" table).
+drive-table: $(STAMP)
+	mkdir -p out
+	$(BIN)/dyngrid drive --scene all --rule all --seeds 20 --json > out/drive_table.json
+	$(BIN)/python -m dyngrid_ros.tools.drive out/drive_table.json | tee out/drive_table.txt
 
 lint: $(STAMP)
 	$(BIN)/python -m pytest test/test_flake8.py test/test_pep257.py

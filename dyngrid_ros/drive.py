@@ -50,7 +50,8 @@ class Planner(Protocol):
     """What the loop needs of a planner (the avoider's :class:`~dyngrid_ros.vfh.VFHPlanner`)."""
 
     def command(self, grid: Any, *, pose: tuple[float, float, float],
-                goal: tuple[float, float], velocity: tuple[float, float]) -> Any: ...
+                goal: tuple[float, float], velocity: tuple[float, float],
+                stamp: float) -> Any: ...
 
 
 def default_planner() -> Planner:
@@ -259,7 +260,7 @@ def run_drive(scene: str | DriveScene, rule: str, seed: int = 0, *,
             grid = side.publish(sim)
             odom = side.odom
             cmd = planner.command(grid, pose=tuple(odom[:3]), goal=goal,
-                                  velocity=tuple(odom[3:5]))
+                                  velocity=tuple(odom[3:5]), stamp=sim.t)
             command = (float(cmd.v), float(cmd.w))
             if record is not None and sim.t >= next_snapshot:
                 record.append(snapshot_of(sim.t, grid, sim.pose,

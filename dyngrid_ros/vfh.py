@@ -55,6 +55,16 @@ __all__ = ['Command', 'STATES', 'VFHParams', 'VFHPlanner']
 STATES = ('driving', 'blocked', 'stopped', 'goal_reached')
 
 _TWO_PI = 2.0 * math.pi
+#: A published value at most this (and known) is a cell shown free (nav2's free_thresh, 0.35).
+FREE_VALUE = 35
+#: A stall: a commanded forward speed of at least this (m/s) ...
+STALL_COMMAND = 0.05
+#: ... while the odometry's is below this (m/s).
+STALL_SPEED = 0.02
+#: The unseen obstacle of a stall: an arc this far (rad) to either side of the heading ...
+STALL_ARC = math.radians(30.0)
+#: ... this far (m) in front of the body.
+STALL_GAP = 0.02
 
 
 @dataclass(frozen=True)
@@ -74,9 +84,9 @@ class VFHParams(ParamSet):
     window_radius: float = param(
         1.5, 'radius of the active window around the robot (m)', low=0.1, high=50.0)
     threshold_low: float = param(
-        0.04, 'tau_low: a sector below it is free (m of certain obstacle)', low=0.0, high=100.0)
+        0.01, 'tau_low: a sector below it is free (m of certain obstacle)', low=0.0, high=100.0)
     threshold_high: float = param(
-        0.08, 'tau_high: a sector above it is blocked (m of certain obstacle); between the '
+        0.02, 'tau_high: a sector above it is blocked (m of certain obstacle); between the '
         'two it keeps its last state', low=0.0, high=100.0, low_open=True)
     unknown_certainty: float = param(
         0.0, 'certainty given to unknown cells (0: unknown is free, 1: unknown is occupied)',
@@ -109,6 +119,19 @@ class VFHParams(ParamSet):
     previous_weight: float = param(
         2.0, 'mu3: cost of a candidate per radian away from the last direction',
         low=0.0, high=100.0)
+    moving_window: float = param(
+        4.0, 'cells that became obstacles within vfh.moving_memory of being seen free '
+        '(something moving) count up to this distance (m); at most vfh.window_radius: '
+        'no farther than the others', low=0.0, high=50.0)
+    moving_memory: float = param(
+        1.0, 'how recently a cell must have been seen free to count as moving (s); 0: none',
+        low=0.0, high=10.0)
+    stall_time: float = param(
+        1.0, 'driving forward on command while the odometry stands still this long (s) '
+        'means something the map does not show is in front: it is remembered there as an '
+        'obstacle; 0: never', low=0.0, high=60.0)
+    stall_memory: float = param(
+        10.0, 'how long such an unseen obstacle is remembered (s)', low=0.0, high=600.0)
 
     def _check_together(self) -> None:
         n = round(360.0 / self.sector_width)
@@ -162,6 +185,13 @@ class _Window(NamedTuple):
     d: np.ndarray           # distance from the robot's centre (m)
     beta: np.ndarray        # direction from the robot (rad, map frame)
     resolution: float
+    col: np.ndarray | None = None   # the cells' world column and row (whole cells)
+    row: np.ndarray | None = None
+
+    def subset(self, keep: np.ndarray) -> '_Window':
+        return _Window(self.c[keep], self.d[keep], self.beta[keep], self.resolution,
+                       None if self.col is None else self.col[keep],
+                       None if self.row is None else self.row[keep])
 
 
 def _wrap(angle: float) -> float:
@@ -188,17 +218,26 @@ class VFHPlanner:
         value = np.arange(256).astype(np.uint8).view(np.int8).astype(float)
         self._certainty = np.where(value < 0, self.params.unknown_certainty,
                                    np.clip(value / 50.0 - 1.0, 0.0, 1.0))
+        self._obstacle = self._certainty >= self.params.obstacle_certainty
         self.reset()
 
     def reset(self) -> None:
-        """Forget the hysteresis: the last binary histogram and the last direction."""
+        """Forget the past: the last binary histogram, the last direction, the grids seen."""
         self._binary = np.zeros(self.params.sectors, dtype=bool)
         self._previous: float | None = None
+        # When each cell of the last grid was last shown free (s; -inf: never), and
+        # the world column and row of that grid's cell (0, 0).
+        self._free_at = np.zeros((0, 0))
+        self._free_origin = (0, 0)
+        self._commanded = 0.0                   # the forward speed last commanded
+        self._stall_since: float | None = None
+        self._bumps: list[tuple[float, np.ndarray]] = []     # (stamp, points (k, 2))
 
     # -- the command --------------------------------------------------------
 
     def command(self, grid: Any, pose: tuple[float, float, float], goal: tuple[float, float],
-                velocity: tuple[float, float] = (0.0, 0.0)) -> Command:
+                velocity: tuple[float, float] = (0.0, 0.0), stamp: float | None = None
+                ) -> Command:
         """
         Give the command for one control step.
 
@@ -209,11 +248,25 @@ class VFHPlanner:
         :param goal: The goal's ``(x, y)`` in the grid's frame.
         :param velocity: The robot's current ``(v, w)``; ``v`` sets the
             turning radius of the masked histogram.
+        :param stamp: The time the grid is for (s); the grid's own ``stamp``
+            if None. Without one, nothing counts as moving.
 
         """
+        if stamp is None:
+            stamp = getattr(grid, 'stamp', None)
+        command = self._command(grid, pose, goal, velocity, stamp)
+        self._commanded = command.v
+        return command
+
+    def _command(self, grid: Any, pose: tuple[float, float, float], goal: tuple[float, float],
+                 velocity: tuple[float, float], stamp: float | None) -> Command:
         p = self.params
         x, y, yaw = (float(a) for a in pose)
+        self._watch_stall(stamp, x, y, yaw, float(velocity[0]))
         window = self._window(grid, x, y)
+        far, moving = self._moving(window, grid, x, y, stamp)
+        if self._bumps:
+            window, moving = self._with_bumps(window, moving, x, y)
         clearance = float(self._free_distance(window, np.array([yaw]))[0])
         gx, gy = float(goal[0]) - x, float(goal[1]) - y
         distance = math.hypot(gx, gy)
@@ -222,7 +275,13 @@ class VFHPlanner:
             return Command(0.0, 0.0, 'goal_reached', None, clearance)
         target = math.atan2(gy, gx)
 
-        primary = self._primary(window, distance)
+        if moving is None:
+            primary = self._primary(window, distance)
+        else:                   # what moves weighs as far as the moving window, once
+            primary = (self._primary(window.subset(~moving), distance)
+                       + self._primary(window.subset(moving), distance, p.moving_window))
+        if far is not None:
+            primary = primary + self._primary(far, distance, p.moving_window)
         binary = self._hysteresis(primary)
         masked = binary | self._turning_mask(window, yaw, abs(float(velocity[0])))
         masked |= self._free_distance(window, self._centres, p.stop_distance) < p.stop_distance
@@ -264,7 +323,9 @@ class VFHPlanner:
         cy = float(grid.origin_y) + (row0 + di[some] + 0.5) * res - y
         d = np.hypot(cx, cy)
         keep = d <= p.window_radius
-        return _Window(c[some][keep], d[keep], np.arctan2(cy[keep], cx[keep]), res)
+        gc0, gr0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        return _Window(c[some][keep], d[keep], np.arctan2(cy[keep], cx[keep]), res,
+                       gc0 + col0 + dj[some][keep], gr0 + row0 + di[some][keep])
 
     def _cell_offsets(self, res: float, width: int
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -281,19 +342,137 @@ class VFHPlanner:
             offsets = self._offsets[key] = (di, dj, di * width + dj, k)
         return offsets
 
-    def _primary(self, window: _Window, goal_distance: float) -> np.ndarray:
+    def _watch_stall(self, stamp: float | None, x: float, y: float, yaw: float,
+                     speed: float) -> None:
+        """
+        Remember an unseen obstacle in front when forward commands do not move the robot.
+
+        After ``stall_time`` of commanded forward speed (at least
+        :data:`STALL_COMMAND`) with the odometry's below :data:`STALL_SPEED`,
+        points on an arc just in front of the body (the robot's heading
+        +-:data:`STALL_ARC`) are obstacles for ``stall_memory`` seconds, where
+        they are in the map's frame: the robot turns away and keeps off them.
+        """
+        p = self.params
+        if stamp is None or p.stall_time <= 0.0:
+            return
+        stamp = float(stamp)
+        self._bumps = [b for b in self._bumps if stamp - p.stall_memory <= b[0] <= stamp]
+        if self._commanded < STALL_COMMAND or abs(speed) >= STALL_SPEED:
+            self._stall_since = None
+            return
+        if self._stall_since is None or self._stall_since > stamp:
+            self._stall_since = stamp
+        if stamp - self._stall_since >= p.stall_time:
+            a = yaw + np.linspace(-STALL_ARC, STALL_ARC, 7)
+            r = p.robot_radius + STALL_GAP
+            self._bumps.append((stamp, np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])))
+            self._stall_since = None
+
+    def _with_bumps(self, window: _Window, moving: np.ndarray | None, x: float, y: float
+                    ) -> tuple[_Window, np.ndarray | None]:
+        """Add the remembered unseen obstacles to the window as certain cells."""
+        points = np.concatenate([b[1] for b in self._bumps])
+        dx, dy = points[:, 0] - x, points[:, 1] - y
+        d = np.hypot(dx, dy)
+        keep = d <= self.params.window_radius
+        k = int(keep.sum())
+        res = window.resolution
+        col = np.floor(points[keep, 0] / res).astype(np.int64)
+        row = np.floor(points[keep, 1] / res).astype(np.int64)
+        merged = _Window(np.concatenate([window.c, np.ones(k)]),
+                         np.concatenate([window.d, d[keep]]),
+                         np.concatenate([window.beta, np.arctan2(dy[keep], dx[keep])]), res,
+                         np.concatenate([window.col, col]), np.concatenate([window.row, row]))
+        if moving is not None:
+            moving = np.concatenate([moving, np.zeros(k, dtype=bool)])
+        return merged, moving
+
+    def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None
+                ) -> tuple[_Window | None, np.ndarray | None]:
+        """
+        Find what moves: obstacle cells that the grids of the last ``moving_memory`` s showed free.
+
+        :returns: The moving obstacle cells beyond the window, up to
+            ``moving_window`` (or None), and which cells of ``window`` move (or
+            None). Remembers when each cell of ``grid`` was last shown free
+            (known, at most :data:`FREE_VALUE`) for the calls to come; without
+            a stamp, nothing moves.
+        """
+        p = self.params
+        if p.moving_memory <= 0.0 or stamp is None:
+            return None, None
+        stamp = float(stamp)
+        res = float(grid.resolution)
+        height, width = int(grid.height), int(grid.width)
+        data = np.asarray(grid.data).reshape(height, width)
+        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        free_at = self._shifted_free_at(height, width, col0, row0)
+        recent = free_at >= stamp - p.moving_memory
+        moving_near = far = None
+        if recent.any():
+            obstacle = window.c >= p.obstacle_certainty
+            c, r = window.col - col0, window.row - row0
+            inside = (c >= 0) & (c < width) & (r >= 0) & (r < height)
+            moving_near = np.zeros(window.d.shape, dtype=bool)
+            moving_near[inside] = obstacle[inside] & recent[r[inside], c[inside]]
+            if not moving_near.any():
+                moving_near = None
+            if p.moving_window > p.window_radius:
+                far = self._far_moving(data, recent, res, col0, row0, x, y)
+        free_at[(data >= 0) & (data <= FREE_VALUE)] = stamp
+        return far, moving_near
+
+    def _shifted_free_at(self, height: int, width: int, col0: int, row0: int) -> np.ndarray:
+        """Give the last-free times aligned to a grid whose cell (0, 0) is (col0, row0)."""
+        old, (oc, orow) = self._free_at, self._free_origin
+        if old.shape != (height, width):
+            new = np.full((height, width), -np.inf)
+        elif (oc, orow) == (col0, row0):
+            new = old
+        else:
+            new = np.full((height, width), -np.inf)
+            dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
+            cs, ce = max(0, dc), min(width, width + dc)
+            rs, re_ = max(0, dr), min(height, height + dr)
+            if cs < ce and rs < re_:
+                new[rs - dr:re_ - dr, cs - dc:ce - dc] = old[rs:re_, cs:ce]
+        self._free_at, self._free_origin = new, (col0, row0)
+        return new
+
+    def _far_moving(self, data: np.ndarray, recent: np.ndarray, res: float, col0: int,
+                    row0: int, x: float, y: float) -> _Window | None:
+        """Give the moving obstacle cells beyond the window radius, up to the moving window."""
+        p = self.params
+        rows, cols = np.nonzero(self._obstacle[data.view(np.uint8)] & recent)
+        if rows.size == 0:
+            return None
+        cx = (col0 + cols + 0.5) * res - x
+        cy = (row0 + rows + 0.5) * res - y
+        d = np.hypot(cx, cy)
+        keep = (d > p.window_radius) & (d <= p.moving_window)
+        if not keep.any():
+            return None
+        rows, cols = rows[keep], cols[keep]
+        return _Window(self._certainty[data.view(np.uint8)[rows, cols]], d[keep],
+                       np.arctan2(cy[keep], cx[keep]), res, col0 + cols, row0 + rows)
+
+    def _primary(self, window: _Window, goal_distance: float,
+                 radius: float | None = None) -> np.ndarray:
         """
         Build the primary polar histogram H^p (the paper's eq. 1-5).
 
         Cells farther than the goal plus the enlarged radius cannot stand in
-        the way to it and are left out.
+        the way to it and are left out. A cell's weight falls to zero at
+        ``radius`` (the window radius by default).
         """
         p = self.params
         n = p.sectors
+        radius = p.window_radius if radius is None else radius
         enlarged = p.robot_radius + p.safety_distance        # r_r+s
         near = window.d <= goal_distance + enlarged
         c, d, beta = window.c[near], window.d[near], window.beta[near]
-        m = c * c * (1.0 - d / p.window_radius) * window.resolution      # m = c^2 (a - b d)
+        m = c * c * (1.0 - d / radius) * window.resolution      # m = c^2 (a - b d)
         gamma = np.arcsin(np.minimum(1.0, enlarged / np.maximum(d, 1e-9)))  # eq. 4
         lo = np.floor((beta - gamma) / self._alpha + 0.5).astype(np.int64)
         hi = np.floor((beta + gamma) / self._alpha + 0.5).astype(np.int64)

@@ -26,7 +26,7 @@ from dyngrid_ros.sim.stepper import RobotParams
 from dyngrid_ros.tools import argtypes
 from dyngrid_ros.tools.process import build_config, parse_param
 
-__all__ = ['register', 'rule_names', 'run', 'seed_count', 'table', 'targets']
+__all__ = ['main', 'register', 'report', 'rule_names', 'run', 'seed_count', 'table', 'targets']
 
 #: The most seeds one call runs.
 MAX_SEEDS = 1000
@@ -139,15 +139,7 @@ def run(args: argparse.Namespace) -> int:
                           'seeds': list(seeds), 'wall_time': time.monotonic() - started},
                          indent=2, default=_json_value))
     else:
-        for scene in scenes:
-            print(f'scene {scene}: {len(seeds)} seed(s) from {args.seed}, '
-                  f'{DRIVE_SCENES[scene].description}')
-            print(table(summaries[scene]))
-            print()
-        default = config.rule
-        if default in rules and GROUND_TRUTH in rules:
-            print('\n'.join(targets(summaries, default)))
-            print()
+        print(report(summaries, list(seeds), config.rule))
         print(f'{len(results)} runs in {time.monotonic() - started:.1f} s')
     if frames:
         from dyngrid_ros.render import render_gif
@@ -155,6 +147,42 @@ def run(args: argparse.Namespace) -> int:
         render_gif(args.render, frames,
                    title=f'{first.scene}: {first.rule} map (seed {first.seed})')
         print(f'wrote {args.render} ({len(frames)} frames)', file=sys.stderr)
+    return 0
+
+
+def report(summaries: dict[str, dict[str, dict[str, Any]]], seeds: Sequence[int],
+           default: str) -> str:
+    """Format every scene's table, then the targets for ``default`` if the reference ran."""
+    parts = []
+    for scene, rows in summaries.items():
+        first = f' from {seeds[0]}' if seeds else ''
+        parts.append(f'scene {scene}: {len(seeds)} seed(s){first}, '
+                     f'{DRIVE_SCENES[scene].description}\n{table(rows)}\n')
+    rules = set.intersection(*(set(rows) for rows in summaries.values())) if summaries else set()
+    if default in rules and GROUND_TRUTH in rules:
+        parts.append('\n'.join(targets(summaries, default)) + '\n')
+    return '\n'.join(parts)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the tables of a ``dyngrid drive --json`` output again (``make drive-table``)."""
+    parser = argparse.ArgumentParser(prog='python -m dyngrid_ros.tools.drive',
+                                     description=main.__doc__)
+    parser.add_argument('json', help='the output of dyngrid drive --json')
+    args = parser.parse_args(argv)
+    try:
+        with open(args.json, encoding='utf-8') as f:
+            data = json.load(f)
+        summaries, seeds = data['summaries'], data['seeds']
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        print(f'error: cannot read {args.json}: {e}', file=sys.stderr)
+        return 2
+    for rows in summaries.values():
+        for s in rows.values():
+            if s.get('min_clearance') is None:
+                s['min_clearance'] = math.nan
+    from dyngrid_ros.config import MapperConfig
+    print(report(summaries, seeds, MapperConfig().rule), end='')
     return 0
 
 
@@ -214,3 +242,7 @@ def table(summaries: dict[str, dict[str, Any]]) -> str:
         lines.append('  '.join(c.ljust(w) if i == 0 else c.rjust(w)
                                for i, (c, w) in enumerate(zip(r, widths))))
     return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
