@@ -24,9 +24,9 @@ dyngrid_avoider:
       # radius of the active window around the robot (m)
       window_radius: 1.5
       # tau_low: a sector below it is free (m of certain obstacle)
-      threshold_low: 0.04
+      threshold_low: 0.01
       # tau_high: a sector above it is blocked (m of certain obstacle); between the two it keeps its last state
-      threshold_high: 0.08
+      threshold_high: 0.02
       # certainty given to unknown cells (0: unknown is free, 1: unknown is occupied)
       unknown_certainty: 0.0
       # certainty from which a cell is an obstacle for the clearance and the turning mask
@@ -51,3 +51,11 @@ dyngrid_avoider:
       heading_weight: 2.0
       # mu3: cost of a candidate per radian away from the last direction
       previous_weight: 2.0
+      # cells that became obstacles within vfh.moving_memory of being seen free (something moving) count up to this distance (m); at most vfh.window_radius: no farther than the others
+      moving_window: 4.0
+      # how recently a cell must have been seen free to count as moving (s); 0: none
+      moving_memory: 1.0
+      # driving forward on command while the odometry stands still this long (s) means something the map does not show is in front: it is remembered there as an obstacle; 0: never
+      stall_time: 1.0
+      # how long such an unseen obstacle is remembered (s)
+      stall_memory: 10.0

@@ -49,7 +49,8 @@ from typing import Any, NamedTuple
 from dyngrid_ros.params import param, ParamSet
 import numpy as np
 
-__all__ = ['Command', 'STATES', 'VFHParams', 'VFHPlanner']
+__all__ = ['Command', 'FREE_VALUE', 'STALL_ARC', 'STALL_COMMAND', 'STALL_GAP', 'STALL_SPEED',
+           'STATES', 'VFHParams', 'VFHPlanner']
 
 #: The states a :class:`Command` reports.
 STATES = ('driving', 'blocked', 'stopped', 'goal_reached')

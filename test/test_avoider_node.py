@@ -67,8 +67,8 @@ def test_parameters_declared_with_ranges(context):
         result = node.set_parameters([Parameter('goal', value=[1.5])])[0]
         assert not result.successful and result.reason.startswith('goal=[1.5]')
         result = node.set_parameters([Parameter('vfh.threshold_low', value=0.5)])[0]
-        assert not result.successful and 'vfh.threshold_high=0.08' in result.reason
-        assert node.planner.params.threshold_low == 0.04
+        assert not result.successful and 'vfh.threshold_high=0.02' in result.reason
+        assert node.planner.params.threshold_low == 0.01
         result = node.set_parameters_atomically([Parameter('vfh.threshold_low', value=0.5),
                                                  Parameter('vfh.threshold_high', value=0.9)])
         assert result.successful, result.reason
@@ -240,7 +240,9 @@ def zero(commands: list[tuple[float, float]]) -> bool:
 @slow
 def test_inputs_missing_or_stale_give_zero_and_a_goal_drives_it(ros_env, robot, tmp_path):
     log = tmp_path / 'avoider.log'
-    with avoider(ros_env, log, 'goal:=[2.0, 0.0]', 'control_rate:=20.0') as proc:
+    # The fake robot never moves: no stall memory, which would stop it after 1 s.
+    with avoider(ros_env, log, 'goal:=[2.0, 0.0]', 'control_rate:=20.0',
+                 'vfh.stall_time:=0.0') as proc:
         robot.spin_until(lambda: len(robot.commands) >= 3, 30, 'cmd_vel', log)
         assert robot.reached and robot.reached[-1] is False
 

@@ -18,6 +18,7 @@ from dyngrid_ros.sim.drive_scenes import build_drive_scene, DRIVE_SCENES, DriveS
 from dyngrid_ros.sim.groundtruth import GroundTruth
 from dyngrid_ros.sim.stepper import RobotParams, Simulation
 from dyngrid_ros.sim.world import Box, closed_polyline, Person, Rect, World
+from dyngrid_ros.vfh import VFHParams, VFHPlanner
 import numpy as np
 import pytest
 
@@ -41,7 +42,7 @@ class Script:
             self.commands += [(v, w)] * int(round(seconds / PERIOD))
         self.calls = 0
 
-    def command(self, grid, *, pose, goal, velocity):
+    def command(self, grid, *, pose, goal, velocity, stamp):
         assert grid.width > 0 and len(grid.data) == grid.width * grid.height
         v, w = self.commands[min(self.calls, len(self.commands) - 1)]
         self.calls += 1
@@ -158,6 +159,22 @@ def test_the_ground_truth_reference_crosses_the_static_room_without_a_collision(
     result = run_drive('cluttered', GROUND_TRUTH, 0)
     assert result.reached
     assert result.collisions_static == result.collisions_dynamic == 0
+
+
+@pytest.mark.parametrize('seed', [1, 3, 4])
+def test_the_ground_truth_reference_lets_an_oncoming_person_pass(seed) -> None:
+    # Seeds whose person the avoider walked into when it looked 1.5 m ahead for everything.
+    result = run_drive('oncoming', GROUND_TRUTH, seed)
+    assert result.reached
+    assert result.collisions_static == result.collisions_dynamic == 0, result.contacts
+    assert result.min_clearance > 0.0
+
+
+def test_without_the_look_ahead_for_what_moves_the_person_is_hit() -> None:
+    # The same run as above, seed 4, with nothing counted as moving.
+    blind = VFHPlanner(VFHParams(moving_memory=0.0))
+    result = run_drive('oncoming', GROUND_TRUTH, 4, planner=blind)
+    assert result.collisions_dynamic == 1
 
 
 def test_summary_counts_runs_and_collisions() -> None:

@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 from dyngrid_ros.mapper import GridMessage
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.vfh import Command, STATES, VFHParams, VFHPlanner
+from dyngrid_ros.vfh import Command, STALL_GAP, STATES, VFHParams, VFHPlanner
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -90,7 +90,7 @@ def test_closed_room_is_blocked():
 def test_obstacle_closer_than_the_stop_distance_stops_forward_motion():
     # An obstacle 0.1 m in front of the body, open space to the right.
     r = VFHParams().robot_radius
-    grid = make_grid([(r + 0.1, -0.2, r + 0.3, 0.6)])
+    grid = make_grid([(r + 0.1, 0.0, r + 0.3, 0.8)])
     cmd = VFHPlanner().command(grid, (0.0, 0.0, 0.0), (3.0, 0.0))
     assert cmd.state == 'stopped'
     assert cmd.v == 0.0
@@ -206,6 +206,109 @@ def test_the_previous_direction_breaks_ties():
     assert first.direction < 0.0
     again = planner.command(grid, (0.0, 0.0, 0.0), (3.0, 0.0))
     assert again.direction == pytest.approx(first.direction)
+
+
+def person(x: float, y: float, r: float = 0.2) -> tuple[float, float, float, float]:
+    """Give a square about the size of a person centred at (x, y)."""
+    return (x - r, y - r, x + r, y + r)
+
+
+def test_something_moving_counts_beyond_the_window():
+    # A person 3 m ahead, beyond the 1.5 m window, a little left of the way to the goal.
+    p = VFHParams()
+    assert p.window_radius < 3.0 - 0.2 < p.moving_window
+    before, now = make_grid(), make_grid([person(3.0, 0.3)])
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    # It was not there a moment ago: something moving, the robot moves over now.
+    planner = VFHPlanner(p)
+    assert planner.command(before, pose, goal, stamp=10.0).direction == pytest.approx(0.0)
+    moved = planner.command(now, pose, goal, stamp=10.5)
+    assert moved.state == 'driving' and moved.direction < -math.radians(5)
+    # Always there (furniture), or with no time to tell: the goal direction is kept.
+    still = VFHPlanner(p)
+    for t in (10.0, 10.5):
+        cmd = still.command(now, pose, goal, stamp=t)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+    blind = VFHPlanner(p)
+    blind.command(before, pose, goal)
+    assert blind.command(now, pose, goal).direction == pytest.approx(0.0, abs=1e-9)
+
+
+def test_what_moved_too_long_ago_or_beyond_the_moving_window_is_furniture():
+    p = VFHParams()
+    before = make_grid()
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    late = VFHPlanner(p)
+    late.command(before, pose, goal, stamp=10.0)
+    cmd = late.command(make_grid([person(3.0, 0.3)]), pose, goal,
+                       stamp=10.0 + p.moving_memory + 0.1)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+    far = VFHPlanner(p)
+    far.command(before, pose, goal, stamp=10.0)
+    cmd = far.command(make_grid([person(p.moving_window + 0.5, 0.3)]), pose, goal, stamp=10.5)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+    off = VFHPlanner(VFHParams(moving_memory=0.0))
+    off.command(before, pose, goal, stamp=10.0)
+    cmd = off.command(make_grid([person(3.0, 0.3)]), pose, goal, stamp=10.5)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_moving_memory_follows_the_grid_as_it_scrolls():
+    # The same world seen through grids centred on the robot as it drives: what
+    # stands still stays furniture, what steps in moves.
+    p = VFHParams()
+    goal = (8.0, 0.0)
+    planner = VFHPlanner(p)
+    box = (3.5, 0.1, 3.9, 0.5)                  # always there
+    for k in range(6):
+        x = 0.1 * k
+        cmd = planner.command(make_grid([box], centre=(round(x, 2), 0.0)), (x, 0.0, 0.0),
+                              goal, stamp=0.1 * k)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+    cmd = planner.command(make_grid([box, person(3.6, -0.3)], centre=(0.6, 0.0)),
+                          (0.6, 0.0, 0.0), goal, stamp=0.6)
+    assert abs(cmd.direction) > math.radians(5)
+
+
+def test_a_stall_remembers_an_unseen_obstacle_in_front():
+    # The map shows nothing, yet the robot does not move on its forward commands.
+    p = VFHParams()
+    grid = make_grid()
+    pose, goal = (0.0, 0.0, 0.0), (3.0, 0.0)
+    planner = VFHPlanner(p)
+    t = 0.0
+    cmd = planner.command(grid, pose, goal, (0.0, 0.0), stamp=t)
+    assert cmd.state == 'driving' and cmd.v > 0.0
+    while t < p.stall_time + 0.15:
+        t += 0.1
+        cmd = planner.command(grid, pose, goal, (0.0, 0.0), stamp=t)
+    assert cmd.state == 'stopped' and cmd.v == 0.0
+    assert abs(cmd.direction) > math.radians(90)        # it turns away
+    # Turned round, it drives off; back the same way, the obstacle is still there ...
+    away = planner.command(grid, (0.0, 0.0, math.pi), goal, (0.0, 0.0), stamp=t + 0.1)
+    assert away.state == 'driving' and away.v > 0.0
+    back = planner.command(grid, (-0.3, 0.0, 0.0), goal, (0.0, 0.0), stamp=t + 0.2)
+    assert back.clearance == pytest.approx(0.3 - STALL_GAP, abs=RES)
+    # ... until stall_memory has passed.
+    later = planner.command(grid, (-0.3, 0.0, 0.0), goal, (0.0, 0.0),
+                            stamp=t + p.stall_memory + 0.5)
+    assert later.clearance == pytest.approx(p.window_radius - p.robot_radius)
+
+
+def test_no_stall_while_the_robot_moves_or_when_off():
+    grid = make_grid()
+    pose, goal = (0.0, 0.0, 0.0), (3.0, 0.0)
+    moving, off = VFHPlanner(), VFHPlanner(VFHParams(stall_time=0.0))
+    for k in range(30):
+        assert moving.command(grid, pose, goal, (0.3, 0.0), stamp=0.1 * k).state == 'driving'
+        assert off.command(grid, pose, goal, (0.0, 0.0), stamp=0.1 * k).state == 'driving'
+
+
+def test_one_certain_cell_in_the_way_turns_the_robot():
+    # A thin pillar, one cell of the map, 0.7 m ahead on the way to the goal.
+    grid = make_grid([(0.7, -0.05, 0.75, 0.0)])
+    cmd = VFHPlanner().command(grid, (0.0, 0.0, 0.0), (3.0, 0.0))
+    assert abs(cmd.direction) > math.radians(10)
 
 
 def test_deterministic():
