@@ -24,9 +24,9 @@ dyngrid_avoider:
       # radius of the active window around the robot (m)
       window_radius: 1.5
       # tau_low: a sector below it is free (m of certain obstacle)
-      threshold_low: 0.01
+      threshold_low: 0.02
       # tau_high: a sector above it is blocked (m of certain obstacle); between the two it keeps its last state
-      threshold_high: 0.02
+      threshold_high: 0.04
       # certainty given to unknown cells (0: unknown is free, 1: unknown is occupied)
       unknown_certainty: 0.0
       # certainty from which a cell is an obstacle for the clearance and the turning mask

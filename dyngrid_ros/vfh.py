@@ -85,9 +85,9 @@ class VFHParams(ParamSet):
     window_radius: float = param(
         1.5, 'radius of the active window around the robot (m)', low=0.1, high=50.0)
     threshold_low: float = param(
-        0.01, 'tau_low: a sector below it is free (m of certain obstacle)', low=0.0, high=100.0)
+        0.02, 'tau_low: a sector below it is free (m of certain obstacle)', low=0.0, high=100.0)
     threshold_high: float = param(
-        0.02, 'tau_high: a sector above it is blocked (m of certain obstacle); between the '
+        0.04, 'tau_high: a sector above it is blocked (m of certain obstacle); between the '
         'two it keeps its last state', low=0.0, high=100.0, low_open=True)
     unknown_certainty: float = param(
         0.0, 'certainty given to unknown cells (0: unknown is free, 1: unknown is occupied)',
