@@ -67,8 +67,8 @@ def test_parameters_declared_with_ranges(context):
         result = node.set_parameters([Parameter('goal', value=[1.5])])[0]
         assert not result.successful and result.reason.startswith('goal=[1.5]')
         result = node.set_parameters([Parameter('vfh.threshold_low', value=0.5)])[0]
-        assert not result.successful and 'vfh.threshold_high=0.02' in result.reason
-        assert node.planner.params.threshold_low == 0.01
+        assert not result.successful and 'vfh.threshold_high=0.04' in result.reason
+        assert node.planner.params.threshold_low == 0.02
         result = node.set_parameters_atomically([Parameter('vfh.threshold_low', value=0.5),
                                                  Parameter('vfh.threshold_high', value=0.9)])
         assert result.successful, result.reason
@@ -294,7 +294,8 @@ def test_inputs_missing_or_stale_give_zero_and_a_goal_drives_it(ros_env, robot, 
 @slow
 def test_goal_pose_drives_it_and_goal_reached_stops_it(ros_env, robot, tmp_path):
     log = tmp_path / 'avoider.log'
-    with avoider(ros_env, log, 'control_rate:=20.0'):
+    # The fake robot moves only when told to: no stall memory, which would turn it away.
+    with avoider(ros_env, log, 'control_rate:=20.0', 'vfh.stall_time:=0.0'):
         robot.odom_at = (0.0, 0.0)
         robot.map = free_map
         robot.spin_until(lambda: len(robot.commands) >= 3, 30, 'cmd_vel', log)

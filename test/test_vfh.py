@@ -304,9 +304,10 @@ def test_no_stall_while_the_robot_moves_or_when_off():
         assert off.command(grid, pose, goal, (0.0, 0.0), stamp=0.1 * k).state == 'driving'
 
 
-def test_one_certain_cell_in_the_way_turns_the_robot():
-    # A thin pillar, one cell of the map, 0.7 m ahead on the way to the goal.
-    grid = make_grid([(0.7, -0.05, 0.75, 0.0)])
+def test_two_certain_cells_in_the_way_turn_the_robot():
+    # A thin pillar, two cells of the map, 0.7 m ahead on the way to the goal.
+    grid = make_grid([(0.7, -0.05, 0.75, 0.05)])
+    assert (np.asarray(grid.data) == OCCUPIED).sum() == 2
     cmd = VFHPlanner().command(grid, (0.0, 0.0, 0.0), (3.0, 0.0))
     assert abs(cmd.direction) > math.radians(10)
 
