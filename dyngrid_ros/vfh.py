@@ -35,9 +35,23 @@ weigh nothing, and unknown cells (-1) weigh ``unknown_certainty``. The weight
 every cell's weight is multiplied by the cell side, so that the histogram is in
 metres of certain obstacle and the thresholds do not depend on the resolution.
 
+Two additions to the paper, both measured in closed loop (``dyngrid drive``):
+
+- What moves looks farther. An obstacle cell that a grid of the last
+  ``moving_memory`` seconds showed free (known, at most :data:`FREE_VALUE`)
+  is something that came there; it counts up to ``moving_window`` (weight
+  ``1 - d / moving_window``) instead of ``window_radius``. A person walking
+  at the robot crosses a 1.5 m window in a second, too little to move over;
+  a larger window for everything lets corridor walls close the oblique
+  sectors. It needs the grid's stamp.
+- A stall. Forward commands that leave the odometry standing for
+  ``stall_time`` mean something the map does not show is in front (a sonar
+  does not hear what touches the ring): an arc just in front of the body is
+  an obstacle for ``stall_memory`` seconds, in the grid's frame.
+
 The planner imports no ROS; it is a pure function of its inputs and of its
-hysteresis state (the last binary histogram and the last direction), which
-:meth:`VFHPlanner.reset` clears.
+state (the last binary histogram and direction, when each cell was last shown
+free, the stalls), which :meth:`VFHPlanner.reset` clears.
 """
 
 from __future__ import annotations

@@ -227,6 +227,23 @@ def test_cli_json_and_table(capsys) -> None:
     assert 'ground_truth (ref)' in text and 'hit static' in text
 
 
+def test_the_table_is_printed_again_from_the_json(tmp_path, capsys) -> None:
+    from dyngrid_ros.tools.drive import main as reprint
+    assert main(['drive', '--scene', 'open', '--rule', 'all', '--duration', '2',
+                 '--json']) == 0
+    path = tmp_path / 'drive.json'
+    path.write_text(capsys.readouterr().out)
+    assert reprint([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('scene open: 1 seed(s) from 0')
+    assert 'ground_truth (ref)' in out and 'targets for differential' in out
+    assert '0/1' in out                         # 2 s: nobody gets there
+    path.write_text('{"runs": []}')
+    assert reprint([str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err, err
+
+
 def test_every_scene_has_a_goal_inside_its_world() -> None:
     for name in DRIVE_SCENES:
         scene = build_drive_scene(name, 0)
