@@ -18,6 +18,7 @@ from dyngrid_ros.sim.drive_scenes import build_drive_scene, DRIVE_SCENES, DriveS
 from dyngrid_ros.sim.groundtruth import GroundTruth
 from dyngrid_ros.sim.stepper import RobotParams, Simulation
 from dyngrid_ros.sim.world import Box, closed_polyline, Person, Rect, World
+from dyngrid_ros.vfh import VFHParams, VFHPlanner
 import numpy as np
 import pytest
 
@@ -41,7 +42,7 @@ class Script:
             self.commands += [(v, w)] * int(round(seconds / PERIOD))
         self.calls = 0
 
-    def command(self, grid, *, pose, goal, velocity):
+    def command(self, grid, *, pose, goal, velocity, stamp):
         assert grid.width > 0 and len(grid.data) == grid.width * grid.height
         v, w = self.commands[min(self.calls, len(self.commands) - 1)]
         self.calls += 1
@@ -160,6 +161,22 @@ def test_the_ground_truth_reference_crosses_the_static_room_without_a_collision(
     assert result.collisions_static == result.collisions_dynamic == 0
 
 
+@pytest.mark.parametrize('seed', [1, 3, 4])
+def test_the_ground_truth_reference_lets_an_oncoming_person_pass(seed) -> None:
+    # Seeds whose person the avoider walked into when it looked 1.5 m ahead for everything.
+    result = run_drive('oncoming', GROUND_TRUTH, seed)
+    assert result.reached
+    assert result.collisions_static == result.collisions_dynamic == 0, result.contacts
+    assert result.min_clearance > 0.0
+
+
+def test_without_the_look_ahead_for_what_moves_the_person_is_hit() -> None:
+    # The same run as above, seed 4, with nothing counted as moving.
+    blind = VFHPlanner(VFHParams(moving_memory=0.0))
+    result = run_drive('oncoming', GROUND_TRUTH, 4, planner=blind)
+    assert result.collisions_dynamic == 1
+
+
 def test_summary_counts_runs_and_collisions() -> None:
     runs = [run_drive(room(boxes=[Box(2.0, 0.0, 0.4, 2.0)], duration=6.0), GROUND_TRUTH,
                       planner=Script((6.0, 0.4, 0.0)))
@@ -208,6 +225,23 @@ def test_cli_json_and_table(capsys) -> None:
                  '--duration', '3']) == 0
     text = capsys.readouterr().out
     assert 'ground_truth (ref)' in text and 'hit static' in text
+
+
+def test_the_table_is_printed_again_from_the_json(tmp_path, capsys) -> None:
+    from dyngrid_ros.tools.drive import main as reprint
+    assert main(['drive', '--scene', 'open', '--rule', 'all', '--duration', '2',
+                 '--json']) == 0
+    path = tmp_path / 'drive.json'
+    path.write_text(capsys.readouterr().out)
+    assert reprint([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('scene open: 1 seed(s) from 0')
+    assert 'ground_truth (ref)' in out and 'targets for differential' in out
+    assert '0/1' in out                         # 2 s: nobody gets there
+    path.write_text('{"runs": []}')
+    assert reprint([str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err, err
 
 
 def test_every_scene_has_a_goal_inside_its_world() -> None:
