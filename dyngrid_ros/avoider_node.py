@@ -28,17 +28,15 @@ from typing import Any, NamedTuple, Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.config import FLOAT_LIST, ParamInfo
 from dyngrid_ros.params import param, ParamError, ParamSet, ParamSpec
-from dyngrid_ros.ros_params import (describe, parameter_lines, plain, refusal, ros_value,
-                                    run_node, stamp_seconds, StartupError,
-                                    WarningThrottle)
+from dyngrid_ros.ros_params import (declare_parameters, parameter_lines, plain, run_node,
+                                    stamp_seconds, StartupError, WarningThrottle)
 from dyngrid_ros.vfh import Command, VFHParams, VFHPlanner
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterUninitializedException)
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -161,6 +159,8 @@ class AvoiderNode(Node):
     """
 
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        # Every given parameter declared as given, to be read and checked (ros_params).
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
             self._declare_parameters()
@@ -207,19 +207,7 @@ class AvoiderNode(Node):
     # -- parameters -------------------------------------------------------
 
     def _declare_parameters(self) -> None:
-        overrides = getattr(self, '_parameter_overrides', {})
-        for name, (kind, default, spec) in AVOIDER_PARAMETERS.items():
-            descriptor = describe(name, kind, default, spec)
-            value = Parameter.Type.DOUBLE_ARRAY if name == 'goal' else ros_value(
-                descriptor.type, default)
-            try:
-                self.declare_parameter(name, value, descriptor)
-            except (InvalidParameterTypeException, InvalidParameterValueException) as error:
-                given = overrides.get(name)
-                shown = plain(given.value) if given is not None else default
-                raise StartupError(refusal(name, shown, kind, spec, descriptor, error)) from None
-        unknown = sorted(n for n in overrides if not self.has_parameter(n)
-                         and not n.startswith('qos_overrides.'))
+        unknown = declare_parameters(self, AVOIDER_PARAMETERS)
         if unknown:
             self.get_logger().warning('ignoring unknown parameter(s): ' + ', '.join(unknown)
                                       + ' (avoider --help lists the known ones)')

@@ -26,6 +26,7 @@ import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
            'missing_params_file', 'parameter_lines', 'plain', 'refusal', 'ros_type',
@@ -148,7 +149,10 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     The node is built with ``automatically_declare_parameters_from_overrides``,
     so that what was given (``-p``, ``--params-file``) is there to read: each
     of ``declared`` is declared again with its descriptor (rclpy takes the
-    given value and checks its type and range), the rest is undeclared.
+    given value and checks its type and range), the rest is undeclared. An
+    array whose default is empty is declared by its type alone, unset until
+    given (rclpy would take ``[]`` for a byte array): reading it unset raises
+    rclpy's ``ParameterUninitializedException``.
 
     :returns: The names given that are none of ``declared`` nor rclpy's own
         (``qos_overrides.*`` left out), to warn about.
@@ -159,8 +163,11 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
         descriptor = describe(name, kind, default, spec)
         if name in given:
             node.undeclare_parameter(name)
+        initial = ros_value(descriptor.type, default)
+        if isinstance(initial, list) and not initial:
+            initial = Parameter.Type(descriptor.type)
         try:
-            node.declare_parameter(name, ros_value(descriptor.type, default), descriptor)
+            node.declare_parameter(name, initial, descriptor)
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             value = given[name].value if name in given else default
             raise StartupError(

@@ -82,6 +82,23 @@ def test_parameters_declared_with_ranges(context):
         node.destroy_node()
 
 
+def test_goal_and_unknown_names_given_at_start_up(context, capfd):
+    given = [Parameter('goal', value=[2.0, -1.0]), Parameter('vfh.max_speed', value=0.3),
+             Parameter('no_such_thing', value=1), Parameter('qos_overrides./odom.depth', value=5)]
+    node = AvoiderNode(context=context, parameter_overrides=given)
+    try:
+        assert node.goal == (2.0, -1.0)
+        assert node.planner.params.max_speed == 0.3
+        assert not node.has_parameter('no_such_thing')
+        assert node.set_parameters([Parameter('goal', value=[0.5, 0.5])])[0].successful
+        assert node.goal == (0.5, 0.5)
+    finally:
+        node.destroy_node()
+    warnings = [line for line in capfd.readouterr().err.splitlines() if 'unknown' in line]
+    assert len(warnings) == 1 and warnings[0].endswith(
+        'ignoring unknown parameter(s): no_such_thing (avoider --help lists the known ones)')
+
+
 @pytest.mark.parametrize('override, words', [
     (('vfh.robot_radius', -0.1), ['vfh.robot_radius=-0.1', 'out of range']),
     (('vfh.sector_width', 7.0), ['vfh.sector_width=7.0', 'divides 360']),
