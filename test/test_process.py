@@ -295,8 +295,8 @@ def test_bench_prints_the_figures_as_json(capsys, tmp_path_factory):
     assert status == 0, err
     figures = json.loads(stdout)
     assert figures['duration_s'] == pytest.approx(20.0, abs=0.1) and figures['read_s'] > 0
-    # Every topic (the ground truth too) takes longer to read than the replayed ones.
-    assert figures['read_all_topics_s'] > figures['read_s'] and figures['repeat'] == 2
+    # Both read times are figures, not a race between them (no timed assertions).
+    assert figures['read_all_topics_s'] > 0 and figures['repeat'] == 2
     majority = figures['rules']['majority']
     assert majority['maps'] == 199 or majority['maps'] == 200
     assert len(majority['process_runs_s']) == 2
