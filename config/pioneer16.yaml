@@ -46,7 +46,7 @@ dyngrid_mapper:
       # how far emptiness evidence reaches at the edge of the cone, as a fraction of how far it reaches on the axis (up to the arc); in between it falls with the square of the angle (1 = the whole cone, the paper)
       clear_edge: 0.5
       # how far (m) a reading without echo clears, at most max_range; 0 = up to max_range
-      no_echo_range: 1.0
+      no_echo_range: 2.0
       # seconds during which a cell on the arc of an echo takes no emptiness evidence from the other transducers (0 = off)
       echo_hold: 0.0
     probabilistic:

@@ -87,7 +87,7 @@ class SonarParams(ParamSet):
         'with the square of the angle (1 = the whole cone, the paper)', low=0.0, low_open=True,
         high=1.0)
     no_echo_range: float = param(
-        1.0, 'how far (m) a reading without echo clears, at most max_range; '
+        2.0, 'how far (m) a reading without echo clears, at most max_range; '
         '0 = up to max_range', low=0.0, high=100.0)
     echo_hold: float = param(
         0.0, 'seconds during which a cell on the arc of an echo takes no emptiness evidence '
