@@ -51,7 +51,7 @@ dyngrid_avoider:
       heading_weight: 2.0
       # mu3: cost of a candidate per radian away from the last direction
       previous_weight: 2.0
-      # cells that became obstacles within vfh.moving_memory of being seen free (something moving) count up to this distance (m); at most vfh.window_radius: no farther than the others
+      # cells that became obstacles within vfh.moving_memory of being seen free (something moving) count up to this distance (m); at or below vfh.window_radius: no farther than the others
       moving_window: 4.0
       # how recently a cell must have been seen free to count as moving (s); 0: none
       moving_memory: 1.0

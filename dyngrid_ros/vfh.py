@@ -136,7 +136,7 @@ class VFHParams(ParamSet):
         low=0.0, high=100.0)
     moving_window: float = param(
         4.0, 'cells that became obstacles within vfh.moving_memory of being seen free '
-        '(something moving) count up to this distance (m); at most vfh.window_radius: '
+        '(something moving) count up to this distance (m); at or below vfh.window_radius: '
         'no farther than the others', low=0.0, high=50.0)
     moving_memory: float = param(
         1.0, 'how recently a cell must have been seen free to count as moving (s); 0: none',
