@@ -32,6 +32,8 @@ Writing a rule (``rules/histogramic.py`` is the shortest example):
      the others their new published value. Where the step leaves the initial
      state as it is (a decay), the loop may step every cell and test
      knownness only for the reset: a loop with fewer branches runs faster.
+     A rule whose cell is a pair that only decays, with belief the
+     difference of the two (evidence, fuzzy), calls :func:`decay_pair`.
    - where the belief is more than plain arithmetic on the state, a
      ``beliefs(<state arrays>, <parameters>, out)`` loop for :meth:`Rule.belief`.
 
@@ -63,7 +65,7 @@ from numba import njit
 import numpy as np
 
 __all__ = ['Observations', 'Rule', 'SonarReading', 'UNKNOWN', 'UNKNOWN_TOLERANCE', 'cache_dir',
-           'observation', 'published_value']
+           'decay_pair', 'observation', 'published_value']
 
 #: A cell whose state is this close to the initial state after forgetting is
 #: unknown again (SPEC §3).
@@ -120,6 +122,23 @@ def published_value(belief: float) -> int:
     """SPEC §2 for a known cell: ``round(50 (b + 1))`` clipped to 0..100."""
     value = np.rint(50.0 * (belief + 1.0))
     return int(min(max(value, 0.0), 100.0))
+
+
+@njit(cache=True)
+def decay_pair(empty, occupied, published, decay):
+    """
+    One forgetting step of a rule whose cell holds a pair with belief ``occupied - empty``.
+
+    Both decay (``*= decay``); a known cell is unknown again once both are
+    below :data:`UNKNOWN_TOLERANCE` (evidence's masses, fuzzy's memberships).
+    """
+    for c in range(empty.shape[0]):
+        known = published[c] != UNKNOWN
+        empty[c] *= decay                       # an unknown cell's (0, 0) stays (0, 0)
+        occupied[c] *= decay
+        if known and empty[c] < UNKNOWN_TOLERANCE and occupied[c] < UNKNOWN_TOLERANCE:
+            empty[c], occupied[c], known = 0.0, 0.0, False
+        published[c] = published_value(occupied[c] - empty[c]) if known else UNKNOWN
 
 
 @njit(cache=True)

@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import (observation, published_value, Rule, UNKNOWN,
-                                    UNKNOWN_TOLERANCE)
+from dyngrid_ros.rules.base import decay_pair, observation, published_value, Rule
 from numba import njit
 import numpy as np
 
@@ -59,18 +58,6 @@ def update_cells(cells, obs, m_empty, m_full, published, m_occ, m_emp, delta):
         published[c] = published_value(m_full[c] - m_empty[c])
 
 
-@njit(cache=True)
-def forget_cells(m_empty, m_full, published, decay):
-    """One forgetting step (decay) of every known cell; unknown again once both masses are ~0."""
-    for c in range(m_empty.shape[0]):
-        known = published[c] != UNKNOWN
-        m_empty[c] *= decay                     # an unknown cell's (0, 0) stays (0, 0)
-        m_full[c] *= decay
-        if known and m_empty[c] < UNKNOWN_TOLERANCE and m_full[c] < UNKNOWN_TOLERANCE:
-            m_empty[c], m_full[c], known = 0.0, 0.0, False
-        published[c] = published_value(m_full[c] - m_empty[c]) if known else UNKNOWN
-
-
 class Evidence(Rule):
     """Cell state (m(E), m(F)); m(E, F) = 1 - m(E) - m(F), eq. 6. Belief m(F) - m(E)."""
 
@@ -91,7 +78,7 @@ class Evidence(Rule):
         return self.params.decay < 1.0
 
     def _forget(self) -> None:
-        forget_cells(self.m_empty, self.m_full, self.published, self.params.decay)
+        decay_pair(self.m_empty, self.m_full, self.published, self.params.decay)
 
     def belief(self) -> np.ndarray:
         return self.m_full - self.m_empty

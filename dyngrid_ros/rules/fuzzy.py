@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import (observation, published_value, Rule, UNKNOWN,
-                                    UNKNOWN_TOLERANCE)
+from dyngrid_ros.rules.base import decay_pair, observation, published_value, Rule
 from numba import njit
 import numpy as np
 
@@ -70,18 +69,6 @@ def update_cells(cells, obs, mu_empty, mu_occupied, published, k_occ, k_emp, kin
         published[c] = published_value(mu_occupied[c] - mu_empty[c])
 
 
-@njit(cache=True)
-def forget_cells(mu_empty, mu_occupied, published, decay):
-    """One forgetting step (decay) of every known cell; unknown again once both are ~0."""
-    for c in range(mu_empty.shape[0]):
-        known = published[c] != UNKNOWN
-        mu_empty[c] *= decay                    # an unknown cell's (0, 0) stays (0, 0)
-        mu_occupied[c] *= decay
-        if known and mu_empty[c] < UNKNOWN_TOLERANCE and mu_occupied[c] < UNKNOWN_TOLERANCE:
-            mu_empty[c], mu_occupied[c], known = 0.0, 0.0, False
-        published[c] = published_value(mu_occupied[c] - mu_empty[c]) if known else UNKNOWN
-
-
 class Fuzzy(Rule):
     """Memberships (mu_E, mu_O) of the empty and occupied sets; belief mu_O - mu_E."""
 
@@ -103,7 +90,7 @@ class Fuzzy(Rule):
         return self.params.decay < 1.0
 
     def _forget(self) -> None:
-        forget_cells(self.mu_empty, self.mu_occupied, self.published, self.params.decay)
+        decay_pair(self.mu_empty, self.mu_occupied, self.published, self.params.decay)
 
     def belief(self) -> np.ndarray:
         # O - F with O = mu_O (1 - mu_E) and F = mu_E (1 - mu_O).
