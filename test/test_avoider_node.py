@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 import subprocess
-import sys
 import time
 from typing import Any, Callable, Iterator
 
@@ -419,13 +418,3 @@ def test_params_file_holds_every_parameter_at_its_default():
     values = load_params_file(path, 'dyngrid_avoider')
     expected = {name: info.default for name, info in AVOIDER_PARAMETERS.items() if name != 'goal'}
     assert values == expected
-
-
-def test_the_node_imports_no_bag_or_plot_libraries():
-    code = ('import sys, dyngrid_ros.avoider_node; '
-            'print(sorted({m.split(".")[0] for m in sys.modules} & '
-            '{"rosbags", "mcap", "mcap_ros2", "matplotlib"}))')
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          timeout=60)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == '[]'

@@ -100,10 +100,18 @@ def test_a_node_imports_only_its_declared_dependencies(module):
                          f"does not declare (the tools' dependencies belong to the tools)")
 
 
-def test_the_tools_dependencies_stay_off_the_node_path():
+TOOLS_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'matplotlib'}
+
+
+@pytest.mark.parametrize('module, kept_off', [
+    ('dyngrid_ros.node', TOOLS_ONLY),
+    ('dyngrid_ros.avoider_node', TOOLS_ONLY),
+    ('dyngrid_ros.vfh', TOOLS_ONLY | {'rclpy'}),     # the planner imports no ROS at all
+])
+def test_the_tools_dependencies_stay_off_the_node_path(module, kept_off):
     # The same rule, said directly for the packages the issue was about.
-    loaded = _top(_new_modules('dyngrid_ros.node'))
-    assert not loaded & {'rosbags', 'mcap', 'mcap_ros2', 'matplotlib'}
+    loaded = _top(_new_modules(module))
+    assert not loaded & kept_off
 
 
 def test_every_rosdep_key_says_what_it_brings():

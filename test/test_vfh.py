@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from typing import NamedTuple
 
 from dyngrid_ros.mapper import GridMessage
@@ -429,13 +427,3 @@ def test_a_gap_is_taken_only_when_the_robot_fits(gap, taken):
     if not taken:
         # Its body never went into the gap.
         assert run.furthest_x < 0.5 - VFHParams().robot_radius, run
-
-
-def test_the_planner_imports_no_ros():
-    code = ('import sys, dyngrid_ros.vfh; '
-            'print(sorted({m.split(".")[0] for m in sys.modules} & '
-            '{"rclpy", "rosbags", "mcap", "matplotlib"}))')
-    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                          timeout=60)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == '[]'
