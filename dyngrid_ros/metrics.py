@@ -180,11 +180,15 @@ def truth_classes(truth: TruthGrid) -> np.ndarray:
     return np.append(classes, np.int8(UNKNOWN))
 
 
-def truth_faces(truth: TruthGrid) -> np.ndarray:
-    """Tell per truth cell whether it is occupied with a free 4-neighbour; one extra False."""
-    data = truth.data.reshape(truth.height, truth.width)
-    occupied = data >= 50
-    free = (data >= 0) & (data < 50)
+def truth_faces(truth: TruthGrid, classes: np.ndarray) -> np.ndarray:
+    """
+    Tell per truth cell whether it is occupied with a free 4-neighbour; one extra False.
+
+    :param classes: The truth's :func:`truth_classes`.
+    """
+    cells = classes[:-1].reshape(truth.height, truth.width)
+    occupied = cells == OCCUPIED
+    free = cells == FREE
     beside_free = np.zeros_like(free)
     beside_free[1:, :] |= free[:-1, :]
     beside_free[:-1, :] |= free[1:, :]
@@ -282,7 +286,7 @@ class SceneScorer:
                   pose: tuple[float, float, float] | None) -> None:
         self._truth_frames += 1
         self._truth, self._truth_cls, self._truth_time = truth, truth_classes(truth), stamp
-        self._truth_faces = truth_faces(truth)
+        self._truth_faces = truth_faces(truth, self._truth_cls)
         self._last_time = max(self._last_time, stamp)
         if self._resolution is not None:
             self._track_changes(stamp, truth, pose)
