@@ -410,16 +410,9 @@ class Mapper:
         if pose.__class__ is str:
             return pose
         x, y, yaw = pose
+        self._follow(stamp, x, y)           # the shift this reading's pose requires (SPEC §7)
         grid = self.grid
         res = grid.resolution
-        if stamp >= self._centre_stamp:
-            # The shift this reading's pose requires (SPEC §7).
-            self._centre_stamp = stamp
-            dc = math.floor(x / res) - grid.centre - grid.origin_col
-            dr = math.floor(y / res) - grid.centre - grid.origin_row
-            if dc or dr:
-                grid.shift(dc, dr)
-                self.sonar.set_window(*grid.window)
         # The sensor's pose in the map frame, relative to the state buffer's corner.
         px, py, pyaw = self._sensors[int(sensor)]
         c, s = math.cos(yaw), math.sin(yaw)
