@@ -8,11 +8,14 @@ r - w/2 <= d <= r + w/2 (surface evidence, the *arc*), w the arc width. The
 cell on the axis at distance r always gets surface evidence, however narrow
 the cone.
 
-One compiled loop, :func:`cone_cells`, walks the cells that can lie in the
-cone: row by row over the cone's bounding box cut to the window, in each row
-the columns where the row's line crosses the cone (one more each side), and
-keeps a cell by those two tests. The sensor is where the reading says;
-nothing is kept between readings, so memory does not grow with the input.
+One compiled kernel, :func:`cone_cells`, finds the cells that can lie in
+the cone: row by row over the cone's bounding box cut to the window, in each
+row the columns whose centres lie where the row's line crosses the cone
+(between its edges and its arc). It then measures all of them in loops
+without branches, which the compiler turns into vector instructions
+(distance, angle, the two tests, the observation), and keeps each cell by
+those tests. The sensor is where the reading says; nothing is kept between
+readings, so memory does not grow with the input.
 
 The options of :class:`SonarParams` narrow what a cell gets: surface evidence
 only within ``arc_fraction`` of the half-angle, emptiness only within
@@ -152,29 +155,29 @@ def _atan(t: float) -> float:
 
 
 @njit(cache=True, error_model='numpy')
-def _row(x, dy, col_lo, n, resolution, ux, uy, half, dist, along, angle):
+def _measure(dx, dy, ux, uy, half, dist, along, angle):
     """
-    Give the distance of the ``n`` cells of a row from ``col_lo`` on, along the axis, and angle.
+    Give each cell's distance from the sensor, along the axis, and angle from it.
 
-    Into ``dist``, ``along`` (d cos(theta)) and ``angle`` (theta, the signed
-    angle from the axis; not computed when ``half`` < 0). In loops without
-    branches, which the compiler turns into vector instructions: the angle
-    of a cone within 33 degrees of its axis by :func:`_atan`, clipped (cells
-    beyond that are outside the cone, whatever their angle says).
+    The cell's centre is at (``dx[k]``, ``dy[k]``) from the sensor; into
+    ``dist``, ``along`` (d cos(theta)) and ``angle`` (theta, the signed angle
+    from the axis; not computed when ``half`` < 0). In loops without
+    branches over all of a reading's cells, which the compiler turns into
+    vector instructions: the angle of a cone within 33 degrees of its axis by
+    :func:`_atan`, clipped (cells beyond that are outside the cone, whatever
+    their angle says).
     """
-    for k in range(n):
-        dx = (col_lo + k + 0.5) * resolution - x
-        dist[k] = math.sqrt(dx * dx + dy * dy)
-        along[k] = dx * ux + dy * uy
+    for k in range(dx.shape[0]):
+        dist[k] = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
+        along[k] = dx[k] * ux + dy[k] * uy
     if 0.0 <= half <= _NEAR_AXIS:
-        for k in range(n):
-            across = dy * ux - ((col_lo + k + 0.5) * resolution - x) * uy
+        for k in range(dx.shape[0]):
+            across = dy[k] * ux - dx[k] * uy
             t = across / along[k] if along[k] > 0.0 else 0.0
             angle[k] = _atan(min(max(t, -0.66), 0.66))
     elif half >= 0.0:
-        for k in range(n):
-            dx = (col_lo + k + 0.5) * resolution - x
-            angle[k] = math.atan2(dy * ux - dx * uy, along[k])
+        for k in range(dx.shape[0]):
+            angle[k] = math.atan2(dy[k] * ux - dx[k] * uy, along[k])
 
 
 @njit(cache=True, error_model='numpy')
@@ -226,6 +229,12 @@ def _crossing(dy: float, far: float, ux: float, uy: float, cos_half: float, edge
     return lo, hi
 
 
+#: How far beyond a row's crossing of the cone (in cells) :func:`cone_cells` looks.
+_SLACK = 1e-6
+#: The kinds of cell of :func:`cone_cells`' rows (bits): emptiness, surface, in the cone.
+_EMPTY, _ARC, _INSIDE = 1, 2, 4
+
+
 @njit(cache=True, error_model='numpy')
 def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, width, c0, c1,
                r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge):
@@ -239,8 +248,9 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     axis at ``axis_range``. Only cells with c0 <= column < c1 and r0 <= row <
     r1 count; flat index = row * width + column.
 
-    :returns: (empty, empty_obs, arc, arc_obs): distinct flat indices, and
-        with ``tapered`` one observation per cell (else empty arrays).
+    :returns: (cells, obs, n_empty): distinct flat indices, the first
+        ``n_empty`` with emptiness evidence and the rest with surface evidence,
+        and one observation per cell (with the uniform profile -1 and +1).
     """
     echo = axis_range >= 0.0
     ux, uy = math.cos(yaw), math.sin(yaw)
@@ -271,72 +281,81 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     row_hi = _floor_within((y + y_hi) / resolution + 0.5, r0 - 1, r1 - 1)
     n_rows = max(row_hi - row_lo + 1, 0)
     columns = np.empty((n_rows, 2), np.int64)
-    n = 1                                               # room for the axis cell
+    n = 0
     for i in range(n_rows):
         dy = (row_lo + i + 0.5) * resolution - y
         x_lo, x_hi = _crossing(dy, far, ux, uy, cos_half, edges, convex, resolution)
-        # One cell more on each side: the tests below decide.
-        columns[i, 0] = _floor_within((x + x_lo) / resolution - 0.5, c0, c1)
-        columns[i, 1] = _floor_within((x + x_hi) / resolution + 0.5, c0 - 1, c1 - 1)
+        # The columns whose centres lie in [x_lo, x_hi], and those a millionth
+        # of a cell beyond (far more than the rounding of either side): the
+        # tests below decide.
+        columns[i, 0] = _floor_within((x + x_lo) / resolution - 0.5 - _SLACK, c0 - 1, c1) + 1
+        columns[i, 1] = _floor_within((x + x_hi) / resolution - 0.5 + _SLACK, c0 - 1, c1 - 1)
         n += max(columns[i, 1] - columns[i, 0] + 1, 0)
-    n_obs = n if tapered else 0
-    empty, empty_obs = np.empty(n, np.intp), np.empty(n_obs)
-    arc, arc_obs = np.empty(n if echo else 0, np.intp), np.empty(n_obs if echo else 0)
-    n_empty = n_arc = 0
-    longest = max((columns[:, 1] - columns[:, 0]).max() + 1, 0) if n_rows else 0
-    dist, along, angle = np.empty(longest), np.empty(longest), np.zeros(longest)
-    half_cell = 0.5 * resolution
+    # The candidate cells, row by row: their flat index and centre from the sensor.
+    index, dx, dy = np.empty(n, np.intp), np.empty(n), np.empty(n)
+    axis_at = -1
+    axis_row, axis_col = divmod(axis_cell, width) if axis_cell >= 0 else (-1, -1)
+    m = 0
     for i in range(n_rows):
-        row = row_lo + i
-        dy = (row + 0.5) * resolution - y
-        col_lo, n_cols = columns[i, 0], columns[i, 1] - columns[i, 0] + 1
-        if n_cols <= 0:
-            continue
-        _row(x, dy, col_lo, n_cols, resolution, ux, uy, half if need_angle else -1.0, dist,
-             along, angle)
+        row, col_lo = row_lo + i, columns[i, 0]
+        n_cols = max(columns[i, 1] - col_lo + 1, 0)
+        if row == axis_row and col_lo <= axis_col < col_lo + n_cols:
+            axis_at = m + axis_col - col_lo
         for k in range(n_cols):
-            col = col_lo + k
-            d = dist[k]
-            if d > far:
-                continue
-            if axis_beam:
-                if not _on_axis(col * resolution + half_cell - x, dy, ux, uy, far, half_cell):
-                    continue
-            elif along[k] < d * cos_half:
-                continue                                # bearing beyond the half-angle
-            off = (angle[k] * inv_half) ** 2            # (theta / a)^2
-            cell = row * width + col
-            if cell == axis_cell:
-                on_arc = True
-                axis_cell = -1                          # the cone holds it
-            elif d < near:
-                if along[k] < d * cos_clear or d >= near * (1.0 - (1.0 - clear_edge) * off):
-                    continue                            # beyond clear_fraction or the lobe
-                on_arc = False
-            elif echo and along[k] >= d * cos_arc:
-                on_arc = True
-            else:
-                continue
-            # The tapered profile's |o|: across the cone, times along it.
-            strength = max((1.0 - off) * (1.0 - d * (0.5 / max_range)), TAPER_FLOOR) \
-                if tapered else 1.0
-            if on_arc:
-                arc[n_arc] = cell
-                if tapered:
-                    arc_obs[n_arc] = strength
-                n_arc += 1
-            else:
-                empty[n_empty] = cell
-                if tapered:
-                    empty_obs[n_empty] = -strength
-                n_empty += 1
+            index[m + k] = row * width + col_lo + k
+            dx[m + k] = (col_lo + k + 0.5) * resolution - x
+            dy[m + k] = (row + 0.5) * resolution - y
+        m += n_cols
+    index, dx, dy = index[:m], dx[:m], dy[:m]
+    dist, along, angle = np.empty(m), np.empty(m), np.zeros(m)
+    _measure(dx, dy, ux, uy, half if need_angle else -1.0, dist, along, angle)
+    bearing = np.empty(m, np.bool_)
+    if axis_beam:
+        half_cell = 0.5 * resolution
+        for k in range(m):
+            bearing[k] = _on_axis(dx[k], dy[k], ux, uy, far, half_cell)
+    else:
+        for k in range(m):
+            bearing[k] = along[k] >= dist[k] * cos_half         # within the half-angle
+    # Each cell's evidence, in a loop without branches: EMPTY inside the lobe
+    # and clear_fraction, ARC on the arc within arc_fraction, else none.
+    kind, strength = np.empty(m, np.int8), np.empty(m)
+    lobe = 1.0 - clear_edge
+    taper = 0.5 / max_range
+    for k in range(m):
+        d = dist[k]
+        off = (angle[k] * inv_half) ** 2                        # (theta / a)^2
+        inside = (d <= far) & bearing[k]
+        empty = inside & (d < near) & (along[k] >= d * cos_clear) & (
+            d < near * (1.0 - lobe * off))
+        on_arc = inside & echo & (d >= near) & (along[k] >= d * cos_arc)
+        kind[k] = _EMPTY * empty + _ARC * on_arc + _INSIDE * inside
+        # The tapered profile's |o|: across the cone, times along it.
+        strength[k] = max((1.0 - off) * (1.0 - d * taper), TAPER_FLOOR) if tapered else 1.0
+    if axis_at >= 0 and kind[axis_at] & _INSIDE:
+        kind[axis_at] = _ARC                                    # the cone holds the axis cell
+        axis_cell = -1
+    # The empty cells, then those of the arc (the order the rule takes them),
+    # without branches: every cell is written, and the count of its kind moves on.
+    cells, obs = np.empty(m + 1, np.intp), np.empty(m + 1)
+    arc, arc_obs = np.empty(m + 1, np.intp), np.empty(m + 1)
+    n_empty = n_arc = 0
+    for k in range(m):
+        cells[n_empty] = index[k]
+        obs[n_empty] = -strength[k]
+        n_empty += kind[k] & _EMPTY
+        if kind[k] & _ARC:
+            arc[n_arc] = index[k]
+            arc_obs[n_arc] = strength[k]
+            n_arc += 1
     if axis_cell >= 0:
         arc[n_arc] = axis_cell
-        if tapered:
-            arc_obs[n_arc] = 1.0
+        arc_obs[n_arc] = 1.0
         n_arc += 1
-    return (empty[:n_empty], empty_obs[:n_empty if tapered else 0], arc[:n_arc],
-            arc_obs[:n_arc if tapered else 0])
+    total = n_empty + n_arc
+    cells[n_empty:total] = arc[:n_arc]
+    obs[n_empty:total] = arc_obs[:n_arc]
+    return cells[:total], obs[:total], n_empty
 
 
 class SonarModel:
@@ -403,16 +422,30 @@ class SonarModel:
             cell appears twice.
 
         """
+        cells, obs, n_empty = self.observations(x, y, yaw, range_, field_of_view,
+                                                max_range=max_range, echo=echo, clear=clear)
+        if not self._options[1]:
+            return Footprint(cells[:n_empty], cells[n_empty:], -1.0, 1.0)
+        return Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty], obs[n_empty:])
+
+    def observations(self, x: float, y: float, yaw: float, range_: float,
+                     field_of_view: float, *, max_range: float, echo: bool = True,
+                     clear: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+        """
+        Give the :meth:`footprint` as one array of cells and one of observations.
+
+        The same reading in the form a rule's update takes it (cheaper: two
+        arrays instead of four): ``(cells, obs, n_empty)``, the footprint's
+        ``empty`` cells then its ``arc``, one observation each (-1 and +1 with
+        the uniform profile), the first ``n_empty`` of them emptiness evidence.
+        """
         near, far = (range_ - self._arc_before, range_ + self._arc_beyond) if echo else (
             range_, range_)
         if not clear:
             near = -1.0
         axis_beam, tapered, arc_fraction, clear_fraction, clear_edge = self._options
         c0, c1, r0, r1 = self._window
-        empty, empty_obs, arc, arc_obs = cone_cells(
+        return cone_cells(
             float(x), float(y), float(yaw), 0.5 * field_of_view, near, far,
             float(range_) if echo else -1.0, float(max_range), self.resolution, self.width,
             c0, c1, r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge)
-        if not tapered:
-            return Footprint(empty, arc, -1.0, 1.0)
-        return Footprint(empty, arc, empty_obs, arc_obs)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
+from dyngrid_ros import sonar
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.sonar import SonarModel, SonarParams, TAPER_FLOOR
+from dyngrid_ros.sonar import cone_cells, SonarModel, SonarParams, TAPER_FLOOR
 from hypothesis import given, settings, strategies as st
+from numba import njit
 import numpy as np
 import pytest
 
@@ -402,3 +404,113 @@ def test_footprint_arrays_are_new_and_can_be_kept(profile):
             assert np.array_equal(b, c)
             if isinstance(b, np.ndarray) and len(b):
                 assert not np.shares_memory(a, b)
+
+
+@njit
+def cell_evidence(dx, dy, ux, uy, half, near, far, echo, max_range, resolution, axis_beam,
+                  tapered, arc_fraction, clear_fraction, clear_edge):
+    """
+    Give one cell's evidence by SPEC §5 (the module's docstring), the kernel's arithmetic.
+
+    The cell's centre is at (dx, dy) from the sensor. Compiled as the kernel
+    is, so that the floats are the same bit for bit (plain Python's ``**``
+    and ``atan2`` may differ in the last bit): ``(kind, strength)``, kind 0
+    for none, 1 emptiness, 2 surface, and 3 for a cell of the cone that
+    takes surface evidence only as the axis cell.
+    """
+    d = math.sqrt(dx * dx + dy * dy)
+    along = dx * ux + dy * uy
+    if d > far:
+        return 0, 0.0
+    if axis_beam:
+        half = 0.0
+        if not sonar._on_axis(dx, dy, ux, uy, far, 0.5 * resolution):
+            return 0, 0.0
+    elif along < d * math.cos(half):
+        return 0, 0.0
+    angle = 0.0
+    if not axis_beam and (tapered or clear_edge < 1.0):
+        if half <= sonar._NEAR_AXIS:
+            t = (dy * ux - dx * uy) / along if along > 0.0 else 0.0
+            angle = sonar._atan(min(max(t, -0.66), 0.66))
+        else:
+            angle = math.atan2(dy * ux - dx * uy, along)
+    off = (angle * (1.0 / half if half > 0.0 else 0.0)) ** 2
+    strength = max((1.0 - off) * (1.0 - d * (0.5 / max_range)), TAPER_FLOOR) \
+        if tapered else 1.0
+    cos_clear = -1.0 if axis_beam else math.cos(half * clear_fraction)
+    cos_arc = -1.0 if axis_beam else math.cos(half * arc_fraction)
+    if d < near:
+        if along >= d * cos_clear and d < near * (1.0 - (1.0 - clear_edge) * off):
+            return 1, strength
+        return 3, strength
+    if echo and along >= d * cos_arc:
+        return 2, strength
+    return 3, strength
+
+
+def cone_cell_by_cell(x, y, yaw, half, near, far, axis_range, max_range, resolution, width,
+                      c0, c1, r0, r1, axis_beam, tapered, arc_fraction, clear_fraction,
+                      clear_edge):
+    """
+    Give :func:`cone_cells` by testing every cell of the window, row by row.
+
+    :func:`cell_evidence` on each cell, without the kernel's walk (which rows
+    and columns can hold the cone, and which cells it visits).
+    """
+    ux, uy = math.cos(yaw), math.sin(yaw)
+    echo = axis_range >= 0.0
+    axis = -1
+    if echo:
+        col = math.floor(min(max((x + axis_range * ux) / resolution, c0 - 1.0), float(c1)))
+        row = math.floor(min(max((y + axis_range * uy) / resolution, r0 - 1.0), float(r1)))
+        if c0 <= col < c1 and r0 <= row < r1:
+            axis = row * width + col
+    empty, arc = [], []
+    for row in range(r0, r1):
+        dy = (row + 0.5) * resolution - y
+        for col in range(c0, c1):
+            kind, strength = cell_evidence(
+                (col + 0.5) * resolution - x, dy, ux, uy, half, near, far, echo, max_range,
+                resolution, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge)
+            cell = row * width + col
+            if kind and cell == axis:
+                arc.append((cell, strength))                # the cone holds the axis cell
+                axis = -1
+            elif kind == 1:
+                empty.append((cell, -strength))
+            elif kind == 2:
+                arc.append((cell, strength))
+    if axis >= 0:
+        arc.append((axis, 1.0))
+    cells = [c for c, _ in empty + arc]
+    return np.array(cells, np.intp), np.array([o for _, o in empty + arc]), len(empty)
+
+
+def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
+    # The kernel visits only the rows and columns that can hold the cone:
+    # cells, order and observations are those of testing every cell, bit for
+    # bit, on random readings (any angle, range, window, options).
+    rng = np.random.default_rng(12)
+    side = 80
+    for _ in range(400):
+        half = float(rng.choice([0.2618, rng.uniform(1e-4, 0.6), rng.uniform(0.6, 3.14)]))
+        r = float(rng.uniform(0.05, 3.0))
+        echo = bool(rng.random() < 0.8)
+        arc_width = float(rng.choice([0.15, 0.05]))
+        near, far = (r - 0.375 * arc_width, r + 0.625 * arc_width) if echo else (r, r)
+        if rng.random() < 0.05:
+            near = -1.0                                     # too close: the arc only
+        c0, r0 = (int(v) for v in rng.integers(0, 40, 2))
+        c1, r1 = c0 + int(rng.integers(1, 41)), r0 + int(rng.integers(1, 41))
+        args = (float(rng.uniform(-0.5, 4.5)), float(rng.uniform(-0.5, 4.5)),
+                float(rng.uniform(-7, 7)), half, near, far, r if echo else -1.0,
+                float(rng.choice([5.0, r + 1.0])), RES, side, c0, c1, r0, r1,
+                bool(rng.random() < 0.1), bool(rng.random() < 0.7),
+                float(rng.choice([1.0, 0.75, 0.4])), float(rng.choice([1.0, 0.6])),
+                float(rng.choice([1.0, 0.5])))
+        cells, obs, n_empty = cone_cells(*args)
+        ref_cells, ref_obs, ref_empty = cone_cell_by_cell(*args)
+        assert n_empty == ref_empty
+        assert np.array_equal(cells, ref_cells)
+        assert np.array_equal(obs, ref_obs)
