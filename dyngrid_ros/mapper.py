@@ -428,17 +428,23 @@ class Mapper:
                 return 'clear_off' if kind == 'no_echo' else 'below_min'
             self._seen(stamp)
             return kind
-        footprint = self.sonar.footprint
+        observations = self.sonar.observations
         if kind == 'echo':
-            cells = footprint(sx, sy, syaw, r, fov, max_range=max_range)
+            cells, obs, n_empty = observations(sx, sy, syaw, r, fov, max_range=max_range)
         elif kind == 'no_echo':
             reach = min(self._no_echo_range or max_range, max_range)
-            cells = footprint(sx, sy, syaw, reach, fov, max_range=max_range, echo=False)
+            cells, obs, n_empty = observations(sx, sy, syaw, reach, fov, max_range=max_range,
+                                               echo=False)
         else:
-            cells = footprint(sx, sy, syaw, min_range, fov, max_range=max_range, clear=False)
-        if self._hold is not None:
-            cells = self._hold.apply(cells, stamp, int(sensor))
-        rule.update_reading(cells.empty, cells.empty_obs, cells.arc, cells.arc_obs)
+            cells, obs, n_empty = observations(sx, sy, syaw, min_range, fov,
+                                               max_range=max_range, clear=False)
+        if self._hold is None:
+            # The empty cells then the arc, one observation each: update_reading in one call.
+            rule.update(cells, obs)
+        else:
+            held = self._hold.apply(Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty],
+                                              obs[n_empty:]), stamp, int(sensor))
+            rule.update_reading(held.empty, held.empty_obs, held.arc, held.arc_obs)
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
         return kind

@@ -237,7 +237,7 @@ _EMPTY, _ARC, _INSIDE = 1, 2, 4
 
 @njit(cache=True, error_model='numpy')
 def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, width, c0, c1,
-               r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge):
+               r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge, cells, obs):
     """
     Give the cells of one reading's cone inside the window, and their observations.
 
@@ -248,9 +248,13 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     axis at ``axis_range``. Only cells with c0 <= column < c1 and r0 <= row <
     r1 count; flat index = row * width + column.
 
-    :returns: (cells, obs, n_empty): distinct flat indices, the first
-        ``n_empty`` with emptiness evidence and the rest with surface evidence,
-        and one observation per cell (with the uniform profile -1 and +1).
+    The cells go into ``cells`` and their observations into ``obs`` (with
+    the uniform profile -1 and +1), both at least as long as the window has
+    cells plus one, so that a reading allocates no output.
+
+    :returns: (n_empty, total): ``cells[:total]`` are distinct flat indices,
+        the first ``n_empty`` with emptiness evidence, the rest with surface
+        evidence.
     """
     echo = axis_range >= 0.0
     ux, uy = math.cos(yaw), math.sin(yaw)
@@ -336,8 +340,10 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
         kind[axis_at] = _ARC                                    # the cone holds the axis cell
         axis_cell = -1
     # The empty cells, then those of the arc (the order the rule takes them),
-    # without branches: every cell is written, and the count of its kind moves on.
-    cells, obs = np.empty(m + 1, np.intp), np.empty(m + 1)
+    # the empty ones without branches: each cell is written, and the count
+    # moves on for those of the kind.
+    if cells.shape[0] < m + 1 or obs.shape[0] < cells.shape[0]:
+        raise ValueError('cone_cells: cells and obs are shorter than the cells of the window')
     arc, arc_obs = np.empty(m + 1, np.intp), np.empty(m + 1)
     n_empty = n_arc = 0
     for k in range(m):
@@ -355,7 +361,7 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     total = n_empty + n_arc
     cells[n_empty:total] = arc[:n_arc]
     obs[n_empty:total] = arc_obs[:n_arc]
-    return cells[:total], obs[:total], n_empty
+    return n_empty, total
 
 
 class SonarModel:
@@ -379,6 +385,8 @@ class SonarModel:
         self.resolution = float(resolution)
         self.width = int(width)
         self.height = self.width if height is None else int(height)
+        # Where the kernel writes a reading's cells and observations.
+        self._cells, self._obs = np.empty(0, np.intp), np.empty(0)
         self.set_window(0, self.width, 0, self.height)
         self.arc_width = self.params.arc_width or max(self.resolution, 0.05)
         # The arc runs from the range less _arc_before to the range plus _arc_beyond.
@@ -398,6 +406,9 @@ class SonarModel:
         if not (0 <= c0 < c1 <= self.width and 0 <= r0 < r1 <= self.height):
             raise ValueError(f'window {(c0, c1, r0, r1)} is not inside the grid')
         self._window = (int(c0), int(c1), int(r0), int(r1))
+        if len(self._cells) <= (c1 - c0) * (r1 - r0):
+            self._cells = np.empty((c1 - c0) * (r1 - r0) + 1, np.intp)
+            self._obs = np.empty(len(self._cells))
 
     def field_of_view(self, message_fov: float) -> float:
         """Return the full cone angle for a reading whose message says ``message_fov``."""
@@ -424,6 +435,7 @@ class SonarModel:
         """
         cells, obs, n_empty = self.observations(x, y, yaw, range_, field_of_view,
                                                 max_range=max_range, echo=echo, clear=clear)
+        cells, obs = cells.copy(), obs.copy()
         if not self._options[1]:
             return Footprint(cells[:n_empty], cells[n_empty:], -1.0, 1.0)
         return Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty], obs[n_empty:])
@@ -434,18 +446,19 @@ class SonarModel:
         """
         Give the :meth:`footprint` as one array of cells and one of observations.
 
-        The same reading in the form a rule's update takes it (cheaper: two
-        arrays instead of four): ``(cells, obs, n_empty)``, the footprint's
-        ``empty`` cells then its ``arc``, one observation each (-1 and +1 with
-        the uniform profile), the first ``n_empty`` of them emptiness evidence.
+        The same reading in the form a rule's update takes it, without
+        allocating: ``(cells, obs, n_empty)``, the footprint's ``empty`` cells
+        then its ``arc``, one observation each (-1 and +1 with the uniform
+        profile), the first ``n_empty`` of them emptiness evidence. Both
+        arrays are views of the model's own, which the next call overwrites:
+        copy them to keep them.
         """
         near, far = (range_ - self._arc_before, range_ + self._arc_beyond) if echo else (
             range_, range_)
         if not clear:
             near = -1.0
-        axis_beam, tapered, arc_fraction, clear_fraction, clear_edge = self._options
-        c0, c1, r0, r1 = self._window
-        return cone_cells(
+        n_empty, total = cone_cells(
             float(x), float(y), float(yaw), 0.5 * field_of_view, near, far,
             float(range_) if echo else -1.0, float(max_range), self.resolution, self.width,
-            c0, c1, r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge)
+            *self._window, *self._options, self._cells, self._obs)
+        return self._cells[:total], self._obs[:total], n_empty

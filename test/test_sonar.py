@@ -509,7 +509,9 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
                 bool(rng.random() < 0.1), bool(rng.random() < 0.7),
                 float(rng.choice([1.0, 0.75, 0.4])), float(rng.choice([1.0, 0.6])),
                 float(rng.choice([1.0, 0.5])))
-        cells, obs, n_empty = cone_cells(*args)
+        cells, obs = np.empty(side * side + 1, np.intp), np.empty(side * side + 1)
+        n_empty, total = cone_cells(*args, cells, obs)
+        cells, obs = cells[:total], obs[:total]
         ref_cells, ref_obs, ref_empty = cone_cell_by_cell(*args)
         assert n_empty == ref_empty
         assert np.array_equal(cells, ref_cells)

@@ -22,7 +22,8 @@ second run uses only 5 m echoes, the worst case. The figures:
   this is a copy of the window); ``publish_unchanged_us`` the same when no
   cell changed since the last one;
 - ``cone_us_p50`` and ``update_us_p50``: where a reading's time goes, the
-  cone model alone and the rule's two updates alone (median over the mix);
+  cone model alone and the rule's update alone (empty cells and arc in one
+  call, as the mapper makes it; median over the mix);
   ``cone_update_us_p50_5m`` the two together for a 5 m echo (median);
   ``cells_per_reading`` how many cells a reading of the mix touches;
 - ``update_2600_us_p50``: one rule update of 2,600 distinct cells on a
@@ -258,7 +259,7 @@ def _mean_cells(mapper: Mapper, n: int, seed: int) -> float:
 
 def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
                         five_metres: bool = False) -> tuple[float, float, float]:
-    """Median times of the cone model, of the two rule updates, and of both, per reading."""
+    """Median times of the cone model, of the rule's update, and of both, per reading."""
     ranges, _ = _scenario(min(n, 2000), seed, five_metres)
     sonar, half, rule = mapper.sonar, 0.5 * mapper.grid.side * mapper.grid.resolution, mapper.rule
     clock = time.perf_counter_ns
@@ -266,11 +267,10 @@ def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
     for i, r in enumerate(ranges):
         echo = r < PIONEER_MAX_RANGE
         t0 = clock()
-        fp = sonar.footprint(half + 0.1, half - 0.07, 0.1 * i, float(r), PIONEER_FOV,
-                             max_range=PIONEER_MAX_RANGE, echo=echo)
+        cells, obs, _ = sonar.observations(half + 0.1, half - 0.07, 0.1 * i, float(r),
+                                           PIONEER_FOV, max_range=PIONEER_MAX_RANGE, echo=echo)
         t1 = clock()
-        rule.update(fp.empty, fp.empty_obs)
-        rule.update(fp.arc, fp.arc_obs)
+        rule.update(cells, obs)             # the empty cells and the arc, as the mapper does
         t2 = clock()
         cone.append(t1 - t0)
         update.append(t2 - t1)
@@ -332,7 +332,7 @@ def _print_table(results: dict[str, dict[str, float]]) -> None:
     print(header)
     for name, figures in results.items():
         print(f'{name:<14}' + ' '.join(fmt.format(figures[key]) for key, _, fmt in columns))
-    print('where a reading goes (median us): cone model | two rule updates | the rest '
+    print('where a reading goes (median us): cone model | rule update | the rest '
           '(pose, scroll, bookkeeping); cells per reading; CPU-time readings/s; cone and '
           'updates of a 5 m echo')
     for name, f in results.items():
