@@ -155,29 +155,25 @@ def _atan(t: float) -> float:
 
 
 @njit(cache=True, error_model='numpy')
-def _measure(dx, dy, ux, uy, half, dist, along, angle):
+def _angles(dx, dy, ux, uy, half):
     """
-    Give each cell's distance from the sensor, along the axis, and angle from it.
+    Give the signed angle from the axis of the cells at (``dx[k]``, ``dy[k]``) from the sensor.
 
-    The cell's centre is at (``dx[k]``, ``dy[k]``) from the sensor; into
-    ``dist``, ``along`` (d cos(theta)) and ``angle`` (theta, the signed angle
-    from the axis; not computed when ``half`` < 0). In loops without
-    branches over all of a reading's cells, which the compiler turns into
-    vector instructions: the angle of a cone within 33 degrees of its axis by
-    :func:`_atan`, clipped (cells beyond that are outside the cone, whatever
-    their angle says).
+    Zeros when ``half`` < 0 (no angle needed). In a loop without branches,
+    which the compiler turns into vector instructions, for a cone within 33
+    degrees of its axis: :func:`_atan`, clipped (cells beyond that are
+    outside the cone, whatever their angle says).
     """
-    for k in range(dx.shape[0]):
-        dist[k] = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
-        along[k] = dx[k] * ux + dy[k] * uy
+    angle = np.zeros(dx.shape[0])
     if 0.0 <= half <= _NEAR_AXIS:
         for k in range(dx.shape[0]):
-            across = dy[k] * ux - dx[k] * uy
-            t = across / along[k] if along[k] > 0.0 else 0.0
+            along = dx[k] * ux + dy[k] * uy
+            t = (dy[k] * ux - dx[k] * uy) / along if along > 0.0 else 0.0
             angle[k] = _atan(min(max(t, -0.66), 0.66))
     elif half >= 0.0:
         for k in range(dx.shape[0]):
-            angle[k] = math.atan2(dy[k] * ux - dx[k] * uy, along[k])
+            angle[k] = math.atan2(dy[k] * ux - dx[k] * uy, dx[k] * ux + dy[k] * uy)
+    return angle
 
 
 @njit(cache=True, error_model='numpy')
@@ -311,28 +307,24 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
             dy[m + k] = (row + 0.5) * resolution - y
         m += n_cols
     index, dx, dy = index[:m], dx[:m], dy[:m]
-    dist, along, angle = np.empty(m), np.empty(m), np.zeros(m)
-    _measure(dx, dy, ux, uy, half if need_angle else -1.0, dist, along, angle)
-    bearing = np.empty(m, np.bool_)
+    angle = _angles(dx, dy, ux, uy, half if need_angle else -1.0)
+    on_axis = np.empty(m if axis_beam else 0, np.bool_)
     if axis_beam:
-        half_cell = 0.5 * resolution
         for k in range(m):
-            bearing[k] = _on_axis(dx[k], dy[k], ux, uy, far, half_cell)
-    else:
-        for k in range(m):
-            bearing[k] = along[k] >= dist[k] * cos_half         # within the half-angle
+            on_axis[k] = _on_axis(dx[k], dy[k], ux, uy, far, 0.5 * resolution)
     # Each cell's evidence, in a loop without branches: EMPTY inside the lobe
     # and clear_fraction, ARC on the arc within arc_fraction, else none.
     kind, strength = np.empty(m, np.int8), np.empty(m)
     lobe = 1.0 - clear_edge
     taper = 0.5 / max_range
     for k in range(m):
-        d = dist[k]
+        d = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
+        along = dx[k] * ux + dy[k] * uy                         # d cos(theta)
         off = (angle[k] * inv_half) ** 2                        # (theta / a)^2
-        inside = (d <= far) & bearing[k]
-        empty = inside & (d < near) & (along[k] >= d * cos_clear) & (
+        inside = (d <= far) & (on_axis[k] if axis_beam else along >= d * cos_half)
+        empty = inside & (d < near) & (along >= d * cos_clear) & (
             d < near * (1.0 - lobe * off))
-        on_arc = inside & echo & (d >= near) & (along[k] >= d * cos_arc)
+        on_arc = inside & echo & (d >= near) & (along >= d * cos_arc)
         kind[k] = _EMPTY * empty + _ARC * on_arc + _INSIDE * inside
         # The tapered profile's |o|: across the cone, times along it.
         strength[k] = max((1.0 - off) * (1.0 - d * taper), TAPER_FLOOR) if tapered else 1.0
