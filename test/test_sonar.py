@@ -49,7 +49,8 @@ def brute_force(model: SonarModel, x: float, y: float, yaw: float, r: float, fov
     arc = (in_cone & (d >= near) & (d <= far) & (off.ravel() <= a * arc_fraction) if echo
            else np.zeros_like(empty))
     eps = 1e-9
-    ambiguous = (np.abs(off.ravel() - a) < eps) | (np.abs(d - near) < eps) | (
+    # A cell whose centre is the sensor has no bearing: either way is right.
+    ambiguous = (d < eps) | (np.abs(off.ravel() - a) < eps) | (np.abs(d - near) < eps) | (
         np.abs(d - far) < eps) | (np.abs(off.ravel() - a * fraction) < eps) | (
         np.abs(off.ravel() - a * arc_fraction) < eps) | (np.abs(d - lobe) < eps)
     return set(flat[empty]), set(flat[arc]), set(flat[ambiguous & (d <= far + eps)])
