@@ -430,7 +430,8 @@ class Mapper:
             return kind
         observations = self.sonar.observations
         if kind == 'echo':
-            cells, obs, n_empty = observations(sx, sy, syaw, r, fov, max_range=max_range)
+            cells, obs, n_empty = observations(sx, sy, syaw, r, fov, max_range=max_range,
+                                               shown=rule.published)
         elif kind == 'no_echo':
             reach = min(self._no_echo_range or max_range, max_range)
             cells, obs, n_empty = observations(sx, sy, syaw, reach, fov, max_range=max_range,

@@ -27,6 +27,14 @@ The ``tapered`` evidence profile gives a cell the strength
 cell on the axis at distance r, added when the cone does not hold it, gets
 |o| = 1. The ``axis`` beam keeps only the cells the acoustic axis passes
 through, with theta = 0 (no lobe, no fractions).
+
+An echo is the nearest surface in the cone. When the map already shows an
+occupied cell in the cone that the echo puts no surface evidence on (nearer
+than the arc, or beside it beyond ``arc_fraction``), that surface may have
+sent it: :func:`explain_arc` gives the arc's cells that the map does not show
+occupied ``explained_weight`` of their evidence. In a corridor, the front
+transducers hear the walls at the edge of their cones, and an arc drawn
+across the corridor ahead is a ghost that later readings see through.
 """
 
 from __future__ import annotations
@@ -41,12 +49,14 @@ import dyngrid_ros.rules.base  # noqa: F401
 from numba import njit
 import numpy as np
 
-__all__ = ['BEAMS', 'cone_cells', 'Footprint', 'PROFILES', 'SonarModel', 'SonarParams',
-           'TAPER_FLOOR']
+__all__ = ['BEAMS', 'cone_cells', 'explain_arc', 'Footprint', 'OCCUPIED', 'PROFILES',
+           'SonarModel', 'SonarParams', 'TAPER_FLOOR']
 
 BEAMS = ('cone', 'axis')
 PROFILES = ('uniform', 'tapered')
 
+#: The published value from which a cell is shown occupied (nav2's occupied_thresh 0.65).
+OCCUPIED = 65
 #: Smallest |o| that the tapered profile gives (observations are never 0).
 TAPER_FLOOR = 0.05
 _TWO_PI = 2.0 * math.pi
@@ -92,6 +102,11 @@ class SonarParams(ParamSet):
     no_echo_range: float = param(
         2.0, 'how far (m) a reading without echo clears, at most max_range; '
         '0 = up to max_range', low=0.0, high=100.0)
+    explained_weight: float = param(
+        0.5, 'share of its surface evidence that an arc cell the map does not show occupied '
+        'gets when the map shows an occupied cell elsewhere in the cone (nearer than the arc, '
+        'or beside it): the echo is the nearest surface in the cone, and that one may have '
+        'sent it (1 = off, the paper)', low=0.0, high=1.0)
     echo_hold: float = param(
         0.0, 'seconds during which a cell on the arc of an echo takes no emptiness evidence '
         'from the other transducers (0 = off)', low=0.0, high=60.0)
@@ -102,7 +117,7 @@ class SonarParams(ParamSet):
         values = {'arc_width': 0.0, 'arc_behind': 0.5, 'evidence_profile': 'uniform',
                   'arc_fraction': 1.0,
                   'clear_fraction': 1.0, 'clear_edge': 1.0, 'no_echo_range': 0.0,
-                  'echo_hold': 0.0}
+                  'explained_weight': 1.0, 'echo_hold': 0.0}
         values.update(changes)
         return cls(**values)
 
@@ -248,9 +263,10 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     the uniform profile -1 and +1), both at least as long as the window has
     cells plus one, so that a reading allocates no output.
 
-    :returns: (n_empty, total): ``cells[:total]`` are distinct flat indices,
-        the first ``n_empty`` with emptiness evidence, the rest with surface
-        evidence.
+    :returns: (n_empty, total, end): ``cells[:total]`` are distinct flat
+        indices, the first ``n_empty`` with emptiness evidence, the rest with
+        surface evidence; ``cells[total:end]`` are the other cells of the cone
+        up to ``far``, which get no evidence (outside the lobe, the fractions).
     """
     echo = axis_range >= 0.0
     ux, uy = math.cos(yaw), math.sin(yaw)
@@ -337,7 +353,8 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     if cells.shape[0] < m + 1 or obs.shape[0] < cells.shape[0]:
         raise ValueError('cone_cells: cells and obs are shorter than the cells of the window')
     arc, arc_obs = np.empty(m + 1, np.intp), np.empty(m + 1)
-    n_empty = n_arc = 0
+    silent = np.empty(m, np.intp)
+    n_empty = n_arc = n_silent = 0
     for k in range(m):
         cells[n_empty] = index[k]
         obs[n_empty] = -strength[k]
@@ -346,6 +363,9 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
             arc[n_arc] = index[k]
             arc_obs[n_arc] = strength[k]
             n_arc += 1
+        elif kind[k] == _INSIDE:
+            silent[n_silent] = index[k]
+            n_silent += 1
     if axis_cell >= 0:
         arc[n_arc] = axis_cell
         arc_obs[n_arc] = 1.0
@@ -353,7 +373,30 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     total = n_empty + n_arc
     cells[n_empty:total] = arc[:n_arc]
     obs[n_empty:total] = arc_obs[:n_arc]
-    return n_empty, total
+    cells[total:total + n_silent] = silent[:n_silent]
+    return n_empty, total, total + n_silent
+
+
+@njit(cache=True)
+def explain_arc(cells, obs, n_empty, total, end, published, occupied, weight):
+    """
+    Weaken the arc of an echo that a surface the map already holds may explain.
+
+    When a cell of the cone that gets no surface evidence from this echo
+    (``cells[:n_empty]`` and ``cells[total:end]``, as :func:`cone_cells`
+    gives them) is shown occupied (``published`` >= ``occupied``), the arc
+    cells not shown occupied get ``weight`` times their observation: the
+    echo is the nearest surface in the cone, and that one may have sent it.
+
+    :returns: Whether the arc was weakened.
+    """
+    for k in range(end):
+        if (k < n_empty or k >= total) and published[cells[k]] >= occupied:
+            for i in range(n_empty, total):
+                if published[cells[i]] < occupied:
+                    obs[i] *= weight
+            return True
+    return False
 
 
 class SonarModel:
@@ -434,7 +477,8 @@ class SonarModel:
 
     def observations(self, x: float, y: float, yaw: float, range_: float,
                      field_of_view: float, *, max_range: float, echo: bool = True,
-                     clear: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
+                     clear: bool = True, shown: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
         """
         Give the :meth:`footprint` as one array of cells and one of observations.
 
@@ -444,13 +488,20 @@ class SonarModel:
         profile), the first ``n_empty`` of them emptiness evidence. Both
         arrays are views of the model's own, which the next call overwrites:
         copy them to keep them.
+
+        ``shown``, the published values of the map the reading goes into
+        (:attr:`Rule.published <dyngrid_ros.rules.base.Rule.published>`),
+        lets ``explained_weight`` weaken an echo's arc (:func:`explain_arc`).
         """
         near, far = (range_ - self._arc_before, range_ + self._arc_beyond) if echo else (
             range_, range_)
         if not clear:
             near = -1.0
-        n_empty, total = cone_cells(
+        n_empty, total, end = cone_cells(
             float(x), float(y), float(yaw), 0.5 * field_of_view, near, far,
             float(range_) if echo else -1.0, float(max_range), self.resolution, self.width,
             *self._window, *self._options, self._cells, self._obs)
+        if shown is not None and echo and self.params.explained_weight < 1.0:
+            explain_arc(self._cells, self._obs, n_empty, total, end, shown, OCCUPIED,
+                        self.params.explained_weight)
         return self._cells[:total], self._obs[:total], n_empty

@@ -467,7 +467,7 @@ def cone_cell_by_cell(x, y, yaw, half, near, far, axis_range, max_range, resolut
         row = math.floor(min(max((y + axis_range * uy) / resolution, r0 - 1.0), float(r1)))
         if c0 <= col < c1 and r0 <= row < r1:
             axis = row * width + col
-    empty, arc = [], []
+    empty, arc, silent = [], [], []
     for row in range(r0, r1):
         dy = (row + 0.5) * resolution - y
         for col in range(c0, c1):
@@ -482,10 +482,13 @@ def cone_cell_by_cell(x, y, yaw, half, near, far, axis_range, max_range, resolut
                 empty.append((cell, -strength))
             elif kind == 2:
                 arc.append((cell, strength))
+            elif kind == 3:
+                silent.append(cell)
     if axis >= 0:
         arc.append((axis, 1.0))
     cells = [c for c, _ in empty + arc]
-    return np.array(cells, np.intp), np.array([o for _, o in empty + arc]), len(empty)
+    return (np.array(cells, np.intp), np.array([o for _, o in empty + arc]), len(empty),
+            np.array(silent, np.intp))
 
 
 def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
@@ -511,9 +514,56 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
                 float(rng.choice([1.0, 0.75, 0.4])), float(rng.choice([1.0, 0.6])),
                 float(rng.choice([1.0, 0.5])))
         cells, obs = np.empty(side * side + 1, np.intp), np.empty(side * side + 1)
-        n_empty, total = cone_cells(*args, cells, obs)
-        cells, obs = cells[:total], obs[:total]
-        ref_cells, ref_obs, ref_empty = cone_cell_by_cell(*args)
+        n_empty, total, end = cone_cells(*args, cells, obs)
+        silent, cells, obs = cells[total:end], cells[:total], obs[:total]
+        ref_cells, ref_obs, ref_empty, ref_silent = cone_cell_by_cell(*args)
+        assert np.array_equal(silent, ref_silent)
         assert n_empty == ref_empty
         assert np.array_equal(cells, ref_cells)
         assert np.array_equal(obs, ref_obs)
+
+
+def _echo(model, shown=None):
+    cells, obs, n_empty = model.observations(2.0, 2.0, 0.0, 2.0, 0.5236, max_range=5.0,
+                                             shown=shown)
+    return cells.copy(), obs.copy(), n_empty
+
+
+def test_an_arc_keeps_its_evidence_while_the_map_shows_nothing_else_in_the_cone():
+    model = SonarModel(SonarParams(), RES, 100)
+    cells, obs, n_empty = _echo(model)
+    shown = np.full(100 * 100, -1, np.int8)
+    shown[cells] = 20                                   # all of the reading's cells, free
+    assert np.array_equal(_echo(model, shown)[1], obs)
+    shown[cells[n_empty:]] = 90                         # its arc, occupied: nothing weakens
+    assert np.array_equal(_echo(model, shown)[1], obs)
+
+
+def test_an_occupied_cell_nearer_in_the_cone_explains_the_echo_and_weakens_its_arc():
+    # A surface the map holds in the cone (here: a cell the reading clears,
+    # and one at the cone's edge beside the arc) may have sent the echo: the
+    # arc's cells that are not shown occupied get half their evidence, the
+    # occupied ones all of it, and emptiness is untouched.
+    model = SonarModel(SonarParams(), RES, 100)
+    cells, obs, n_empty = _echo(model)
+    arc = cells[n_empty:]
+    for explainer in (cells[n_empty // 2], _beside_the_arc(model)):
+        shown = np.full(100 * 100, -1, np.int8)
+        shown[explainer] = 80
+        shown[arc[0]] = 70
+        _, weakened, _ = _echo(model, shown)
+        assert np.array_equal(weakened[:n_empty], obs[:n_empty])
+        assert weakened[n_empty] == obs[n_empty]        # arc[0], shown occupied
+        assert np.allclose(weakened[n_empty + 1:], 0.5 * obs[n_empty + 1:])
+    off = SonarModel(SonarParams(explained_weight=1.0), RES, 100)
+    assert np.array_equal(_echo(off, shown)[1], obs)
+
+
+def _beside_the_arc(model):
+    """Give a cell at the range, in the cone but beyond arc_fraction: no evidence of its own."""
+    c, s = math.cos(0.24), math.sin(0.24)                # 13.75 degrees, the cone's 15
+    col, row = int((2.0 + 2.0 * c) / RES), int((2.0 + 2.0 * s) / RES)
+    cell = row * 100 + col
+    cells, _, _ = _echo(model)
+    assert cell not in cells
+    return cell
