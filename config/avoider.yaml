@@ -55,6 +55,14 @@ dyngrid_avoider:
       moving_window: 4.0
       # how recently a cell must have been seen free to count as moving (s); 0: none
       moving_memory: 1.0
+      # a cell of at least this value (0..100) that a grid of the last vfh.rise_memory s showed at most vfh.rise_from is rising, something coming that the map has not made certain yet: it counts as moving, with a certainty of at least vfh.rise_certainty; above 100: nothing rises
+      rise_value: 10.0
+      # the value (0..100) a cell must have been at most to be rising (clearly empty)
+      rise_from: 5.0
+      # how recently a cell must have been at most vfh.rise_from to be rising (s)
+      rise_memory: 0.3
+      # the least certainty of a rising cell
+      rise_certainty: 0.8
       # driving forward on command while the odometry stands still this long (s) means something the map does not show is in front: it is remembered there as an obstacle; 0: never
       stall_time: 1.0
       # how long such an unseen obstacle is remembered (s)

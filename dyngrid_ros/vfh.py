@@ -43,7 +43,13 @@ Two additions to the paper, both measured in closed loop (``dyngrid drive``):
   ``1 - d / moving_window``) instead of ``window_radius``. A person walking
   at the robot crosses a 1.5 m window in a second, too little to move over;
   a larger window for everything lets corridor walls close the oblique
-  sectors. It needs the grid's stamp.
+  sectors. So does a rising cell: one of at least ``rise_value`` that a grid
+  of the last ``rise_memory`` seconds showed at most ``rise_from`` (clearly
+  empty), with a certainty of at least ``rise_certainty``. A sonar map shows a
+  person walking at the robot as a few cells that rise from empty towards
+  occupied and fall again as the person moves on, rarely as an obstacle; a
+  rise seen once, then not again, goes within ``rise_memory``. It needs the
+  grid's stamp.
 - A stall. Forward commands that leave the odometry standing for
   ``stall_time`` mean something the map does not show is in front (a sonar
   does not hear what touches the ring): an arc just in front of the body is
@@ -141,6 +147,19 @@ class VFHParams(ParamSet):
     moving_memory: float = param(
         1.0, 'how recently a cell must have been seen free to count as moving (s); 0: none',
         low=0.0, high=10.0)
+    rise_value: float = param(
+        10.0, 'a cell of at least this value (0..100) that a grid of the last '
+        'vfh.rise_memory s showed at most vfh.rise_from is rising, something coming that the '
+        'map has not made certain yet: it counts as moving, with a certainty of at least '
+        'vfh.rise_certainty; above 100: nothing rises', low=0.0, high=101.0, low_open=True)
+    rise_from: float = param(
+        5.0, 'the value (0..100) a cell must have been at most to be rising (clearly empty)',
+        low=0.0, high=100.0)
+    rise_memory: float = param(
+        0.3, 'how recently a cell must have been at most vfh.rise_from to be rising (s)',
+        low=0.0, high=10.0)
+    rise_certainty: float = param(
+        0.8, 'the least certainty of a rising cell', low=0.0, high=1.0)
     stall_time: float = param(
         1.0, 'driving forward on command while the odometry stands still this long (s) '
         'means something the map does not show is in front: it is remembered there as an '
@@ -159,6 +178,9 @@ class VFHParams(ParamSet):
         if self.slowdown_distance <= self.stop_distance:
             self._refuse(f'vfh.slowdown_distance={self.slowdown_distance} is not allowed: '
                          f'expected more than vfh.stop_distance={self.stop_distance}')
+        if self.rise_value <= self.rise_from:
+            self._refuse(f'vfh.rise_value={self.rise_value:g} is not allowed: expected more '
+                         f'than vfh.rise_from={self.rise_from:g}')
         if self.window_radius <= self.robot_radius + self.safety_distance:
             self._refuse(f'vfh.window_radius={self.window_radius} is not allowed: expected '
                          'more than vfh.robot_radius + vfh.safety_distance = '
@@ -242,7 +264,7 @@ class VFHPlanner:
         self._previous: float | None = None
         # When each cell of the last grid was last shown free (s; -inf: never), and
         # the world column and row of that grid's cell (0, 0).
-        self._free_at = np.zeros((0, 0))
+        self._free_at = np.zeros((2, 0, 0))
         self._free_origin = (0, 0)
         self._commanded = 0.0                   # the forward speed last commanded
         self._stall_since: float | None = None
@@ -278,8 +300,9 @@ class VFHPlanner:
         p = self.params
         x, y, yaw = (float(a) for a in pose)
         self._watch_stall(stamp, x, y, yaw, float(velocity[0]))
+        memory = self._memory(grid, stamp)
         window = self._window(grid, x, y)
-        far, moving = self._moving(window, grid, x, y, stamp)
+        cells, moving = self._moving(window, grid, x, y, stamp, memory)
         if self._bumps:
             window, moving = self._with_bumps(window, moving, x, y)
         clearance = float(self._free_distance(window, np.array([yaw]))[0])
@@ -290,13 +313,11 @@ class VFHPlanner:
             return Command(0.0, 0.0, 'goal_reached', None, clearance)
         target = math.atan2(gy, gx)
 
-        if moving is None:
-            primary = self._primary(window, distance)
-        else:                   # what moves weighs as far as the moving window, once
-            primary = (self._primary(window.subset(~moving), distance)
-                       + self._primary(window.subset(moving), distance, p.moving_window))
-        if far is not None:
-            primary = primary + self._primary(far, distance, p.moving_window)
+        # What moves weighs as far as the moving window, once.
+        primary = self._primary(window if moving is None else window.subset(~moving), distance)
+        if cells is not None:
+            primary = primary + self._primary(cells, distance,
+                                              max(p.moving_window, p.window_radius))
         binary = self._hysteresis(primary)
         masked = binary | self._turning_mask(window, yaw, abs(float(velocity[0])))
         masked |= self._free_distance(window, self._centres, p.stop_distance) < p.stop_distance
@@ -403,74 +424,87 @@ class VFHPlanner:
             moving = np.concatenate([moving, np.zeros(k, dtype=bool)])
         return merged, moving
 
-    def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None
-                ) -> tuple[_Window | None, np.ndarray | None]:
+    def _memory(self, grid: Any, stamp: float | None) -> np.ndarray | None:
         """
-        Find what moves: obstacle cells that the grids of the last ``moving_memory`` s showed free.
+        Give what the planner remembers of each cell of ``grid``, aligned to it.
 
-        :returns: The moving obstacle cells beyond the window, up to
-            ``moving_window`` (or None), and which cells of ``window`` move (or
-            None). Remembers when each cell of ``grid`` was last shown free
-            (known, at most :data:`FREE_VALUE`) for the calls to come; without
-            a stamp, nothing moves.
+        Two layers: when each cell was last shown free (at most
+        :data:`FREE_VALUE`) and when it was last at most ``rise_from`` (s;
+        -inf: never). None without a stamp or with ``moving_memory`` 0.
+        """
+        if stamp is None or self.params.moving_memory <= 0.0:
+            return None
+        res = float(grid.resolution)
+        height, width = int(grid.height), int(grid.width)
+        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        old, (oc, orow) = self._free_at, self._free_origin
+        if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
+            return old
+        new = np.full((2, height, width), -np.inf)
+        if old.shape[1:] == (height, width):
+            dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
+            cs, ce = max(0, dc), min(width, width + dc)
+            rs, re_ = max(0, dr), min(height, height + dr)
+            if cs < ce and rs < re_:
+                new[:, rs - dr:re_ - dr, cs - dc:ce - dc] = old[:, rs:re_, cs:ce]
+        self._free_at, self._free_origin = new, (col0, row0)
+        return new
+
+    def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None,
+                memory: np.ndarray | None) -> tuple[_Window | None, np.ndarray | None]:
+        """
+        Find what moves: cells that the grids of the last ``moving_memory`` s showed free.
+
+        A moving cell is an obstacle cell (certainty at least
+        ``obstacle_certainty``) that a recent grid showed free (known, at most
+        :data:`FREE_VALUE`), or a rising one: at least ``rise_value`` now and
+        at most ``rise_from`` in a recent grid; a rising cell's certainty is
+        at least ``rise_certainty``.
+
+        :returns: The moving cells up to ``moving_window`` (or the window
+            radius if that is larger), or None, and which cells of ``window``
+            move (or None). Remembers when each cell of ``grid`` was last shown
+            free for the calls to come; without a stamp, nothing moves.
         """
         p = self.params
-        if p.moving_memory <= 0.0 or stamp is None:
+        if memory is None:
             return None, None
         stamp = float(stamp)
         res = float(grid.resolution)
         height, width = int(grid.height), int(grid.width)
         data = np.asarray(grid.data).reshape(height, width)
+        byte = data.view(np.uint8)
         col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
-        free_at = self._shifted_free_at(height, width, col0, row0)
-        recent = free_at >= stamp - p.moving_memory
-        moving_near = far = None
-        if recent.any():
-            obstacle = window.c >= p.obstacle_certainty
-            c, r = window.col - col0, window.row - row0
-            inside = (c >= 0) & (c < width) & (r >= 0) & (r < height)
-            moving_near = np.zeros(window.d.shape, dtype=bool)
-            moving_near[inside] = obstacle[inside] & recent[r[inside], c[inside]]
-            if not moving_near.any():
-                moving_near = None
-            if p.moving_window > p.window_radius:
-                far = self._far_moving(data, recent, res, col0, row0, x, y)
-        free_at[(data >= 0) & (data <= FREE_VALUE)] = stamp
-        return far, moving_near
-
-    def _shifted_free_at(self, height: int, width: int, col0: int, row0: int) -> np.ndarray:
-        """Give the last-free times aligned to a grid whose cell (0, 0) is (col0, row0)."""
-        old, (oc, orow) = self._free_at, self._free_origin
-        if old.shape != (height, width):
-            new = np.full((height, width), -np.inf)
-        elif (oc, orow) == (col0, row0):
-            new = old
-        else:
-            new = np.full((height, width), -np.inf)
-            dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
-            cs, ce = max(0, dc), min(width, width + dc)
-            rs, re_ = max(0, dr), min(height, height + dr)
-            if cs < ce and rs < re_:
-                new[rs - dr:re_ - dr, cs - dc:ce - dc] = old[rs:re_, cs:ce]
-        self._free_at, self._free_origin = new, (col0, row0)
-        return new
-
-    def _far_moving(self, data: np.ndarray, recent: np.ndarray, res: float, col0: int,
-                    row0: int, x: float, y: float) -> _Window | None:
-        """Give the moving obstacle cells beyond the window radius, up to the moving window."""
-        p = self.params
-        rows, cols = np.nonzero(self._obstacle[data.view(np.uint8)] & recent)
-        if rows.size == 0:
-            return None
-        cx = (col0 + cols + 0.5) * res - x
-        cy = (row0 + rows + 0.5) * res - y
-        d = np.hypot(cx, cy)
-        keep = (d > p.window_radius) & (d <= p.moving_window)
-        if not keep.any():
-            return None
-        rows, cols = rows[keep], cols[keep]
-        return _Window(self._certainty[data.view(np.uint8)[rows, cols]], d[keep],
-                       np.arctan2(cy[keep], cx[keep]), res, col0 + cols, row0 + rows)
+        free_at, low_at = memory[0], memory[1]
+        since = stamp - p.moving_memory
+        moving = self._obstacle[byte] & (free_at >= since)
+        rises = p.rise_value <= 100
+        if rises:
+            rising = (data >= p.rise_value) & (low_at >= stamp - p.rise_memory) & ~moving
+            moving |= rising
+        cells = near = None
+        rows, cols = np.nonzero(moving)
+        if rows.size:
+            cx = (col0 + cols + 0.5) * res - x
+            cy = (row0 + rows + 0.5) * res - y
+            d = np.hypot(cx, cy)
+            keep = d <= max(p.moving_window, p.window_radius)
+            if keep.any():
+                rows, cols = rows[keep], cols[keep]
+                c = self._certainty[byte[rows, cols]]
+                if rises:
+                    c = np.where(rising[rows, cols], np.maximum(c, p.rise_certainty), c)
+                cells = _Window(c, d[keep], np.arctan2(cy[keep], cx[keep]), res,
+                                col0 + cols, row0 + rows)
+                wc, wr = window.col - col0, window.row - row0
+                inside = (wc >= 0) & (wc < width) & (wr >= 0) & (wr < height)
+                near = np.zeros(window.d.shape, dtype=bool)
+                near[inside] = moving[wr[inside], wc[inside]]
+        known = data >= 0
+        free_at[known & (data <= FREE_VALUE)] = stamp
+        if rises:
+            low_at[known & (data <= p.rise_from)] = stamp
+        return cells, near
 
     def _primary(self, window: _Window, goal_distance: float,
                  radius: float | None = None) -> np.ndarray:

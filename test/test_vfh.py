@@ -268,6 +268,51 @@ def test_the_moving_memory_follows_the_grid_as_it_scrolls():
     assert abs(cmd.direction) > math.radians(5)
 
 
+def test_a_rising_cell_counts_as_something_moving():
+    # A person 1.5 m ahead, a little left, that the map shows only as cells risen from
+    # clearly empty (2) to 30, still below even (50): weightless, unless rising.
+    p = VFHParams()
+    assert 2 <= p.rise_from < 20 and p.rise_value <= 30 < 50
+    empty, risen = make_grid(fill=2), make_grid([person(1.5, 0.2)], fill=2, value=30)
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    planner = VFHPlanner(p)
+    assert planner.command(empty, pose, goal, stamp=10.0).direction == pytest.approx(0.0)
+    moved = planner.command(risen, pose, goal, stamp=10.1)
+    assert moved.state == 'driving' and moved.direction < -math.radians(5)
+    # The same cells without the rise (off, or never shown clearly empty) weigh nothing.
+    for params, before in ((VFHParams(rise_value=101.0), empty), (p, make_grid(fill=20))):
+        still = VFHPlanner(params)
+        still.command(before, pose, goal, stamp=10.0)
+        cmd = still.command(risen, pose, goal, stamp=10.1)
+        assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_rise_is_forgotten_after_the_rise_memory():
+    # Shown clearly empty, then risen and left there: it counts while the empty grid is
+    # within rise_memory, and not after (a sonar's stray echo, not something coming).
+    p = VFHParams()
+    empty, risen = make_grid(fill=2), make_grid([person(1.5, 0.2)], fill=2, value=30)
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    planner = VFHPlanner(p)
+    planner.command(empty, pose, goal, stamp=10.0)
+    assert planner.command(risen, pose, goal, stamp=10.0 + 0.5 * p.rise_memory).direction < 0.0
+    cmd = planner.command(risen, pose, goal, stamp=10.0 + p.rise_memory + 0.05)
+    assert cmd.direction == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_rising_cell_counts_with_at_least_the_rise_certainty():
+    # Four rising cells 0.6 m ahead on the goal line weigh 4 rise_certainty^2 (1 - d / 4)
+    # times the cell side: above tau_high with 0.8, below tau_low with 0.1.
+    empty = make_grid(fill=2)
+    risen = make_grid([(0.55, -0.03, 0.65, 0.03)], fill=2, value=30)
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    for certainty, turns in ((0.8, True), (0.1, False)):
+        planner = VFHPlanner(VFHParams(rise_certainty=certainty))
+        planner.command(empty, pose, goal, stamp=1.0)
+        cmd = planner.command(risen, pose, goal, stamp=1.1)
+        assert (abs(cmd.direction) > math.radians(5)) == turns
+
+
 def test_a_stall_remembers_an_unseen_obstacle_in_front():
     # The map shows nothing, yet the robot does not move on its forward commands.
     p = VFHParams()
@@ -351,6 +396,8 @@ def test_commands_stay_within_the_limits(seed, x, y, yaw, gx, gy, v, unknown, fi
     ({'window_radius': 0.3}, 'vfh.window_radius=0.3'),
     ({'unknown_certainty': 1.5}, 'vfh.unknown_certainty=1.5'),
     ({'robot_radius': 0.0}, 'vfh.robot_radius=0.0'),
+    ({'rise_value': 5.0, 'rise_from': 8.0}, 'vfh.rise_value=5'),
+    ({'rise_certainty': 1.2}, 'vfh.rise_certainty=1.2'),
 ])
 def test_bad_parameters_are_refused_in_one_line(values, words):
     with pytest.raises(ParamError) as error:
