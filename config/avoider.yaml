@@ -63,6 +63,8 @@ dyngrid_avoider:
       rise_memory: 0.3
       # the least certainty of a rising cell
       rise_certainty: 0.8
+      # an obstacle cell (certainty at least vfh.obstacle_certainty) stays one for the clearance ahead and the stop distance this long (s) after a grid last showed it so, unless a grid since showed it free (at most 35); 0: off
+      hold_time: 3.0
       # driving forward on command while the odometry stands still this long (s) means something the map does not show is in front: it is remembered there as an obstacle; 0: never
       stall_time: 1.0
       # how long such an unseen obstacle is remembered (s)

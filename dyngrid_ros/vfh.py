@@ -35,7 +35,7 @@ weigh nothing, and unknown cells (-1) weigh ``unknown_certainty``. The weight
 every cell's weight is multiplied by the cell side, so that the histogram is in
 metres of certain obstacle and the thresholds do not depend on the resolution.
 
-Two additions to the paper, both measured in closed loop (``dyngrid drive``):
+Three additions to the paper, all measured in closed loop (``dyngrid drive``):
 
 - What moves looks farther. An obstacle cell that a grid of the last
   ``moving_memory`` seconds showed free (known, at most :data:`FREE_VALUE`)
@@ -50,6 +50,12 @@ Two additions to the paper, both measured in closed loop (``dyngrid drive``):
   occupied and fall again as the person moves on, rarely as an obstacle; a
   rise seen once, then not again, goes within ``rise_memory``. It needs the
   grid's stamp.
+- Obstacles held for the clearance. A cell that a grid of the last
+  ``hold_time`` seconds showed as an obstacle, and none since as free, is
+  still one for the clearance ahead (the speed, the stop) and the stop
+  distance of each direction, not for the histogram: a sonar map loses a
+  thin pillar as the robot comes near it (the cones that hold it hear the
+  wall behind and clear it). It needs the stamp too.
 - A stall. Forward commands that leave the odometry standing for
   ``stall_time`` mean something the map does not show is in front (a sonar
   does not hear what touches the ring): an arc just in front of the body is
@@ -57,7 +63,8 @@ Two additions to the paper, both measured in closed loop (``dyngrid drive``):
 
 The planner imports no ROS; it is a pure function of its inputs and of its
 state (the last binary histogram and direction, when each cell was last shown
-free, the stalls), which :meth:`VFHPlanner.reset` clears.
+free or clearly empty, the obstacles held, the stalls), which
+:meth:`VFHPlanner.reset` clears.
 """
 
 from __future__ import annotations
@@ -160,6 +167,10 @@ class VFHParams(ParamSet):
         low=0.0, high=10.0)
     rise_certainty: float = param(
         0.8, 'the least certainty of a rising cell', low=0.0, high=1.0)
+    hold_time: float = param(
+        3.0, 'an obstacle cell (certainty at least vfh.obstacle_certainty) stays one for the '
+        'clearance ahead and the stop distance this long (s) after a grid last showed it so, '
+        'unless a grid since showed it free (at most 35); 0: off', low=0.0, high=60.0)
     stall_time: float = param(
         1.0, 'driving forward on command while the odometry stands still this long (s) '
         'means something the map does not show is in front: it is remembered there as an '
@@ -264,7 +275,7 @@ class VFHPlanner:
         self._previous: float | None = None
         # When each cell of the last grid was last shown free (s; -inf: never), and
         # the world column and row of that grid's cell (0, 0).
-        self._free_at = np.zeros((2, 0, 0))
+        self._free_at = np.zeros((4, 0, 0))
         self._free_origin = (0, 0)
         self._commanded = 0.0                   # the forward speed last commanded
         self._stall_since: float | None = None
@@ -305,7 +316,8 @@ class VFHPlanner:
         cells, moving = self._moving(window, grid, x, y, stamp, memory)
         if self._bumps:
             window, moving = self._with_bumps(window, moving, x, y)
-        clearance = float(self._free_distance(window, np.array([yaw]))[0])
+        solid = self._held(grid, memory, stamp, window, x, y)
+        clearance = float(self._free_distance(solid, np.array([yaw]))[0])
         gx, gy = float(goal[0]) - x, float(goal[1]) - y
         distance = math.hypot(gx, gy)
         if distance <= p.goal_tolerance:
@@ -320,7 +332,7 @@ class VFHPlanner:
                                               max(p.moving_window, p.window_radius))
         binary = self._hysteresis(primary)
         masked = binary | self._turning_mask(window, yaw, abs(float(velocity[0])))
-        masked |= self._free_distance(window, self._centres, p.stop_distance) < p.stop_distance
+        masked |= self._free_distance(solid, self._centres, p.stop_distance) < p.stop_distance
         direction = self._select(masked, target, yaw)
         if direction is None:
             self._previous = None
@@ -428,11 +440,14 @@ class VFHPlanner:
         """
         Give what the planner remembers of each cell of ``grid``, aligned to it.
 
-        Two layers: when each cell was last shown free (at most
-        :data:`FREE_VALUE`) and when it was last at most ``rise_from`` (s;
-        -inf: never). None without a stamp or with ``moving_memory`` 0.
+        Four layers: when each cell was last shown free (at most
+        :data:`FREE_VALUE`), when it was last at most ``rise_from`` (s; -inf:
+        never), and the certainty of an obstacle held (see :meth:`_held`) and
+        when it was last seen. None without a stamp, or with nothing to
+        remember (``moving_memory`` and ``hold_time`` 0).
         """
-        if stamp is None or self.params.moving_memory <= 0.0:
+        p = self.params
+        if stamp is None or (p.moving_memory <= 0.0 and p.hold_time <= 0.0):
             return None
         res = float(grid.resolution)
         height, width = int(grid.height), int(grid.width)
@@ -440,7 +455,8 @@ class VFHPlanner:
         old, (oc, orow) = self._free_at, self._free_origin
         if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
             return old
-        new = np.full((2, height, width), -np.inf)
+        new = np.full((4, height, width), -np.inf)
+        new[2] = 0.0
         if old.shape[1:] == (height, width):
             dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
             cs, ce = max(0, dc), min(width, width + dc)
@@ -449,6 +465,45 @@ class VFHPlanner:
                 new[:, rs - dr:re_ - dr, cs - dc:ce - dc] = old[:, rs:re_, cs:ce]
         self._free_at, self._free_origin = new, (col0, row0)
         return new
+
+    def _held(self, grid: Any, memory: np.ndarray | None, stamp: float | None,
+              window: _Window, x: float, y: float) -> _Window:
+        """
+        Give ``window`` with the obstacles held: what the clearance and the stop distance see.
+
+        A cell that a grid of the last ``hold_time`` seconds showed as an
+        obstacle (certainty at least ``obstacle_certainty``), and none since
+        as free (at most :data:`FREE_VALUE`), is an obstacle of that certainty
+        here. A sonar map loses a thin pillar or a slanted face as the robot
+        comes near (the cones that hold it hear the wall behind and clear it),
+        most often just before the robot would turn away from it; the
+        histogram, and so the direction, are left to the grid as it is.
+        """
+        p = self.params
+        if memory is None or p.hold_time <= 0.0:
+            return window
+        stamp = float(stamp)
+        byte = np.asarray(grid.data).view(np.uint8).reshape(memory.shape[1:])
+        value = byte.view(np.int8)
+        held_c, held_at = memory[2], memory[3]
+        obstacle = self._obstacle[byte]
+        held_c[obstacle] = self._certainty[byte][obstacle]
+        held_at[obstacle] = stamp
+        held_at[(value >= 0) & (value <= FREE_VALUE)] = -np.inf
+        rows, cols = np.nonzero((held_at >= stamp - p.hold_time) & ~obstacle)
+        if rows.size == 0:
+            return window
+        res = float(grid.resolution)
+        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        cx = (col0 + cols + 0.5) * res - x
+        cy = (row0 + rows + 0.5) * res - y
+        d = np.hypot(cx, cy)
+        keep = d <= p.window_radius
+        if not keep.any():
+            return window
+        return _Window(np.concatenate([window.c, held_c[rows[keep], cols[keep]]]),
+                       np.concatenate([window.d, d[keep]]),
+                       np.concatenate([window.beta, np.arctan2(cy[keep], cx[keep])]), res)
 
     def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None,
                 memory: np.ndarray | None) -> tuple[_Window | None, np.ndarray | None]:
@@ -467,7 +522,7 @@ class VFHPlanner:
             free for the calls to come; without a stamp, nothing moves.
         """
         p = self.params
-        if memory is None:
+        if memory is None or p.moving_memory <= 0.0:
             return None, None
         stamp = float(stamp)
         res = float(grid.resolution)

@@ -313,6 +313,36 @@ def test_a_rising_cell_counts_with_at_least_the_rise_certainty():
         assert (abs(cmd.direction) > math.radians(5)) == turns
 
 
+def test_an_obstacle_the_map_lets_go_of_is_held_for_the_clearance():
+    # A pillar 0.8 m ahead, certain, then undecided (45: weightless) as a sonar map shows a
+    # thin pillar once near: the clearance ahead still ends at it for hold_time, and the
+    # robot slows down for it; the histogram (the direction) goes by the grid as it is.
+    p = VFHParams()
+    pillar = (0.8, -0.1, 0.95, 0.1)
+    seen, faded = make_grid([pillar]), make_grid([pillar], value=45)
+    pose, goal = (0.0, 0.0, 0.0), (3.0, 0.0)
+    planner = VFHPlanner(p)
+    near = planner.command(seen, pose, goal, stamp=10.0)
+    assert near.clearance < 0.6 and near.v < p.max_speed
+    held = planner.command(faded, pose, goal, stamp=10.0 + p.hold_time - 0.1)
+    assert held.clearance == pytest.approx(near.clearance)
+    room = (held.clearance - p.stop_distance) / (p.slowdown_distance - p.stop_distance)
+    assert 0.0 < held.v <= p.max_speed * room + 1e-9
+    fresh = VFHPlanner(p).command(faded, pose, goal, stamp=10.0)
+    assert held.direction == pytest.approx(fresh.direction)
+    assert fresh.clearance == pytest.approx(p.window_radius - p.robot_radius)
+    assert fresh.v == pytest.approx(p.max_speed)
+    # Let go after hold_time, at once when a grid shows it free, never held when off.
+    late = planner.command(faded, pose, goal, stamp=10.0 + p.hold_time + 0.1)
+    assert late.clearance == pytest.approx(p.window_radius - p.robot_radius)
+    for params, between in ((p, make_grid([pillar], value=20)), (VFHParams(hold_time=0.0), faded)):
+        cleared = VFHPlanner(params)
+        cleared.command(seen, pose, goal, stamp=10.0)
+        cleared.command(between, pose, goal, stamp=10.5)
+        cmd = cleared.command(faded, pose, goal, stamp=11.0)
+        assert cmd.clearance == pytest.approx(p.window_radius - p.robot_radius)
+
+
 def test_a_stall_remembers_an_unseen_obstacle_in_front():
     # The map shows nothing, yet the robot does not move on its forward commands.
     p = VFHParams()
