@@ -242,6 +242,17 @@ class _Window(NamedTuple):
                        None if self.row is None else self.row[keep])
 
 
+class _Seen(NamedTuple):
+    """One grid as the memory reads it: values (2-D), obstacles, free cells, cell (0, 0)."""
+
+    data: np.ndarray        # int8, (height, width)
+    obstacle: np.ndarray    # certainty at least obstacle_certainty
+    free: np.ndarray        # known and at most FREE_VALUE
+    col0: int               # world column and row of the cell (0, 0)
+    row0: int
+    resolution: float
+
+
 def _wrap(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle + math.pi) % _TWO_PI - math.pi
@@ -267,6 +278,9 @@ class VFHPlanner:
         self._certainty = np.where(value < 0, self.params.unknown_certainty,
                                    np.clip(value / 50.0 - 1.0, 0.0, 1.0))
         self._obstacle = self._certainty >= self.params.obstacle_certainty
+        # The least value of an obstacle (its certainties rise with the value).
+        values = np.flatnonzero(self._obstacle[:101])
+        self._obstacle_value = int(values[0]) if values.size else 127
         self.reset()
 
     def reset(self) -> None:
@@ -312,11 +326,12 @@ class VFHPlanner:
         x, y, yaw = (float(a) for a in pose)
         self._watch_stall(stamp, x, y, yaw, float(velocity[0]))
         memory = self._memory(grid, stamp)
+        seen = None if memory is None else self._seen(grid)
         window = self._window(grid, x, y)
-        cells, moving = self._moving(window, grid, x, y, stamp, memory)
+        cells, moving = self._moving(window, seen, memory, x, y, stamp)
         if self._bumps:
             window, moving = self._with_bumps(window, moving, x, y)
-        solid = self._held(grid, memory, stamp, window, x, y)
+        solid = self._held(window, seen, memory, x, y, stamp)
         clearance = float(self._free_distance(solid, np.array([yaw]))[0])
         gx, gy = float(goal[0]) - x, float(goal[1]) - y
         distance = math.hypot(gx, gy)
@@ -455,19 +470,33 @@ class VFHPlanner:
         old, (oc, orow) = self._free_at, self._free_origin
         if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
             return old
-        new = np.full((4, height, width), -np.inf)
-        new[2] = 0.0
-        if old.shape[1:] == (height, width):
-            dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
-            cs, ce = max(0, dc), min(width, width + dc)
-            rs, re_ = max(0, dr), min(height, height + dr)
-            if cs < ce and rs < re_:
-                new[:, rs - dr:re_ - dr, cs - dc:ce - dc] = old[:, rs:re_, cs:ce]
+        dc, dr = col0 - oc, row0 - orow          # where the new cell (0, 0) is in the old grid
+        cs, ce = max(0, dc), min(width, width + dc)
+        rs, re_ = max(0, dr), min(height, height + dr)
+        if old.shape[1:] != (height, width) or cs >= ce or rs >= re_:
+            new = np.full((4, height, width), -np.inf)
+            new[2] = 0.0
+        else:                                    # the overlap, and nothing known around it
+            new = np.empty((4, height, width))
+            new[:, rs - dr:re_ - dr, cs - dc:ce - dc] = old[:, rs:re_, cs:ce]
+            for strip in (np.s_[:, :rs - dr, :], np.s_[:, re_ - dr:, :],
+                          np.s_[:, :, :cs - dc], np.s_[:, :, ce - dc:]):
+                new[strip] = -np.inf
+                new[(2, *strip[1:])] = 0.0
         self._free_at, self._free_origin = new, (col0, row0)
         return new
 
-    def _held(self, grid: Any, memory: np.ndarray | None, stamp: float | None,
-              window: _Window, x: float, y: float) -> _Window:
+    def _seen(self, grid: Any) -> _Seen:
+        res = float(grid.resolution)
+        data = np.asarray(grid.data).view(np.int8).reshape(int(grid.height), int(grid.width))
+        obstacle = data >= self._obstacle_value
+        if self._obstacle[255]:                 # unknown cells count as obstacles
+            obstacle |= data < 0
+        return _Seen(data, obstacle, (data >= 0) & (data <= FREE_VALUE),
+                     round(float(grid.origin_x) / res), round(float(grid.origin_y) / res), res)
+
+    def _held(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
+              y: float, stamp: float | None) -> _Window:
         """
         Give ``window`` with the obstacles held: what the clearance and the stop distance see.
 
@@ -483,20 +512,28 @@ class VFHPlanner:
         if memory is None or p.hold_time <= 0.0:
             return window
         stamp = float(stamp)
-        byte = np.asarray(grid.data).view(np.uint8).reshape(memory.shape[1:])
-        value = byte.view(np.int8)
         held_c, held_at = memory[2], memory[3]
-        obstacle = self._obstacle[byte]
-        held_c[obstacle] = self._certainty[byte][obstacle]
+        obstacle = seen.obstacle
+        held_c[obstacle] = self._certainty[seen.data[obstacle].view(np.uint8)]
         held_at[obstacle] = stamp
-        held_at[(value >= 0) & (value <= FREE_VALUE)] = -np.inf
-        rows, cols = np.nonzero((held_at >= stamp - p.hold_time) & ~obstacle)
+        held_at[seen.free] = -np.inf
+        # Only the cells of the window's square can be within the window.
+        res = seen.resolution
+        k = math.ceil(p.window_radius / res) + 1
+        rc = math.floor(x / res) - seen.col0
+        rr = math.floor(y / res) - seen.row0
+        height, width = held_at.shape
+        c0, c1 = max(0, rc - k), min(width, rc + k + 1)
+        r0, r1 = max(0, rr - k), min(height, rr + k + 1)
+        if c0 >= c1 or r0 >= r1:
+            return window
+        rows, cols = np.nonzero((held_at[r0:r1, c0:c1] >= stamp - p.hold_time)
+                                & ~obstacle[r0:r1, c0:c1])
         if rows.size == 0:
             return window
-        res = float(grid.resolution)
-        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
-        cx = (col0 + cols + 0.5) * res - x
-        cy = (row0 + rows + 0.5) * res - y
+        rows, cols = rows + r0, cols + c0
+        cx = (seen.col0 + cols + 0.5) * res - x
+        cy = (seen.row0 + rows + 0.5) * res - y
         d = np.hypot(cx, cy)
         keep = d <= p.window_radius
         if not keep.any():
@@ -505,8 +542,8 @@ class VFHPlanner:
                        np.concatenate([window.d, d[keep]]),
                        np.concatenate([window.beta, np.arctan2(cy[keep], cx[keep])]), res)
 
-    def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None,
-                memory: np.ndarray | None) -> tuple[_Window | None, np.ndarray | None]:
+    def _moving(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
+                y: float, stamp: float | None) -> tuple[_Window | None, np.ndarray | None]:
         """
         Find what moves: cells that the grids of the last ``moving_memory`` s showed free.
 
@@ -525,14 +562,10 @@ class VFHPlanner:
         if memory is None or p.moving_memory <= 0.0:
             return None, None
         stamp = float(stamp)
-        res = float(grid.resolution)
-        height, width = int(grid.height), int(grid.width)
-        data = np.asarray(grid.data).reshape(height, width)
-        byte = data.view(np.uint8)
-        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        data, res, col0, row0 = seen.data, seen.resolution, seen.col0, seen.row0
+        height, width = data.shape
         free_at, low_at = memory[0], memory[1]
-        since = stamp - p.moving_memory
-        moving = self._obstacle[byte] & (free_at >= since)
+        moving = seen.obstacle & (free_at >= stamp - p.moving_memory)
         rises = p.rise_value <= 100
         if rises:
             rising = (data >= p.rise_value) & (low_at >= stamp - p.rise_memory) & ~moving
@@ -546,7 +579,7 @@ class VFHPlanner:
             keep = d <= max(p.moving_window, p.window_radius)
             if keep.any():
                 rows, cols = rows[keep], cols[keep]
-                c = self._certainty[byte[rows, cols]]
+                c = self._certainty[data[rows, cols].view(np.uint8)]
                 if rises:
                     c = np.where(rising[rows, cols], np.maximum(c, p.rise_certainty), c)
                 cells = _Window(c, d[keep], np.arctan2(cy[keep], cx[keep]), res,
@@ -555,10 +588,9 @@ class VFHPlanner:
                 inside = (wc >= 0) & (wc < width) & (wr >= 0) & (wr < height)
                 near = np.zeros(window.d.shape, dtype=bool)
                 near[inside] = moving[wr[inside], wc[inside]]
-        known = data >= 0
-        free_at[known & (data <= FREE_VALUE)] = stamp
+        free_at[seen.free] = stamp
         if rises:
-            low_at[known & (data <= p.rise_from)] = stamp
+            low_at[(data >= 0) & (data <= p.rise_from)] = stamp
         return cells, near
 
     def _primary(self, window: _Window, goal_distance: float,
