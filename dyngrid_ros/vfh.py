@@ -287,10 +287,10 @@ class VFHPlanner:
         """Forget the past: the last binary histogram, the last direction, the grids seen."""
         self._binary = np.zeros(self.params.sectors, dtype=bool)
         self._previous: float | None = None
-        # When each cell of the last grid was last shown free (s; -inf: never), and
-        # the world column and row of that grid's cell (0, 0).
-        self._free_at = np.zeros((4, 0, 0))
-        self._free_origin = (0, 0)
+        # What is remembered of each cell of the last grid (see _memory), and the
+        # world column and row of that grid's cell (0, 0).
+        self._layers = np.zeros((4, 0, 0))
+        self._layers_origin = (0, 0)
         self._commanded = 0.0                   # the forward speed last commanded
         self._stall_since: float | None = None
         self._bumps: list[tuple[float, np.ndarray]] = []     # (stamp, points (k, 2))
@@ -467,7 +467,7 @@ class VFHPlanner:
         res = float(grid.resolution)
         height, width = int(grid.height), int(grid.width)
         col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
-        old, (oc, orow) = self._free_at, self._free_origin
+        old, (oc, orow) = self._layers, self._layers_origin
         if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
             return old
         dc, dr = col0 - oc, row0 - orow          # where the new cell (0, 0) is in the old grid
@@ -483,10 +483,11 @@ class VFHPlanner:
                           np.s_[:, :, :cs - dc], np.s_[:, :, ce - dc:]):
                 new[strip] = -np.inf
                 new[(2, *strip[1:])] = 0.0
-        self._free_at, self._free_origin = new, (col0, row0)
+        self._layers, self._layers_origin = new, (col0, row0)
         return new
 
     def _seen(self, grid: Any) -> _Seen:
+        """Read ``grid`` once for the memory: its obstacle and free cells."""
         res = float(grid.resolution)
         data = np.asarray(grid.data).view(np.int8).reshape(int(grid.height), int(grid.width))
         obstacle = data >= self._obstacle_value
