@@ -35,7 +35,7 @@ weigh nothing, and unknown cells (-1) weigh ``unknown_certainty``. The weight
 every cell's weight is multiplied by the cell side, so that the histogram is in
 metres of certain obstacle and the thresholds do not depend on the resolution.
 
-Two additions to the paper, both measured in closed loop (``dyngrid drive``):
+Three additions to the paper, all measured in closed loop (``dyngrid drive``):
 
 - What moves looks farther. An obstacle cell that a grid of the last
   ``moving_memory`` seconds showed free (known, at most :data:`FREE_VALUE`)
@@ -43,7 +43,19 @@ Two additions to the paper, both measured in closed loop (``dyngrid drive``):
   ``1 - d / moving_window``) instead of ``window_radius``. A person walking
   at the robot crosses a 1.5 m window in a second, too little to move over;
   a larger window for everything lets corridor walls close the oblique
-  sectors. It needs the grid's stamp.
+  sectors. So does a rising cell: one of at least ``rise_value`` that a grid
+  of the last ``rise_memory`` seconds showed at most ``rise_from`` (clearly
+  empty), with a certainty of at least ``rise_certainty``. A sonar map shows a
+  person walking at the robot as a few cells that rise from empty towards
+  occupied and fall again as the person moves on, rarely as an obstacle; a
+  rise seen once, then not again, goes within ``rise_memory``. It needs the
+  grid's stamp.
+- Obstacles held for the clearance. A cell that a grid of the last
+  ``hold_time`` seconds showed as an obstacle, and none since as free, is
+  still one for the clearance ahead (the speed, the stop) and the stop
+  distance of each direction, not for the histogram: a sonar map loses a
+  thin pillar as the robot comes near it (the cones that hold it hear the
+  wall behind and clear it). It needs the stamp too.
 - A stall. Forward commands that leave the odometry standing for
   ``stall_time`` mean something the map does not show is in front (a sonar
   does not hear what touches the ring): an arc just in front of the body is
@@ -51,7 +63,8 @@ Two additions to the paper, both measured in closed loop (``dyngrid drive``):
 
 The planner imports no ROS; it is a pure function of its inputs and of its
 state (the last binary histogram and direction, when each cell was last shown
-free, the stalls), which :meth:`VFHPlanner.reset` clears.
+free or clearly empty, the obstacles held, the stalls), which
+:meth:`VFHPlanner.reset` clears.
 """
 
 from __future__ import annotations
@@ -141,6 +154,23 @@ class VFHParams(ParamSet):
     moving_memory: float = param(
         1.0, 'how recently a cell must have been seen free to count as moving (s); 0: none',
         low=0.0, high=10.0)
+    rise_value: float = param(
+        10.0, 'a cell of at least this value (0..100) that a grid of the last '
+        'vfh.rise_memory s showed at most vfh.rise_from is rising, something coming that the '
+        'map has not made certain yet: it counts as moving, with a certainty of at least '
+        'vfh.rise_certainty; above 100: nothing rises', low=0.0, high=101.0, low_open=True)
+    rise_from: float = param(
+        5.0, 'the value (0..100) a cell must have been at most to be rising (clearly empty)',
+        low=0.0, high=100.0)
+    rise_memory: float = param(
+        0.3, 'how recently a cell must have been at most vfh.rise_from to be rising (s)',
+        low=0.0, high=10.0)
+    rise_certainty: float = param(
+        0.8, 'the least certainty of a rising cell', low=0.0, high=1.0)
+    hold_time: float = param(
+        3.0, 'an obstacle cell (certainty at least vfh.obstacle_certainty) stays one for the '
+        'clearance ahead and the stop distance this long (s) after a grid last showed it so, '
+        'unless a grid since showed it free (at most 35); 0: off', low=0.0, high=60.0)
     stall_time: float = param(
         1.0, 'driving forward on command while the odometry stands still this long (s) '
         'means something the map does not show is in front: it is remembered there as an '
@@ -159,6 +189,9 @@ class VFHParams(ParamSet):
         if self.slowdown_distance <= self.stop_distance:
             self._refuse(f'vfh.slowdown_distance={self.slowdown_distance} is not allowed: '
                          f'expected more than vfh.stop_distance={self.stop_distance}')
+        if self.rise_value <= self.rise_from:
+            self._refuse(f'vfh.rise_value={self.rise_value:g} is not allowed: expected more '
+                         f'than vfh.rise_from={self.rise_from:g}')
         if self.window_radius <= self.robot_radius + self.safety_distance:
             self._refuse(f'vfh.window_radius={self.window_radius} is not allowed: expected '
                          'more than vfh.robot_radius + vfh.safety_distance = '
@@ -209,6 +242,17 @@ class _Window(NamedTuple):
                        None if self.row is None else self.row[keep])
 
 
+class _Seen(NamedTuple):
+    """One grid as the memory reads it: values (2-D), obstacles, free cells, cell (0, 0)."""
+
+    data: np.ndarray        # int8, (height, width)
+    obstacle: np.ndarray    # certainty at least obstacle_certainty
+    free: np.ndarray        # known and at most FREE_VALUE
+    col0: int               # world column and row of the cell (0, 0)
+    row0: int
+    resolution: float
+
+
 def _wrap(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle + math.pi) % _TWO_PI - math.pi
@@ -234,16 +278,19 @@ class VFHPlanner:
         self._certainty = np.where(value < 0, self.params.unknown_certainty,
                                    np.clip(value / 50.0 - 1.0, 0.0, 1.0))
         self._obstacle = self._certainty >= self.params.obstacle_certainty
+        # The least value of an obstacle (its certainties rise with the value).
+        values = np.flatnonzero(self._obstacle[:101])
+        self._obstacle_value = int(values[0]) if values.size else 127
         self.reset()
 
     def reset(self) -> None:
         """Forget the past: the last binary histogram, the last direction, the grids seen."""
         self._binary = np.zeros(self.params.sectors, dtype=bool)
         self._previous: float | None = None
-        # When each cell of the last grid was last shown free (s; -inf: never), and
-        # the world column and row of that grid's cell (0, 0).
-        self._free_at = np.zeros((0, 0))
-        self._free_origin = (0, 0)
+        # What is remembered of each cell of the last grid (see _memory), and the
+        # world column and row of that grid's cell (0, 0).
+        self._layers = np.zeros((4, 0, 0))
+        self._layers_origin = (0, 0)
         self._commanded = 0.0                   # the forward speed last commanded
         self._stall_since: float | None = None
         self._bumps: list[tuple[float, np.ndarray]] = []     # (stamp, points (k, 2))
@@ -278,11 +325,14 @@ class VFHPlanner:
         p = self.params
         x, y, yaw = (float(a) for a in pose)
         self._watch_stall(stamp, x, y, yaw, float(velocity[0]))
+        memory = self._memory(grid, stamp)
+        seen = None if memory is None else self._seen(grid)
         window = self._window(grid, x, y)
-        far, moving = self._moving(window, grid, x, y, stamp)
+        cells, moving = self._moving(window, seen, memory, x, y, stamp)
         if self._bumps:
             window, moving = self._with_bumps(window, moving, x, y)
-        clearance = float(self._free_distance(window, np.array([yaw]))[0])
+        solid = self._held(window, seen, memory, x, y, stamp)
+        clearance = float(self._free_distance(solid, np.array([yaw]))[0])
         gx, gy = float(goal[0]) - x, float(goal[1]) - y
         distance = math.hypot(gx, gy)
         if distance <= p.goal_tolerance:
@@ -290,16 +340,14 @@ class VFHPlanner:
             return Command(0.0, 0.0, 'goal_reached', None, clearance)
         target = math.atan2(gy, gx)
 
-        if moving is None:
-            primary = self._primary(window, distance)
-        else:                   # what moves weighs as far as the moving window, once
-            primary = (self._primary(window.subset(~moving), distance)
-                       + self._primary(window.subset(moving), distance, p.moving_window))
-        if far is not None:
-            primary = primary + self._primary(far, distance, p.moving_window)
+        # What moves weighs as far as the moving window, once.
+        primary = self._primary(window if moving is None else window.subset(~moving), distance)
+        if cells is not None:
+            primary = primary + self._primary(cells, distance,
+                                              max(p.moving_window, p.window_radius))
         binary = self._hysteresis(primary)
         masked = binary | self._turning_mask(window, yaw, abs(float(velocity[0])))
-        masked |= self._free_distance(window, self._centres, p.stop_distance) < p.stop_distance
+        masked |= self._free_distance(solid, self._centres, p.stop_distance) < p.stop_distance
         direction = self._select(masked, target, yaw)
         if direction is None:
             self._previous = None
@@ -403,74 +451,148 @@ class VFHPlanner:
             moving = np.concatenate([moving, np.zeros(k, dtype=bool)])
         return merged, moving
 
-    def _moving(self, window: _Window, grid: Any, x: float, y: float, stamp: float | None
-                ) -> tuple[_Window | None, np.ndarray | None]:
+    def _memory(self, grid: Any, stamp: float | None) -> np.ndarray | None:
         """
-        Find what moves: obstacle cells that the grids of the last ``moving_memory`` s showed free.
+        Give what the planner remembers of each cell of ``grid``, aligned to it.
 
-        :returns: The moving obstacle cells beyond the window, up to
-            ``moving_window`` (or None), and which cells of ``window`` move (or
-            None). Remembers when each cell of ``grid`` was last shown free
-            (known, at most :data:`FREE_VALUE`) for the calls to come; without
-            a stamp, nothing moves.
+        Four layers: when each cell was last shown free (at most
+        :data:`FREE_VALUE`), when it was last at most ``rise_from`` (s; -inf:
+        never), and the certainty of an obstacle held (see :meth:`_held`) and
+        when it was last seen. None without a stamp, or with nothing to
+        remember (``moving_memory`` and ``hold_time`` 0).
         """
         p = self.params
-        if p.moving_memory <= 0.0 or stamp is None:
-            return None, None
-        stamp = float(stamp)
+        if stamp is None or (p.moving_memory <= 0.0 and p.hold_time <= 0.0):
+            return None
         res = float(grid.resolution)
         height, width = int(grid.height), int(grid.width)
-        data = np.asarray(grid.data).reshape(height, width)
         col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
-        free_at = self._shifted_free_at(height, width, col0, row0)
-        recent = free_at >= stamp - p.moving_memory
-        moving_near = far = None
-        if recent.any():
-            obstacle = window.c >= p.obstacle_certainty
-            c, r = window.col - col0, window.row - row0
-            inside = (c >= 0) & (c < width) & (r >= 0) & (r < height)
-            moving_near = np.zeros(window.d.shape, dtype=bool)
-            moving_near[inside] = obstacle[inside] & recent[r[inside], c[inside]]
-            if not moving_near.any():
-                moving_near = None
-            if p.moving_window > p.window_radius:
-                far = self._far_moving(data, recent, res, col0, row0, x, y)
-        free_at[(data >= 0) & (data <= FREE_VALUE)] = stamp
-        return far, moving_near
-
-    def _shifted_free_at(self, height: int, width: int, col0: int, row0: int) -> np.ndarray:
-        """Give the last-free times aligned to a grid whose cell (0, 0) is (col0, row0)."""
-        old, (oc, orow) = self._free_at, self._free_origin
-        if old.shape != (height, width):
-            new = np.full((height, width), -np.inf)
-        elif (oc, orow) == (col0, row0):
-            new = old
-        else:
-            new = np.full((height, width), -np.inf)
-            dc, dr = col0 - oc, row0 - orow      # where the new cell (0, 0) is in the old grid
-            cs, ce = max(0, dc), min(width, width + dc)
-            rs, re_ = max(0, dr), min(height, height + dr)
-            if cs < ce and rs < re_:
-                new[rs - dr:re_ - dr, cs - dc:ce - dc] = old[rs:re_, cs:ce]
-        self._free_at, self._free_origin = new, (col0, row0)
+        old, (oc, orow) = self._layers, self._layers_origin
+        if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
+            return old
+        dc, dr = col0 - oc, row0 - orow          # where the new cell (0, 0) is in the old grid
+        cs, ce = max(0, dc), min(width, width + dc)
+        rs, re_ = max(0, dr), min(height, height + dr)
+        if old.shape[1:] != (height, width) or cs >= ce or rs >= re_:
+            new = np.full((4, height, width), -np.inf)
+            new[2] = 0.0
+        else:                                    # the overlap, and nothing known around it
+            new = np.empty((4, height, width))
+            new[:, rs - dr:re_ - dr, cs - dc:ce - dc] = old[:, rs:re_, cs:ce]
+            for strip in (np.s_[:, :rs - dr, :], np.s_[:, re_ - dr:, :],
+                          np.s_[:, :, :cs - dc], np.s_[:, :, ce - dc:]):
+                new[strip] = -np.inf
+                new[(2, *strip[1:])] = 0.0
+        self._layers, self._layers_origin = new, (col0, row0)
         return new
 
-    def _far_moving(self, data: np.ndarray, recent: np.ndarray, res: float, col0: int,
-                    row0: int, x: float, y: float) -> _Window | None:
-        """Give the moving obstacle cells beyond the window radius, up to the moving window."""
+    def _seen(self, grid: Any) -> _Seen:
+        """Read ``grid`` once for the memory: its obstacle and free cells."""
+        res = float(grid.resolution)
+        data = np.asarray(grid.data).view(np.int8).reshape(int(grid.height), int(grid.width))
+        obstacle = data >= self._obstacle_value
+        if self._obstacle[255]:                 # unknown cells count as obstacles
+            obstacle |= data < 0
+        return _Seen(data, obstacle, (data >= 0) & (data <= FREE_VALUE),
+                     round(float(grid.origin_x) / res), round(float(grid.origin_y) / res), res)
+
+    def _held(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
+              y: float, stamp: float | None) -> _Window:
+        """
+        Give ``window`` with the obstacles held: what the clearance and the stop distance see.
+
+        A cell that a grid of the last ``hold_time`` seconds showed as an
+        obstacle (certainty at least ``obstacle_certainty``), and none since
+        as free (at most :data:`FREE_VALUE`), is an obstacle of that certainty
+        here. A sonar map loses a thin pillar or a slanted face as the robot
+        comes near (the cones that hold it hear the wall behind and clear it),
+        most often just before the robot would turn away from it; the
+        histogram, and so the direction, are left to the grid as it is.
+        """
         p = self.params
-        rows, cols = np.nonzero(self._obstacle[data.view(np.uint8)] & recent)
+        if memory is None or p.hold_time <= 0.0:
+            return window
+        stamp = float(stamp)
+        held_c, held_at = memory[2], memory[3]
+        obstacle = seen.obstacle
+        held_c[obstacle] = self._certainty[seen.data[obstacle].view(np.uint8)]
+        held_at[obstacle] = stamp
+        held_at[seen.free] = -np.inf
+        # Only the cells of the window's square can be within the window.
+        res = seen.resolution
+        k = math.ceil(p.window_radius / res) + 1
+        rc = math.floor(x / res) - seen.col0
+        rr = math.floor(y / res) - seen.row0
+        height, width = held_at.shape
+        c0, c1 = max(0, rc - k), min(width, rc + k + 1)
+        r0, r1 = max(0, rr - k), min(height, rr + k + 1)
+        if c0 >= c1 or r0 >= r1:
+            return window
+        rows, cols = np.nonzero((held_at[r0:r1, c0:c1] >= stamp - p.hold_time)
+                                & ~obstacle[r0:r1, c0:c1])
         if rows.size == 0:
-            return None
-        cx = (col0 + cols + 0.5) * res - x
-        cy = (row0 + rows + 0.5) * res - y
+            return window
+        rows, cols = rows + r0, cols + c0
+        cx = (seen.col0 + cols + 0.5) * res - x
+        cy = (seen.row0 + rows + 0.5) * res - y
         d = np.hypot(cx, cy)
-        keep = (d > p.window_radius) & (d <= p.moving_window)
+        keep = d <= p.window_radius
         if not keep.any():
-            return None
-        rows, cols = rows[keep], cols[keep]
-        return _Window(self._certainty[data.view(np.uint8)[rows, cols]], d[keep],
-                       np.arctan2(cy[keep], cx[keep]), res, col0 + cols, row0 + rows)
+            return window
+        return _Window(np.concatenate([window.c, held_c[rows[keep], cols[keep]]]),
+                       np.concatenate([window.d, d[keep]]),
+                       np.concatenate([window.beta, np.arctan2(cy[keep], cx[keep])]), res)
+
+    def _moving(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
+                y: float, stamp: float | None) -> tuple[_Window | None, np.ndarray | None]:
+        """
+        Find what moves: cells that the grids of the last ``moving_memory`` s showed free.
+
+        A moving cell is an obstacle cell (certainty at least
+        ``obstacle_certainty``) that a recent grid showed free (known, at most
+        :data:`FREE_VALUE`), or a rising one: at least ``rise_value`` now and
+        at most ``rise_from`` in a recent grid; a rising cell's certainty is
+        at least ``rise_certainty``.
+
+        :returns: The moving cells up to ``moving_window`` (or the window
+            radius if that is larger), or None, and which cells of ``window``
+            move (or None). Remembers when each cell of ``grid`` was last shown
+            free for the calls to come; without a stamp, nothing moves.
+        """
+        p = self.params
+        if memory is None or p.moving_memory <= 0.0:
+            return None, None
+        stamp = float(stamp)
+        data, res, col0, row0 = seen.data, seen.resolution, seen.col0, seen.row0
+        height, width = data.shape
+        free_at, low_at = memory[0], memory[1]
+        moving = seen.obstacle & (free_at >= stamp - p.moving_memory)
+        rises = p.rise_value <= 100
+        if rises:
+            rising = (data >= p.rise_value) & (low_at >= stamp - p.rise_memory) & ~moving
+            moving |= rising
+        cells = near = None
+        rows, cols = np.nonzero(moving)
+        if rows.size:
+            cx = (col0 + cols + 0.5) * res - x
+            cy = (row0 + rows + 0.5) * res - y
+            d = np.hypot(cx, cy)
+            keep = d <= max(p.moving_window, p.window_radius)
+            if keep.any():
+                rows, cols = rows[keep], cols[keep]
+                c = self._certainty[data[rows, cols].view(np.uint8)]
+                if rises:
+                    c = np.where(rising[rows, cols], np.maximum(c, p.rise_certainty), c)
+                cells = _Window(c, d[keep], np.arctan2(cy[keep], cx[keep]), res,
+                                col0 + cols, row0 + rows)
+                wc, wr = window.col - col0, window.row - row0
+                inside = (wc >= 0) & (wc < width) & (wr >= 0) & (wr < height)
+                near = np.zeros(window.d.shape, dtype=bool)
+                near[inside] = moving[wr[inside], wc[inside]]
+        free_at[seen.free] = stamp
+        if rises:
+            low_at[(data >= 0) & (data <= p.rise_from)] = stamp
+        return cells, near
 
     def _primary(self, window: _Window, goal_distance: float,
                  radius: float | None = None) -> np.ndarray:
