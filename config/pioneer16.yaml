@@ -47,7 +47,7 @@ dyngrid_mapper:
       clear_edge: 0.5
       # how far (m) a reading without echo clears, at most max_range; 0 = up to max_range
       no_echo_range: 2.0
-      # share of its surface evidence that an arc cell the map does not show occupied gets when the map shows an occupied cell elsewhere in the cone (nearer than the arc, or beside it): the echo is the nearest surface in the cone, and that one may have sent it (1 = off, the paper)
+      # share of its surface evidence that an arc cell the map does not show occupied gets when the map shows an occupied cell where the echo gives no evidence in its cone (outside the lobe, beside the arc): the echo is the nearest surface in the cone, and that one may have sent it (1 = off, the paper)
       explained_weight: 0.5
       # seconds during which a cell on the arc of an echo takes no emptiness evidence from the other transducers (0 = off)
       echo_hold: 0.0

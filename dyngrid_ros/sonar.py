@@ -29,10 +29,11 @@ cell on the axis at distance r, added when the cone does not hold it, gets
 through, with theta = 0 (no lobe, no fractions).
 
 An echo is the nearest surface in the cone. When the map already shows an
-occupied cell in the cone that the echo puts no surface evidence on (nearer
-than the arc, or beside it beyond ``arc_fraction``), that surface may have
-sent it: :func:`explain_arc` gives the arc's cells that the map does not show
-occupied ``explained_weight`` of their evidence. In a corridor, the front
+occupied cell in the part of the cone that the echo gives no evidence
+(nearer than the arc outside the lobe, or beside the arc beyond
+``arc_fraction``), that surface may have sent it: :func:`explain_arc`
+gives the arc's cells that the map does not show occupied
+``explained_weight`` of their evidence. In a corridor, the front
 transducers hear the walls at the edge of their cones, and an arc drawn
 across the corridor ahead is a ghost that later readings see through.
 """
@@ -104,9 +105,9 @@ class SonarParams(ParamSet):
         '0 = up to max_range', low=0.0, high=100.0)
     explained_weight: float = param(
         0.5, 'share of its surface evidence that an arc cell the map does not show occupied '
-        'gets when the map shows an occupied cell elsewhere in the cone (nearer than the arc, '
-        'or beside it): the echo is the nearest surface in the cone, and that one may have '
-        'sent it (1 = off, the paper)', low=0.0, high=1.0)
+        'gets when the map shows an occupied cell where the echo gives no evidence in its '
+        'cone (outside the lobe, beside the arc): the echo is the nearest surface in the '
+        'cone, and that one may have sent it (1 = off, the paper)', low=0.0, high=1.0)
     echo_hold: float = param(
         0.0, 'seconds during which a cell on the arc of an echo takes no emptiness evidence '
         'from the other transducers (0 = off)', low=0.0, high=60.0)
@@ -382,16 +383,17 @@ def explain_arc(cells, obs, n_empty, total, end, published, occupied, weight):
     """
     Weaken the arc of an echo that a surface the map already holds may explain.
 
-    When a cell of the cone that gets no surface evidence from this echo
-    (``cells[:n_empty]`` and ``cells[total:end]``, as :func:`cone_cells`
-    gives them) is shown occupied (``published`` >= ``occupied``), the arc
-    cells not shown occupied get ``weight`` times their observation: the
-    echo is the nearest surface in the cone, and that one may have sent it.
+    When a cell of the cone that this echo gives no evidence at all
+    (``cells[total:end]``, as :func:`cone_cells` gives them: outside the
+    lobe, beside the arc) is shown occupied (``published`` >= ``occupied``),
+    the arc cells not shown occupied get ``weight`` times their observation:
+    the echo is the nearest surface in the cone, and that one may have sent
+    it. A cell the reading clears cannot be what it heard.
 
     :returns: Whether the arc was weakened.
     """
-    for k in range(end):
-        if (k < n_empty or k >= total) and published[cells[k]] >= occupied:
+    for k in range(total, end):
+        if published[cells[k]] >= occupied:
             for i in range(n_empty, total):
                 if published[cells[i]] < occupied:
                     obs[i] *= weight

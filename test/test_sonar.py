@@ -539,24 +539,33 @@ def test_an_arc_keeps_its_evidence_while_the_map_shows_nothing_else_in_the_cone(
     assert np.array_equal(_echo(model, shown)[1], obs)
 
 
-def test_an_occupied_cell_nearer_in_the_cone_explains_the_echo_and_weakens_its_arc():
-    # A surface the map holds in the cone (here: a cell the reading clears,
-    # and one at the cone's edge beside the arc) may have sent the echo: the
+def test_an_occupied_cell_beside_the_arc_explains_the_echo_and_weakens_its_arc():
+    # A surface the map holds where the echo gives its cone no evidence
+    # (here at the cone's edge, beside the arc) may have sent the echo: the
     # arc's cells that are not shown occupied get half their evidence, the
     # occupied ones all of it, and emptiness is untouched.
     model = SonarModel(SonarParams(), RES, 100)
     cells, obs, n_empty = _echo(model)
     arc = cells[n_empty:]
-    for explainer in (cells[n_empty // 2], _beside_the_arc(model)):
-        shown = np.full(100 * 100, -1, np.int8)
-        shown[explainer] = 80
-        shown[arc[0]] = 70
-        _, weakened, _ = _echo(model, shown)
-        assert np.array_equal(weakened[:n_empty], obs[:n_empty])
-        assert weakened[n_empty] == obs[n_empty]        # arc[0], shown occupied
-        assert np.allclose(weakened[n_empty + 1:], 0.5 * obs[n_empty + 1:])
+    shown = np.full(100 * 100, -1, np.int8)
+    shown[_beside_the_arc(model)] = 80
+    shown[arc[0]] = 70
+    _, weakened, _ = _echo(model, shown)
+    assert np.array_equal(weakened[:n_empty], obs[:n_empty])
+    assert weakened[n_empty] == obs[n_empty]            # arc[0], shown occupied
+    assert np.allclose(weakened[n_empty + 1:], 0.5 * obs[n_empty + 1:])
     off = SonarModel(SonarParams(explained_weight=1.0), RES, 100)
     assert np.array_equal(_echo(off, shown)[1], obs)
+
+
+def test_a_cell_the_reading_clears_does_not_explain_its_echo():
+    # The echo says the cells before its arc are empty: an occupied one
+    # there is a surface that has gone, not the one it heard.
+    model = SonarModel(SonarParams(), RES, 100)
+    cells, obs, n_empty = _echo(model)
+    shown = np.full(100 * 100, -1, np.int8)
+    shown[cells[:n_empty]] = 90
+    assert np.array_equal(_echo(model, shown)[1], obs)
 
 
 def _beside_the_arc(model):
