@@ -50,14 +50,14 @@ import dyngrid_ros.rules.base  # noqa: F401
 from numba import njit
 import numpy as np
 
-__all__ = ['BEAMS', 'cone_cells', 'explain_arc', 'Footprint', 'OCCUPIED', 'PROFILES',
+__all__ = ['BEAMS', 'cone_cells', 'explain_arc', 'Footprint', 'OCCUPIED_VALUE', 'PROFILES',
            'SonarModel', 'SonarParams', 'TAPER_FLOOR']
 
 BEAMS = ('cone', 'axis')
 PROFILES = ('uniform', 'tapered')
 
 #: The published value from which a cell is shown occupied (nav2's occupied_thresh 0.65).
-OCCUPIED = 65
+OCCUPIED_VALUE = 65
 #: Smallest |o| that the tapered profile gives (observations are never 0).
 TAPER_FLOOR = 0.05
 _TWO_PI = 2.0 * math.pi
@@ -504,6 +504,6 @@ class SonarModel:
             float(range_) if echo else -1.0, float(max_range), self.resolution, self.width,
             *self._window, *self._options, self._cells, self._obs)
         if shown is not None and echo and self.params.explained_weight < 1.0:
-            explain_arc(self._cells, self._obs, n_empty, total, end, shown, OCCUPIED,
+            explain_arc(self._cells, self._obs, n_empty, total, end, shown, OCCUPIED_VALUE,
                         self.params.explained_weight)
         return self._cells[:total], self._obs[:total], n_empty
