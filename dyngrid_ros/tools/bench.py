@@ -268,7 +268,8 @@ def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
         echo = r < PIONEER_MAX_RANGE
         t0 = clock()
         cells, obs, _ = sonar.observations(half + 0.1, half - 0.07, 0.1 * i, float(r),
-                                           PIONEER_FOV, max_range=PIONEER_MAX_RANGE, echo=echo)
+                                           PIONEER_FOV, max_range=PIONEER_MAX_RANGE, echo=echo,
+                                           shown=rule.published if echo else None)
         t1 = clock()
         rule.update(cells, obs)             # the empty cells and the arc, as the mapper does
         t2 = clock()
