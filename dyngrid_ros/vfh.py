@@ -253,6 +253,27 @@ class _Seen(NamedTuple):
     resolution: float
 
 
+def _corner(grid: Any) -> tuple[int, int]:
+    """Give the world column and row (whole cells) of ``grid``'s cell (0, 0)."""
+    res = float(grid.resolution)
+    return round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+
+
+def _polar(seen: _Seen, rows: np.ndarray, cols: np.ndarray, x: float, y: float,
+           radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Give which cells (``rows``, ``cols``) of ``seen`` lie within ``radius`` of (x, y).
+
+    :returns: (keep, d, beta): the mask, and the kept cells' distance and
+        direction from (x, y).
+    """
+    cx = (seen.col0 + cols + 0.5) * seen.resolution - x
+    cy = (seen.row0 + rows + 0.5) * seen.resolution - y
+    d = np.hypot(cx, cy)
+    keep = d <= radius
+    return keep, d[keep], np.arctan2(cy[keep], cx[keep])
+
+
 def _wrap(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle + math.pi) % _TWO_PI - math.pi
@@ -386,7 +407,7 @@ class VFHPlanner:
         cy = float(grid.origin_y) + (row0 + di[some] + 0.5) * res - y
         d = np.hypot(cx, cy)
         keep = d <= p.window_radius
-        gc0, gr0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        gc0, gr0 = _corner(grid)
         return _Window(c[some][keep], d[keep], np.arctan2(cy[keep], cx[keep]), res,
                        gc0 + col0 + dj[some][keep], gr0 + row0 + di[some][keep])
 
@@ -464,9 +485,8 @@ class VFHPlanner:
         p = self.params
         if stamp is None or (p.moving_memory <= 0.0 and p.hold_time <= 0.0):
             return None
-        res = float(grid.resolution)
         height, width = int(grid.height), int(grid.width)
-        col0, row0 = round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+        col0, row0 = _corner(grid)
         old, (oc, orow) = self._layers, self._layers_origin
         if old.shape[1:] == (height, width) and (oc, orow) == (col0, row0):
             return old
@@ -488,13 +508,12 @@ class VFHPlanner:
 
     def _seen(self, grid: Any) -> _Seen:
         """Read ``grid`` once for the memory: its obstacle and free cells."""
-        res = float(grid.resolution)
         data = np.asarray(grid.data).view(np.int8).reshape(int(grid.height), int(grid.width))
         obstacle = data >= self._obstacle_value
         if self._obstacle[255]:                 # unknown cells count as obstacles
             obstacle |= data < 0
-        return _Seen(data, obstacle, (data >= 0) & (data <= FREE_VALUE),
-                     round(float(grid.origin_x) / res), round(float(grid.origin_y) / res), res)
+        return _Seen(data, obstacle, (data >= 0) & (data <= FREE_VALUE), *_corner(grid),
+                     float(grid.resolution))
 
     def _held(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
               y: float, stamp: float | None) -> _Window:
@@ -533,15 +552,11 @@ class VFHPlanner:
         if rows.size == 0:
             return window
         rows, cols = rows + r0, cols + c0
-        cx = (seen.col0 + cols + 0.5) * res - x
-        cy = (seen.row0 + rows + 0.5) * res - y
-        d = np.hypot(cx, cy)
-        keep = d <= p.window_radius
+        keep, d, beta = _polar(seen, rows, cols, x, y, p.window_radius)
         if not keep.any():
             return window
         return _Window(np.concatenate([window.c, held_c[rows[keep], cols[keep]]]),
-                       np.concatenate([window.d, d[keep]]),
-                       np.concatenate([window.beta, np.arctan2(cy[keep], cx[keep])]), res)
+                       np.concatenate([window.d, d]), np.concatenate([window.beta, beta]), res)
 
     def _moving(self, window: _Window, seen: _Seen | None, memory: np.ndarray | None, x: float,
                 y: float, stamp: float | None) -> tuple[_Window | None, np.ndarray | None]:
@@ -574,17 +589,13 @@ class VFHPlanner:
         cells = near = None
         rows, cols = np.nonzero(moving)
         if rows.size:
-            cx = (col0 + cols + 0.5) * res - x
-            cy = (row0 + rows + 0.5) * res - y
-            d = np.hypot(cx, cy)
-            keep = d <= max(p.moving_window, p.window_radius)
+            keep, d, beta = _polar(seen, rows, cols, x, y, max(p.moving_window, p.window_radius))
             if keep.any():
                 rows, cols = rows[keep], cols[keep]
                 c = self._certainty[data[rows, cols].view(np.uint8)]
                 if rises:
                     c = np.where(rising[rows, cols], np.maximum(c, p.rise_certainty), c)
-                cells = _Window(c, d[keep], np.arctan2(cy[keep], cx[keep]), res,
-                                col0 + cols, row0 + rows)
+                cells = _Window(c, d, beta, res, col0 + cols, row0 + rows)
                 wc, wr = window.col - col0, window.row - row0
                 inside = (wc >= 0) & (wc < width) & (wr >= 0) & (wr < height)
                 near = np.zeros(window.d.shape, dtype=bool)
