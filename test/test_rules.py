@@ -560,6 +560,16 @@ def test_state_arrays_have_the_cell_on_the_last_axis(rule):
         assert np.all(array == initial)
 
 
+@pytest.mark.parametrize('rule', list(CELL_RULES))
+@pytest.mark.parametrize('bad', [7, 1000, -1])
+def test_a_cell_out_of_range_raises_index_error(rule, bad):
+    cells = make_rule(rule, 7)
+    with pytest.raises(IndexError, match='out of range'):
+        cells.update(np.array([2, bad, 3]), np.array([0.5, -0.5, 0.5]))
+    with pytest.raises(IndexError, match='out of range'):
+        cells.update(np.array([bad]), -1.0)
+
+
 # -- properties over random series ----------------------------------------------
 
 N_CELLS = 6

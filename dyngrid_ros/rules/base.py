@@ -19,12 +19,12 @@ Writing a rule (``rules/histogramic.py`` is the shortest example):
    after the paper's symbols, with the equation number in a comment.
 3. The loops that apply them, also ``@njit(cache=True)``, one per operation:
 
-   - ``update_cells(cells, obs, <state arrays>, published, <parameters>)``
-     (with ``boundscheck=True``: the cells come from the caller, and one out
-     of range raises IndexError): for each ``i``, cell ``c = cells[i]`` takes
-     observation ``observation(obs, i)`` (``obs`` holds one value for every
-     cell, or one per cell); write its new state and ``published[c] =
-     published_value(belief)``.
+   - ``update_cells(cells, obs, <state arrays>, published, <parameters>)``:
+     for each ``i``, cell ``c = checked_cell(cells, i, published.shape[0])``
+     (the cells come from the caller: one out of range raises IndexError)
+     takes observation ``observation(obs, i)`` (``obs`` holds one value for
+     every cell, or one per cell, as :meth:`Rule.update` checks); write its
+     new state and ``published[c] = published_value(belief)``.
    - ``forget_cells(<state arrays>, published, <parameters>)``: for every
      known cell (``published[c] >= 0``), one forgetting step; a cell whose
      state is then back at the initial state (within
@@ -65,7 +65,7 @@ from numba import njit
 import numpy as np
 
 __all__ = ['Observations', 'Rule', 'SonarReading', 'UNKNOWN', 'UNKNOWN_TOLERANCE', 'cache_dir',
-           'decay_pair', 'observation', 'published_value']
+           'checked_cell', 'decay_pair', 'observation', 'published_value']
 
 #: A cell whose state is this close to the initial state after forgetting is
 #: unknown again (SPEC §3).
@@ -139,6 +139,21 @@ def decay_pair(empty, occupied, published, decay):
         if known and empty[c] < UNKNOWN_TOLERANCE and occupied[c] < UNKNOWN_TOLERANCE:
             empty[c], occupied[c], known = 0.0, 0.0, False
         published[c] = published_value(occupied[c] - empty[c]) if known else UNKNOWN
+
+
+@njit(cache=True)
+def checked_cell(cells: np.ndarray, i: int, n_cells: int) -> int:
+    """
+    Give ``cells[i]``, a cell index from the caller; IndexError unless 0 <= it < ``n_cells``.
+
+    One test per cell where numba's ``boundscheck`` tests every array access
+    (and, knowing the index is not negative, the compiler drops the
+    wrap-around of negative indices): a third of an update's time.
+    """
+    c = cells[i]
+    if not 0 <= c < n_cells:
+        raise IndexError('cell index out of range')
+    return c
 
 
 @njit(cache=True)

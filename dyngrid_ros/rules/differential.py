@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import (observation, published_value, Rule, UNKNOWN,
-                                    UNKNOWN_TOLERANCE)
+from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
+                                    UNKNOWN, UNKNOWN_TOLERANCE)
 from numba import njit
 import numpy as np
 
@@ -43,11 +43,11 @@ def step(e: float, run: int, o: float, speed: float, seq_length: int) -> tuple[f
     return min(max(e, -1.0), 1.0), sign * length
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, e, run, published, speed, seq_length):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         e[c], run[c] = step(e[c], run[c], observation(obs, i), speed, seq_length)
         published[c] = published_value(e[c])
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import decay_pair, observation, published_value, Rule
+from dyngrid_ros.rules.base import (checked_cell, decay_pair, observation, published_value,
+                                    Rule)
 from numba import njit
 import numpy as np
 
@@ -48,11 +49,11 @@ def step(m_e: float, m_f: float, o: float, m_occ: float, m_emp: float,
     return min(max(new_e, delta), 1.0 - delta), min(max(new_f, delta), 1.0 - delta)
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, m_empty, m_full, published, m_occ, m_emp, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         m_empty[c], m_full[c] = step(m_empty[c], m_full[c], observation(obs, i), m_occ, m_emp,
                                      delta)
         published[c] = published_value(m_full[c] - m_empty[c])

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import decay_pair, observation, published_value, Rule
+from dyngrid_ros.rules.base import (checked_cell, decay_pair, observation, published_value,
+                                    Rule)
 from numba import njit
 import numpy as np
 
@@ -59,11 +60,11 @@ def step(mu_e: float, mu_o: float, o: float, k_occ: float, k_emp: float, kind: i
     return union(mu_e, eps_k, kind, weight), union(mu_o, o_k, kind, weight)
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, mu_empty, mu_occupied, published, k_occ, k_emp, kind, weight):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         mu_empty[c], mu_occupied[c] = step(mu_empty[c], mu_occupied[c], observation(obs, i),
                                            k_occ, k_emp, kind, weight)
         published[c] = published_value(mu_occupied[c] - mu_empty[c])

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 import math
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import observation, published_value, Rule, UNKNOWN
+from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
+                                    UNKNOWN)
 from numba import njit
 import numpy as np
 
@@ -39,11 +40,11 @@ def belief_of(cv: int, cv_max: int) -> float:
     return cv * 2.0 / cv_max - 1.0
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, cv, published, cv_max, increment, decrement):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         cv[c] = step(cv[c], observation(obs, i), cv_max, increment, decrement)
         published[c] = published_value(belief_of(cv[c], cv_max))
 

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 import math
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import observation, published_value, Rule, UNKNOWN
+from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
+                                    UNKNOWN)
 from numba import njit
 import numpy as np
 
@@ -69,11 +70,11 @@ def belief_of(total: int, noise_th: int, saturation_th: int) -> float:
     return math.copysign(shaped, total)
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, votes, head, total, published, noise_th, saturation_th):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``): each votes its sign."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         vote = 1 if observation(obs, i) > 0 else -1
         head[c], oldest = push(votes, c, head[c], vote)
         total[c] += vote - oldest

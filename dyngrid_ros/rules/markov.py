@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import math
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import (observation, published_value, Rule, UNKNOWN,
-                                    UNKNOWN_TOLERANCE)
+from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
+                                    UNKNOWN, UNKNOWN_TOLERANCE)
 from numba import njit
 import numpy as np
 
@@ -127,11 +127,11 @@ def belief_of(p: float) -> float:
     return 2.0 * p - 1.0
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, p, published, p_occ, p_free, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         p[c] = step(p[c], observation(obs, i), p_occ, p_free, delta)
         published[c] = published_value(belief_of(p[c]))
 
@@ -147,12 +147,12 @@ def forget_cells(p, published, transition):
         published[c] = published_value(belief_of(p[c])) if known else UNKNOWN
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells_adaptive(cells, obs, p, state, entries, exits, published, p_occ, p_free, delta,
                           state_threshold):
     """Apply ``obs`` to ``cells`` in order, counting the changes of state."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         p[c] = step(p[c], observation(obs, i), p_occ, p_free, delta)
         side = side_of(p[c], state[c], state_threshold)
         if side > 0 > state[c]:

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 import math
 
 from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.rules.base import (observation, published_value, Rule, UNKNOWN,
-                                    UNKNOWN_TOLERANCE)
+from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
+                                    UNKNOWN, UNKNOWN_TOLERANCE)
 from numba import njit
 import numpy as np
 
@@ -75,11 +75,11 @@ def belief_of(rho: float) -> float:
     return (rho - 1.0) / (rho + 1.0)
 
 
-@njit(cache=True, boundscheck=True)
+@njit(cache=True)
 def update_cells(cells, obs, rho, published, p_occ, p_free, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
-        c = cells[i]
+        c = checked_cell(cells, i, published.shape[0])
         rho[c] = step(rho[c], observation_odds(observation(obs, i), p_occ, p_free, delta), delta)
         published[c] = published_value(belief_of(rho[c]))
 
