@@ -148,7 +148,7 @@ def checked_cell(cells: np.ndarray, i: int, n_cells: int) -> int:
 
     One test per cell where numba's ``boundscheck`` tests every array access
     (and, knowing the index is not negative, the compiler drops the
-    wrap-around of negative indices): a third of an update's time.
+    wrap-around of negative indices): about a quarter of an update's time.
     """
     c = cells[i]
     if not 0 <= c < n_cells:
