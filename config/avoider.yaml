@@ -65,6 +65,12 @@ dyngrid_avoider:
       rise_certainty: 0.8
       # an obstacle cell (certainty at least vfh.obstacle_certainty) stays one for the clearance ahead and the stop distance this long (s) after a grid last showed it so, unless a grid since showed it free (at most 35); 0: off
       hold_time: 3.0
+      # something moving (moving or rising cells) ahead within this distance (m) of the line from the robot towards the goal is passed on one side, the side away from it: the directions on its side are not taken, and the way past it is as far from it as the valley allows (at most vfh.wide_valley / 2 from its border); 0: off
+      pass_band: 0.0
+      # only the moving cells this near (m) say which side to pass on (farther, a sonar map shows a person walking at the robot no better than its phantoms)
+      pass_window: 2.0
+      # the evidence of which side something moving is on fades with this time constant (s): the passing side is kept that long after it was last seen
+      pass_memory: 0.5
       # driving forward on command while the odometry stands still this long (s) means something the map does not show is in front: it is remembered there as an obstacle; 0: never
       stall_time: 1.0
       # how long such an unseen obstacle is remembered (s)

@@ -35,7 +35,7 @@ weigh nothing, and unknown cells (-1) weigh ``unknown_certainty``. The weight
 every cell's weight is multiplied by the cell side, so that the histogram is in
 metres of certain obstacle and the thresholds do not depend on the resolution.
 
-Three additions to the paper, all measured in closed loop (``dyngrid drive``):
+Four additions to the paper, all measured in closed loop (``dyngrid drive``):
 
 - What moves looks farther. An obstacle cell that a grid of the last
   ``moving_memory`` seconds showed free (known, at most :data:`FREE_VALUE`)
@@ -60,11 +60,16 @@ Three additions to the paper, all measured in closed loop (``dyngrid drive``):
   ``stall_time`` mean something the map does not show is in front (a sonar
   does not hear what touches the ring): an arc just in front of the body is
   an obstacle for ``stall_memory`` seconds, in the grid's frame.
+- Passing (off unless ``pass_band`` is above 0). What moves ahead within
+  ``pass_band`` of the line to the goal and ``pass_window`` of the robot is
+  passed on the side away from it (its side's directions blocked), as far
+  from it as the valley allows; which side it is on is summed over the
+  grids, fading with ``pass_memory``. It needs the stamp.
 
 The planner imports no ROS; it is a pure function of its inputs and of its
 state (the last binary histogram and direction, when each cell was last shown
-free or clearly empty, the obstacles held, the stalls), which
-:meth:`VFHPlanner.reset` clears.
+free or clearly empty, the obstacles held, the stalls, what moved in the
+way), which :meth:`VFHPlanner.reset` clears.
 """
 
 from __future__ import annotations
@@ -171,6 +176,20 @@ class VFHParams(ParamSet):
         3.0, 'an obstacle cell (certainty at least vfh.obstacle_certainty) stays one for the '
         'clearance ahead and the stop distance this long (s) after a grid last showed it so, '
         'unless a grid since showed it free (at most 35); 0: off', low=0.0, high=60.0)
+    pass_band: float = param(
+        0.0, 'something moving (moving or rising cells) ahead within this distance (m) of the '
+        'line from the robot towards the goal is passed on one side, the side away from it: '
+        'the directions on its side are not taken, and the way past it is as far from it as '
+        'the valley allows (at most vfh.wide_valley / 2 from its border); 0: off',
+        low=0.0, high=5.0)
+    pass_window: float = param(
+        2.0, 'only the moving cells this near (m) say which side to pass on (farther, a sonar '
+        'map shows a person walking at the robot no better than its phantoms)', low=0.0,
+        high=50.0, low_open=True)
+    pass_memory: float = param(
+        0.5, 'the evidence of which side something moving is on fades with this time '
+        'constant (s): the passing side is kept that long after it was last seen', low=0.0,
+        high=10.0, low_open=True)
     stall_time: float = param(
         1.0, 'driving forward on command while the odometry stands still this long (s) '
         'means something the map does not show is in front: it is remembered there as an '
@@ -305,7 +324,7 @@ class VFHPlanner:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the past: the last binary histogram, the last direction, the grids seen."""
+        """Forget the past: the last histogram and direction, the grids seen, what moved."""
         self._binary = np.zeros(self.params.sectors, dtype=bool)
         self._previous: float | None = None
         # What is remembered of each cell of the last grid (see _memory), and the
@@ -313,6 +332,12 @@ class VFHPlanner:
         self._layers = np.zeros((4, 0, 0))
         self._layers_origin = (0, 0)
         self._commanded = 0.0                   # the forward speed last commanded
+        # What moves in the way (see _passing): the faded sums of its cells' weight, of
+        # weight times lateral offset and of weight times x and y, when they were last
+        # updated and when something was last seen in the way.
+        self._pass_sums = np.zeros(4)
+        self._pass_at: float | None = None
+        self._pass_seen = -math.inf
         self._stall_since: float | None = None
         self._bumps: list[tuple[float, np.ndarray]] = []     # (stamp, points (k, 2))
 
@@ -367,9 +392,10 @@ class VFHPlanner:
             primary = primary + self._primary(cells, distance,
                                               max(p.moving_window, p.window_radius))
         binary = self._hysteresis(primary)
-        masked = binary | self._turning_mask(window, yaw, abs(float(velocity[0])))
-        masked |= self._free_distance(solid, self._centres, p.stop_distance) < p.stop_distance
-        direction = self._select(masked, target, yaw)
+        hard = self._turning_mask(window, yaw, abs(float(velocity[0])))
+        hard |= self._free_distance(solid, self._centres, p.stop_distance) < p.stop_distance
+        direction = self._select(binary | hard, target, yaw,
+                                 self._passing(cells, x, y, target, stamp), primary, hard)
         if direction is None:
             self._previous = None
             return Command(0.0, 0.0, 'blocked', None, clearance)
@@ -698,11 +724,112 @@ class VFHPlanner:
         gap = np.where(in_path, ahead - half - p.robot_radius, np.inf).min(axis=1)
         return np.maximum(0.0, np.minimum(free, gap))
 
-    def _select(self, masked: np.ndarray, target: float, yaw: float) -> float | None:
-        """Choose the candidate direction of least cost among the valleys (eq. 11-13)."""
+    def _valleys(self, masked: np.ndarray) -> list[tuple[int, int]]:
+        """
+        Give the valleys (runs of free sectors) of ``masked``, some sector blocked.
+
+        Each as its right and left border ``(k_r, k_l)``, counter-clockwise
+        from the first blocked sector, so that ``k_r <= k_l`` and either may
+        be ``n`` or more (a valley across sector 0).
+        """
+        n = self.params.sectors
+        first = int(np.argmax(masked))                             # a blocked sector
+        order = (np.arange(n) + first) % n                         # start just after it
+        runs = np.flatnonzero(np.diff(np.concatenate(([0], (~masked[order]).astype(np.int8),
+                                                      [0]))))
+        return [(first + b, first + e - 1) for b, e in zip(runs[::2], runs[1::2])]
+
+    def _passing(self, cells: _Window | None, x: float, y: float, way: float,
+                 stamp: float | None) -> tuple[float, float] | None:
+        """
+        Say on which side to pass what moves in the way, if anything does.
+
+        The moving cells ahead of the robot within ``pass_band`` of the line
+        from it in the direction ``way`` (the goal's; not the heading, which
+        turns as the robot moves over and would make what it turns away from
+        seem to be on the other side) and within ``pass_window`` of it weigh
+        as in the histogram (``c^2 (1 - d / radius)`` times the cell side);
+        their weights, lateral offsets (left positive) and places are summed,
+        and older sums fade with the time constant ``pass_memory``. A sonar
+        map shows a person walking at the robot as a few cells that rise and
+        fall along the echoes' arcs, on both sides of the person; one grid
+        says little of which side the person is on, a few of them say more
+        (from about 2 m, not farther).
+
+        :returns: None when nothing moving was in the way within the last
+            ``pass_memory`` seconds, when it weighs less than ``tau_high`` (as
+            a sector would not be blocked) or its faded mean offset is less
+            than a cell; else (side, bearing): +1 to pass it on the left, -1 on the
+            right, and the direction (rad, map frame) from the robot to where
+            it was seen.
+        """
+        p = self.params
+        if p.pass_band <= 0.0 or stamp is None:
+            return None
+        stamp = float(stamp)
+        sums = self._pass_sums
+        if self._pass_at is None or stamp < self._pass_at:
+            sums[:] = 0.0
+            self._pass_seen = -math.inf
+        else:
+            sums *= math.exp(-(stamp - self._pass_at) / p.pass_memory)
+        self._pass_at = stamp
+        if cells is not None:
+            offset = cells.beta - way
+            ahead, lateral = cells.d * np.cos(offset), cells.d * np.sin(offset)
+            near = (ahead > 0.0) & (np.abs(lateral) < p.pass_band) & (cells.d <= p.pass_window)
+            if near.any():
+                radius = max(p.moving_window, p.window_radius)
+                w = cells.c[near] ** 2 * (1.0 - cells.d[near] / radius) * cells.resolution
+                d, beta = cells.d[near], cells.beta[near]
+                sums += (w.sum(), (w * lateral[near]).sum(), (w * (x + d * np.cos(beta))).sum(),
+                         (w * (y + d * np.sin(beta))).sum())
+                if w.sum() > 0.0:
+                    self._pass_seen = stamp
+        weight = sums[0]
+        if stamp - self._pass_seen > p.pass_memory or weight < p.threshold_high:
+            return None
+        side = sums[1] / weight
+        resolution = cells.resolution if cells is not None else 0.0
+        if abs(side) < resolution:
+            return None
+        return -math.copysign(1.0, side), math.atan2(sums[3] / weight - y, sums[2] / weight - x)
+
+    def _select(self, masked: np.ndarray, target: float, yaw: float,
+                passing: tuple[float, float] | None = None, primary: np.ndarray | None = None,
+                hard: np.ndarray | None = None) -> float | None:
+        """
+        Choose the candidate direction of least cost among the valleys (eq. 11-13).
+
+        With ``passing`` (side, bearing) from :meth:`_passing`, the directions
+        within 90 degrees of the bearing on the side of what moves are
+        blocked too (if that leaves none free, the least blocked direction of
+        ``primary`` on the other side that ``hard``, the turning limits and
+        the stop distance, leave; if none, passing is given up), and each
+        valley offers
+        one candidate, as far from that side as it allows up to ``s_max / 2``
+        sectors in from its border on that side: an oncoming person is
+        passed with room to spare, not at the valley's middle or along the
+        goal direction that just misses the cells the map shows of it.
+        """
         p = self.params
         n = p.sectors
         alpha = self._alpha
+        if passing is not None:
+            side, bearing = passing
+            beside = -side * ((self._centres - bearing + math.pi) % _TWO_PI - math.pi)
+            wrong = (beside >= 0.0) & (beside < math.pi / 2.0)
+            avoided = masked | wrong
+            if avoided.all() and primary is not None and not (hard | wrong).all():
+                # The passing side is blocked: its least blocked direction.
+                open_ = ~(hard | wrong)
+                best = np.flatnonzero(open_)[np.argmin(primary[open_])]
+                avoided = np.ones_like(masked)
+                avoided[best] = False
+            if avoided.all():
+                passing = None
+            else:
+                masked = avoided
         free = ~masked
         if not free.any():
             return None
@@ -710,14 +837,15 @@ class VFHPlanner:
         candidates: list[float] = []
         if free.all():
             candidates.append(target)
+        elif passing is not None:
+            for k_r, k_l in self._valleys(masked):
+                if passing[0] < 0.0:                               # what moves is on the left
+                    candidates.append(max(k_r, k_l - s_max / 2.0) * alpha)
+                else:
+                    candidates.append(min(k_l, k_r + s_max / 2.0) * alpha)
         else:
-            first = int(np.argmax(masked))                         # a blocked sector
-            order = (np.arange(n) + first) % n                     # start just after it
-            runs = np.flatnonzero(np.diff(np.concatenate(([0], free[order].astype(np.int8),
-                                                          [0]))))
-            for begin, end in zip(runs[::2], runs[1::2]):
-                k_r, k_l = first + begin, first + end - 1          # right and left borders
-                width = end - begin
+            for k_r, k_l in self._valleys(masked):
+                width = k_l - k_r + 1
                 if width > s_max:
                     c_r, c_l = k_r + s_max / 2.0, k_l - s_max / 2.0
                     candidates += [c_r * alpha, c_l * alpha]

@@ -313,6 +313,51 @@ def test_a_rising_cell_counts_with_at_least_the_rise_certainty():
         assert (abs(cmd.direction) > math.radians(5)) == turns
 
 
+CORRIDOR = [(-1.0, 0.95, 6.0, 1.0), (-1.0, -1.0, 6.0, -0.95)]    # walls 1 m to either side
+
+
+def passing_run(params: VFHParams, *people: tuple[float, ...]) -> list[Command]:
+    """Stand in a 2 m corridor, clearly empty at 10.0, then (t, x, y[, r]): a person risen."""
+    planner = VFHPlanner(params)
+    pose, goal = (0.0, 0.0, 0.0), (6.0, 0.0)
+    commands = [planner.command(make_grid(CORRIDOR, fill=2), pose, goal, stamp=10.0)]
+    for t, *where in people:
+        grid = make_grid(CORRIDOR, fill=2)
+        risen = make_grid([person(*where)], fill=2, value=30)
+        data = np.maximum(np.asarray(grid.data), np.asarray(risen.data)).astype(np.int8)
+        grid = GridMessage(grid.origin_x, grid.origin_y, grid.resolution, grid.width,
+                           grid.height, data)
+        commands.append(planner.command(grid, pose, goal, stamp=t))
+    return commands
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_something_moving_in_the_way_is_passed_on_the_side_away_from_it(side):
+    # A person 1.5 m ahead, 0.2 m off the goal line, that the map shows as risen cells.
+    # Without passing, VFH+ takes the middle of the valley between the person and the
+    # wall; with it, the direction away from the person as far as the valley allows.
+    off = passing_run(VFHParams(), (10.1, 1.5, 0.2 * side))[-1]
+    on = passing_run(VFHParams(pass_band=0.5), (10.1, 1.5, 0.2 * side))[-1]
+    assert on.state == 'driving'
+    assert math.copysign(1.0, on.direction) == -side
+    assert abs(on.direction) >= abs(off.direction) + math.radians(5) - 1e-9
+    # Beyond pass_window, or with passing off, the same grids give VFH+'s direction.
+    far = passing_run(VFHParams(pass_band=0.5, pass_window=1.0), (10.1, 1.5, 0.2 * side))
+    assert far[-1].direction == pytest.approx(off.direction)
+
+
+def test_the_side_to_pass_on_is_kept_while_the_evidence_fades():
+    # Risen cells well left of the goal line, then a few cells a little right of it
+    # (as a sonar arc spreads a person's echo): the side chosen on the first stays (pass
+    # right), unless the first evidence has faded (a short pass_memory).
+    strong = (10.1, 1.5, 0.25)
+    weak = (10.3, 1.4, -0.1, 0.1)
+    kept = passing_run(VFHParams(pass_band=0.5), strong, weak)
+    assert kept[1].direction < 0.0 and kept[2].direction < 0.0
+    faded = passing_run(VFHParams(pass_band=0.5, pass_memory=0.02), strong, weak)
+    assert faded[1].direction < 0.0 and faded[2].direction > 0.0
+
+
 def test_an_obstacle_the_map_lets_go_of_is_held_for_the_clearance():
     # A pillar 0.8 m ahead, certain, then undecided (45: weightless) as a sonar map shows a
     # thin pillar once near: the clearance ahead still ends at it for hold_time, and the
@@ -428,6 +473,9 @@ def test_commands_stay_within_the_limits(seed, x, y, yaw, gx, gy, v, unknown, fi
     ({'robot_radius': 0.0}, 'vfh.robot_radius=0.0'),
     ({'rise_value': 5.0, 'rise_from': 8.0}, 'vfh.rise_value=5'),
     ({'rise_certainty': 1.2}, 'vfh.rise_certainty=1.2'),
+    ({'pass_band': -0.1}, 'vfh.pass_band=-0.1'),
+    ({'pass_window': 0.0}, 'vfh.pass_window=0.0'),
+    ({'pass_memory': 0.0}, 'vfh.pass_memory=0.0'),
 ])
 def test_bad_parameters_are_refused_in_one_line(values, words):
     with pytest.raises(ParamError) as error:
