@@ -806,11 +806,11 @@ class VFHPlanner:
         blocked too (if that leaves none free, the least blocked direction of
         ``primary`` on the other side that ``hard``, the turning limits and
         the stop distance, leave; if none, passing is given up), and each
-        valley offers
-        one candidate, as far from that side as it allows up to ``s_max / 2``
-        sectors in from its border on that side: an oncoming person is
-        passed with room to spare, not at the valley's middle or along the
-        goal direction that just misses the cells the map shows of it.
+        valley offers one candidate, as far from that side as it allows up
+        to ``s_max / 2`` sectors in from its border on that side: an oncoming
+        person is passed with room to spare, not at the valley's middle or
+        along the goal direction that just misses the cells the map shows of
+        it.
         """
         p = self.params
         n = p.sectors
