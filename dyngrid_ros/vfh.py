@@ -221,6 +221,11 @@ class VFHParams(ParamSet):
         """Give the number of histogram sectors."""
         return round(360.0 / self.sector_width)
 
+    @property
+    def moving_radius(self) -> float:
+        """Give how far what moves counts: ``moving_window``, at least the window radius."""
+        return max(self.moving_window, self.window_radius)
+
 
 class Command(NamedTuple):
     """
@@ -276,6 +281,11 @@ def _corner(grid: Any) -> tuple[int, int]:
     """Give the world column and row (whole cells) of ``grid``'s cell (0, 0)."""
     res = float(grid.resolution)
     return round(float(grid.origin_x) / res), round(float(grid.origin_y) / res)
+
+
+def _magnitude(c: np.ndarray, d: np.ndarray, radius: float, resolution: float) -> np.ndarray:
+    """Give the cells' weights in the histogram, m = c^2 (a - b d) (eq. 2), zero at ``radius``."""
+    return c * c * (1.0 - d / radius) * resolution
 
 
 def _polar(seen: _Seen, rows: np.ndarray, cols: np.ndarray, x: float, y: float,
@@ -389,8 +399,7 @@ class VFHPlanner:
         # What moves weighs as far as the moving window, once.
         primary = self._primary(window if moving is None else window.subset(~moving), distance)
         if cells is not None:
-            primary = primary + self._primary(cells, distance,
-                                              max(p.moving_window, p.window_radius))
+            primary = primary + self._primary(cells, distance, p.moving_radius)
         binary = self._hysteresis(primary)
         hard = self._turning_mask(window, yaw, abs(float(velocity[0])))
         hard |= self._free_distance(solid, self._centres, p.stop_distance) < p.stop_distance
@@ -615,7 +624,7 @@ class VFHPlanner:
         cells = near = None
         rows, cols = np.nonzero(moving)
         if rows.size:
-            keep, d, beta = _polar(seen, rows, cols, x, y, max(p.moving_window, p.window_radius))
+            keep, d, beta = _polar(seen, rows, cols, x, y, p.moving_radius)
             if keep.any():
                 rows, cols = rows[keep], cols[keep]
                 c = self._certainty[data[rows, cols].view(np.uint8)]
@@ -646,7 +655,7 @@ class VFHPlanner:
         enlarged = p.robot_radius + p.safety_distance        # r_r+s
         near = window.d <= goal_distance + enlarged
         c, d, beta = window.c[near], window.d[near], window.beta[near]
-        m = c * c * (1.0 - d / radius) * window.resolution      # m = c^2 (a - b d)
+        m = _magnitude(c, d, radius, window.resolution)
         gamma = np.arcsin(np.minimum(1.0, enlarged / np.maximum(d, 1e-9)))  # eq. 4
         lo = np.floor((beta - gamma) / self._alpha + 0.5).astype(np.int64)
         hi = np.floor((beta + gamma) / self._alpha + 0.5).astype(np.int64)
@@ -779,9 +788,8 @@ class VFHPlanner:
             ahead, lateral = cells.d * np.cos(offset), cells.d * np.sin(offset)
             near = (ahead > 0.0) & (np.abs(lateral) < p.pass_band) & (cells.d <= p.pass_window)
             if near.any():
-                radius = max(p.moving_window, p.window_radius)
-                w = cells.c[near] ** 2 * (1.0 - cells.d[near] / radius) * cells.resolution
                 d, beta = cells.d[near], cells.beta[near]
+                w = _magnitude(cells.c[near], d, p.moving_radius, cells.resolution)
                 sums += (w.sum(), (w * lateral[near]).sum(), (w * (x + d * np.cos(beta))).sum(),
                          (w * (y + d * np.sin(beta))).sum())
                 if w.sum() > 0.0:
