@@ -59,14 +59,26 @@ def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
                                    play_args=['--rate', '3', '--wait', '10'], depth=50)
     assert 'published' in printed
 
-    offline = [f for f in replay(bag, MapperConfig.from_parameters({'rule': rule}))
+    # The replay's grids may be views of the mapper's buffer: keep copies.
+    offline = [(f.header_ns, f.grid._replace(data=f.grid.data.copy()))
+               for f in replay(bag, MapperConfig.from_parameters({'rule': rule}))
                if isinstance(f, MapFrame)]
     # The node publishes on every multiple of 0.1 s of bag time (plus once at the first
     # clock, on the empty map), as the replay does; allow a few missed ones.
     assert len(live) >= len(offline) - 5, (len(live), len(offline))
-    last, want = live[-1], offline[-1].grid
+    # Clock and messages reach the node on separate topics, so at a deadline it may
+    # not yet have applied the odometry the replay has (the robot is one cell on):
+    # compare the last live grid with the offline grid of the same scroll among
+    # those published within 0.3 s of its stamp (the newest applied reading's).
+    last = live[-1]
+    stamp_ns = last.header.stamp.sec * 10**9 + last.header.stamp.nanosec
+    origin = (last.info.origin.position.x, last.info.origin.position.y)
+    near = [g for header_ns, g in offline if abs(header_ns - stamp_ns) <= 300_000_000]
+    assert near, f'no offline grid within 0.3 s of the last live one ({stamp_ns} ns)'
+    same_scroll = [g for g in near
+                   if (g.origin_x, g.origin_y) == pytest.approx(origin, abs=1e-6)]
+    assert same_scroll, (origin, [(g.origin_x, g.origin_y) for g in near])
+    want = same_scroll[-1]
     assert (last.info.width, last.info.height) == (want.width, want.height)
-    assert (last.info.origin.position.x, last.info.origin.position.y) == \
-        pytest.approx((want.origin_x, want.origin_y))
     same = np.mean(np.asarray(last.data, dtype=np.int8) == want.data)
     assert same >= 0.95, f'only {same:.1%} of the cells agree'
