@@ -1,7 +1,7 @@
 # dyngrid_ros: set-up, tests and the main job.
 #   make setup   create .venv with everything pinned, the package editable
-#   make test    the whole test suite (runs setup if needed), then the node's tests
-#                again in .venv-stock, a stock ROS 2 Jazzy machine's versions
+#   make test    the node's tests in .venv-stock (a stock ROS 2 Jazzy machine's versions),
+#                then the whole test suite on TEST_JOBS processes (runs setup if needed)
 #   make demo    the main job; writes into out/
 #   make bench   print the speed figures
 #   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
@@ -12,6 +12,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
+# Processes of the whole suite (pytest-xdist; a test file stays on one, and each has
+# its own DDS domain): 1 runs it in this process.
+TEST_JOBS ?= 2
+XDIST = $(if $(filter 1,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadfile)
 # The stock profile: requirements-ros.txt with Ubuntu 24.04's numpy, PyYAML and numba
 # (requirements-stock.txt) and none of the tools' dependencies.
 STOCK_VENV := .venv-stock
@@ -50,14 +54,14 @@ $(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py package.xml
 # Both runs, whatever the first gives (the whole suite's summary last); fails if either fails.
 test: $(STAMP) $(STOCK_STAMP)
 	$(STOCK_BIN)/python -m pytest -m '$(STOCK_MARKS)' $(STOCK_TESTS); stock=$$?; \
-	$(BIN)/python -m pytest $(PYTEST_ARGS); main=$$?; \
+	$(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS); main=$$?; \
 	test $$stock -eq 0 -a $$main -eq 0
 
 test-stock: $(STOCK_STAMP)
 	$(STOCK_BIN)/python -m pytest -m '$(STOCK_MARKS)' $(STOCK_TESTS) $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m 'not slow' $(PYTEST_ARGS)
+	$(BIN)/python -m pytest $(XDIST) -m 'not slow' $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/dyngrid demo --out out

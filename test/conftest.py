@@ -16,9 +16,28 @@ settings.register_profile('ci', derandomize=True, database=None)
 if os.environ.get('CI'):
     settings.load_profile('ci')
 
-# One ROS_DOMAIN_ID per test run (not per test: processes of one run talk to
-# each other), chosen so that concurrent runs on this machine do not cross-talk.
-_DOMAIN_ID = str(random.SystemRandom().randint(100, 200))
+
+def _domain_id() -> str:
+    """
+    One ROS_DOMAIN_ID per test run and pytest-xdist worker, in 100..200.
+
+    Not one per test: processes of one run talk to each other. Drawn at random
+    so that concurrent runs on this machine do not cross-talk; the workers of
+    one run (``-n``) share a random base and add their index, so that they
+    never share a domain.
+    """
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    if not worker.startswith('gw'):
+        return str(random.SystemRandom().randint(100, 200))
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    if count > 101:
+        raise pytest.UsageError(f'-n {count}: at most 101 workers get a DDS domain of their own')
+    # Every worker derives the same base from the run's id.
+    base = random.Random(os.environ.get('PYTEST_XDIST_TESTRUNUID', '')).randint(100, 201 - count)
+    return str(base + int(worker[2:]))
+
+
+_DOMAIN_ID = _domain_id()
 
 
 @pytest.fixture
