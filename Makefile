@@ -4,6 +4,8 @@
 #                again in .venv-stock, a stock ROS 2 Jazzy machine's versions
 #   make demo    the main job; writes into out/
 #   make bench   print the speed figures
+#   make kernels compile the kernels ahead of time again after a change of their source
+#                (dyngrid_ros/kernels.py; until then they run with numba JIT)
 #   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
 #                (out/drive_table.txt and .json; about 15 min on one core)
 
@@ -25,27 +27,40 @@ STOCK_TESTS := test/test_dependencies.py test/test_domain.py test/test_rules.py 
 	test/test_avoider_node.py
 STOCK_MARKS := (not slow or stock) and not hypothesis
 
-.PHONY: setup setup-stock test test-stock test-fast demo bench drive-table lint clean
+.PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table lint clean
 
 setup: $(STAMP)
 
 setup-stock: $(STOCK_STAMP)
 
-$(STAMP): requirements.txt requirements-ros.txt setup.py package.xml
+# The package is built with the venv's own numba and numpy (--no-build-isolation): its
+# kernels are compiled ahead of time against them (setup.py; about 30 s). The last line
+# says which kernels the package runs.
+$(STAMP): requirements.txt requirements-ros.txt setup.py pyproject.toml package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-ros.txt -r requirements.txt
-	$(BIN)/pip install --quiet --no-deps -e .
+	$(BIN)/pip install --quiet --no-build-isolation --no-deps -e .
+	$(BIN)/python -m dyngrid_ros.kernels
 	touch $(STAMP)
 
 # pip check: the ROS wheels and setup.py's install_requires accept these versions.
-$(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py package.xml
+# Its kernels compiled with numba 0.58's pycc against numpy 1.26 (_kernels_np1, beside the
+# main profile's _kernels_np2 in the same source tree).
+$(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py pyproject.toml package.xml
 	rm -rf $(STOCK_VENV)
 	$(PYTHON) -m venv $(STOCK_VENV)
 	$(STOCK_BIN)/pip install --quiet --no-compile -r requirements-ros.txt -r requirements-stock.txt
-	$(STOCK_BIN)/pip install --quiet --no-deps -e .
+	$(STOCK_BIN)/pip install --quiet --no-build-isolation --no-deps -e .
+	$(STOCK_BIN)/python -m dyngrid_ros.kernels
 	$(STOCK_BIN)/pip check
 	touch $(STOCK_STAMP)
+
+kernels: $(STAMP) $(STOCK_STAMP)
+	$(BIN)/pip install --quiet --no-build-isolation --no-deps -e .
+	$(BIN)/python -m dyngrid_ros.kernels
+	$(STOCK_BIN)/pip install --quiet --no-build-isolation --no-deps -e .
+	$(STOCK_BIN)/python -m dyngrid_ros.kernels
 
 # Both runs, whatever the first gives (the whole suite's summary last); fails if either fails.
 test: $(STAMP) $(STOCK_STAMP)
@@ -75,4 +90,5 @@ lint: $(STAMP)
 	$(BIN)/python -m pytest test/test_flake8.py test/test_pep257.py
 
 clean:
-	rm -rf $(VENV) $(STOCK_VENV) build install log out .pytest_cache .hypothesis *.egg-info
+	rm -rf $(VENV) $(STOCK_VENV) build install log out .pytest_cache .hypothesis *.egg-info \
+		dyngrid_ros/_kernels_np*.so

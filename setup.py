@@ -1,8 +1,49 @@
 from glob import glob
+from importlib.metadata import PackageNotFoundError, version
+import os
+import subprocess
+import sys
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
+from setuptools.command.build_ext import build_ext
 
 package_name = 'dyngrid_ros'
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+class BuildKernels(build_ext):
+    """
+    Compile the kernels ahead of time (``dyngrid_ros.kernels.build``, numba.pycc and a C compiler).
+
+    In a process of its own, the package's kernels as numba compiles them.
+    Without numba.pycc or a C compiler, one line says so and the package
+    runs its kernels with numba's JIT.
+    """
+
+    def build_extension(self, ext):
+        path = os.path.abspath(self.get_ext_fullpath(ext.name))
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        env = dict(os.environ, DYNGRID_KERNELS='jit',
+                   PYTHONPATH=os.pathsep.join([HERE, os.environ.get('PYTHONPATH', '')]))
+        code = 'import sys; from dyngrid_ros.kernels import build; build(sys.argv[1])'
+        result = subprocess.run([sys.executable, '-c', code, path], cwd=HERE, env=env,
+                                capture_output=True, text=True)
+        if result.returncode != 0 or not os.path.exists(path):
+            lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
+            print(f'dyngrid_ros: kernels not compiled ahead of time ({lines[-1]}); '
+                  'the package runs them with numba JIT', file=sys.stderr)
+
+
+def kernel_extensions():
+    """The extension of the compiled kernels, named for the numpy it is built against."""
+    try:
+        numpy_major = version('numpy').split('.')[0]
+    except PackageNotFoundError:
+        print('dyngrid_ros: kernels not compiled ahead of time (no numpy to build against); '
+              'the package runs them with numba JIT', file=sys.stderr)
+        return []
+    return [Extension(f'{package_name}._kernels_np{numpy_major}', sources=[], optional=True)]
+
 
 setup(
     name=package_name,
@@ -21,7 +62,10 @@ setup(
                  'mcap-ros2-support'],
         'tools': ['rosbags>=0.11', 'matplotlib'],
     },
-    zip_safe=True,
+    # The kernels compiled ahead of time (dyngrid_ros/kernels.py), when numba.pycc can.
+    ext_modules=kernel_extensions(),
+    cmdclass={'build_ext': BuildKernels},
+    zip_safe=False,
     maintainer='dyngrid_ros developers',
     maintainer_email='dyngrid-ros@example.com',
     description='Dynamic local occupancy grids from a sonar ring: six update rules, '

@@ -30,6 +30,7 @@ from typing import Any, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dyngrid_ros import kernels
 from dyngrid_ros.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
 from dyngrid_ros.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                 ODOM_OUTCOMES)
@@ -156,7 +157,7 @@ class MapperNode(Node):
         self.get_logger().info(
             f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
             f'publishing local_map at {self.config.publish_rate:g} Hz '
-            f'(rule kernels ready in {kernels_s * 1000:.0f} ms)')
+            f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
 
     # -- parameters -------------------------------------------------------
 
@@ -565,6 +566,12 @@ def usage() -> str:
                 NODE_PARAMETERS.items()}
     declared.update(CLOUD_NODE_PARAMETERS)
     lines += parameter_lines(declared)
+    lines += ['', 'environment:',
+              '  DYNGRID_KERNELS  auto (default): the kernels compiled ahead of time with the '
+              'package if current, else numba JIT; aot: only those; jit: numba JIT',
+              f'                   (this installation: {kernels.describe()})',
+              '  NUMBA_CACHE_DIR  where numba JIT keeps what it compiles (default '
+              '~/.cache/dyngrid_ros/numba)']
     lines += ['', 'example: mapper --ros-args -p rule:=majority -p majority.memory:=12']
     return '\n'.join(lines)
 

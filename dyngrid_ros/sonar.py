@@ -44,10 +44,8 @@ from dataclasses import dataclass
 import math
 from typing import Any, NamedTuple
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
-# Imported before the kernel below is defined: it points numba's cache at a writable place.
-import dyngrid_ros.rules.base  # noqa: F401
-from numba import njit
 import numpy as np
 
 __all__ = ['BEAMS', 'cone_cells', 'explain_arc', 'Footprint', 'OCCUPIED_VALUE', 'PROFILES',
@@ -153,7 +151,7 @@ class Footprint(NamedTuple):
 _NEAR_AXIS = math.atan(0.66)
 
 
-@njit(cache=True, error_model='numpy')
+@njit(error_model='numpy')
 def _atan(t: float) -> float:
     """
     Give ``atan(t)`` for |t| <= 0.66, as exact as the C library's and vectorisable.
@@ -170,7 +168,7 @@ def _atan(t: float) -> float:
     return t + t * z * p / q
 
 
-@njit(cache=True, error_model='numpy')
+@njit(error_model='numpy')
 def _angles(dx, dy, ux, uy, half):
     """
     Give the signed angle from the axis of the cells at (``dx[k]``, ``dy[k]``) from the sensor.
@@ -192,7 +190,7 @@ def _angles(dx, dy, ux, uy, half):
     return angle
 
 
-@njit(cache=True, error_model='numpy')
+@njit(error_model='numpy')
 def _on_axis(dx: float, dy: float, ux: float, uy: float, far: float, half_cell: float) -> bool:
     """Whether the axis, from the sensor to distance ``far``, crosses the cell at (dx, dy)."""
     t0, t1 = 0.0, far                   # the part of the axis inside both slabs of the cell
@@ -206,13 +204,13 @@ def _on_axis(dx: float, dy: float, ux: float, uy: float, far: float, half_cell: 
     return t0 <= t1
 
 
-@njit(cache=True, error_model='numpy')
+@njit(error_model='numpy')
 def _floor_within(v: float, lo: int, hi: int) -> int:
     """Give ``floor(v)`` clipped to [lo, hi]; ``v`` may be far beyond either."""
     return int(math.floor(min(max(v, float(lo)), float(hi))))
 
 
-@njit(cache=True, error_model='numpy')
+@njit(error_model='numpy')
 def _crossing(dy: float, far: float, ux: float, uy: float, cos_half: float, edges: tuple,
               convex: bool, resolution: float) -> tuple[float, float]:
     """
@@ -247,7 +245,9 @@ _SLACK = 1e-6
 _EMPTY, _ARC, _INSIDE = 1, 2, 4
 
 
-@njit(cache=True, error_model='numpy')
+@kernel('UniTuple(int64, 3)(float64, float64, float64, float64, float64, float64, float64, '
+        'float64, float64, int64, int64, int64, int64, int64, boolean, boolean, float64, '
+        'float64, float64, intp[::1], float64[::1])', error_model='numpy')
 def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, width, c0, c1,
                r0, r1, axis_beam, tapered, arc_fraction, clear_fraction, clear_edge, cells, obs):
     """
@@ -359,7 +359,7 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     for k in range(m):
         cells[n_empty] = index[k]
         obs[n_empty] = -strength[k]
-        n_empty += kind[k] & _EMPTY
+        n_empty += int(kind[k] & _EMPTY)       # int8 as plain Python (the reference test)
         if kind[k] & _ARC:
             arc[n_arc] = index[k]
             arc_obs[n_arc] = strength[k]
@@ -378,7 +378,7 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
     return n_empty, total, total + n_silent
 
 
-@njit(cache=True)
+@kernel('boolean(intp[::1], float64[::1], int64, int64, int64, int8[::1], int64, float64)')
 def explain_arc(cells, obs, n_empty, total, end, published, occupied, weight):
     """
     Weaken the arc of an echo that a surface the map already holds may explain.

@@ -1,4 +1,4 @@
-"""Shared fixtures: an isolated DDS domain for every test run."""
+"""Shared fixtures: an isolated DDS domain for every test run; this process's kernels."""
 
 from __future__ import annotations
 
@@ -8,6 +8,18 @@ from typing import Any, Iterator
 
 from hypothesis import settings
 import pytest
+
+# This process runs numba's kernels, so that the kernel tests can hold them to
+# their plain Python (.py_func) and to the kernels compiled ahead of time
+# (test_rules.ahead_of_time). The processes the tests start take the user's
+# setting again: by default the ones compiled ahead of time.
+_USER_KERNELS = os.environ.get('DYNGRID_KERNELS')
+os.environ['DYNGRID_KERNELS'] = 'jit'
+from dyngrid_ros import kernels  # noqa: E402, F401, I100 (decides this process's kernels)
+if _USER_KERNELS is None:
+    del os.environ['DYNGRID_KERNELS']
+else:
+    os.environ['DYNGRID_KERNELS'] = _USER_KERNELS
 
 # CI (CI=true) explores the same Hypothesis examples on every run, so that a
 # submission's result does not depend on the luck of the draw; runs on a

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from contextlib import contextmanager
+import importlib
 import math
 import os
 import pathlib
@@ -10,10 +11,11 @@ import subprocess
 import sys
 import types
 
+from dyngrid_ros import kernels
 from dyngrid_ros.dynamics import analyse, run_series, THETA
+from dyngrid_ros.kernels import cache_dir
 from dyngrid_ros.params import ParamError
 from dyngrid_ros.rules import CELL_RULES, make_rule, Rule, rule_class, RULES, warm_up
-from dyngrid_ros.rules.base import cache_dir
 from dyngrid_ros.rules.fuzzy import UNIONS
 from hypothesis import given, HealthCheck, settings, strategies as st
 from numba.core.registry import CPUDispatcher as Dispatcher
@@ -739,7 +741,7 @@ def test_a_cell_not_known_is_in_the_initial_state(rule, data):
 
 # -- the compiled kernels against their plain Python ------------------------------
 
-def _plain(kernel, done=None):
+def plain(kernel, done=None):
     """
     Give the Python function behind a numba kernel, calling plain versions of the kernels it calls.
 
@@ -753,56 +755,132 @@ def _plain(kernel, done=None):
                                           function.__defaults__, function.__closure__)
         for name, value in function.__globals__.items():
             if isinstance(value, Dispatcher):
-                namespace[name] = _plain(value, done)
+                namespace[name] = plain(value, done)
     return done[kernel]
 
 
+def ahead_of_time():
+    """
+    Give the extension module of the kernels compiled ahead of time (setup.py's build).
+
+    This process runs numba's (conftest.py); a test fails here when the
+    package was built without them or before a change of their source.
+    """
+    name = f'dyngrid_ros.{kernels.extension_name()}'
+    try:
+        module = importlib.import_module(name)
+    except ImportError as error:
+        pytest.fail(f'no kernels compiled ahead of time ({error}): make kernels')
+    assert module.source_digest() == kernels.source_digest(), (
+        f'{module.__file__} is older than the kernels\' source: make kernels')
+    return module
+
+
+def exported(kernel) -> str:
+    """Give the name under which ``kernel`` (numba's) is compiled ahead of time."""
+    names = [name for name, (k, _) in kernels.KERNELS.items() if k is kernel]
+    assert len(names) == 1, kernel
+    return names[0]
+
+
 @contextmanager
-def _uncompiled(rule: Rule):
-    """Run ``rule``'s kernels as plain Python in the block."""
+def _kernels(rule: Rule, how: str):
+    """Run ``rule``'s kernels as plain Python (``how`` 'plain') or ahead of time ('aot')."""
     module = sys.modules[type(rule).__module__]
     with pytest.MonkeyPatch.context() as patch:
         for name, value in list(vars(module).items()):
-            if isinstance(value, Dispatcher):
-                patch.setattr(module, name, _plain(value))
+            if how == 'plain' and isinstance(value, Dispatcher):
+                patch.setattr(module, name, plain(value))
+            elif how == 'aot' and isinstance(value, Dispatcher) and any(
+                    k is value for k, _ in kernels.KERNELS.values()):
+                patch.setattr(module, name, getattr(ahead_of_time(), exported(value)))
         yield
+
+
+def _outputs(rule: Rule) -> list[np.ndarray]:
+    """What a rule's belief loops give: its belief, and markov's rates."""
+    return [rule.belief()] + ([rule.rates()] if hasattr(rule, 'rates') else [])
 
 
 @pytest.mark.parametrize('rule', list(CELL_RULES))
 @LIGHT
 @given(data=st.data())
-def test_kernels_equal_their_plain_python(rule, data):
-    # The same readings and forgetting steps through the compiled kernels and
-    # through the same functions uncompiled: the same state, bit for bit.
+def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time(rule, data):
+    # The same readings and forgetting steps through numba's kernels, through
+    # the same functions uncompiled and through the kernels compiled ahead of
+    # time (numba.pycc, setup.py): the same state, bit for bit.
     values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
     events = data.draw(_events(), label='events')
-    compiled, plain = make_rule(rule, N_CELLS, values), make_rule(rule, N_CELLS, values)
+    jit, others = make_rule(rule, N_CELLS, values), {}
+    for how in ('plain', 'aot'):
+        others[how] = make_rule(rule, N_CELLS, values)
     for event in events:
-        _apply(compiled, [event])
-        with _uncompiled(plain):
-            _apply(plain, [event])
-        for (a, _), (b, _) in zip(compiled.state_arrays(), plain.state_arrays()):
-            assert a.dtype == b.dtype
-            np.testing.assert_array_equal(a, b)
-    with _uncompiled(plain):
-        plain_belief = plain.belief()
-    np.testing.assert_array_equal(compiled.belief(), plain_belief)
+        _apply(jit, [event])
+        for how, other in others.items():
+            with _kernels(other, how):
+                _apply(other, [event])
+            for (a, _), (b, _) in zip(jit.state_arrays(), other.state_arrays()):
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b, err_msg=how)
+    for how, other in others.items():
+        with _kernels(other, how):
+            for a, b in zip(_outputs(jit), _outputs(other), strict=True):
+                np.testing.assert_array_equal(a, b, err_msg=how)
 
 
 def test_plain_python_is_not_compiled():
     # What the reference runs: Python functions, down to the per-cell equations.
     from dyngrid_ros.rules import differential
 
-    update = _plain(differential.update_cells)
+    update = plain(differential.update_cells)
     assert not isinstance(update, Dispatcher)
     assert not isinstance(update.__globals__['step'], Dispatcher)
     assert not isinstance(update.__globals__['published_value'], Dispatcher)
 
 
+def test_every_kernel_is_compiled_ahead_of_time_for_its_signature():
+    # The extension holds exactly the kernels the modules define, and numba
+    # compiled each for exactly the signature compiled ahead of time.
+    import dyngrid_ros.sonar  # noqa: F401
+    from numba.core import sigutils
+
+    module = ahead_of_time()
+    names = {n for n in dir(module) if not n.startswith('_')} - {'source_digest'}
+    assert names == set(kernels.KERNELS)
+    for name, (kernel, signature) in kernels.KERNELS.items():
+        args, _ = sigutils.normalize_signature(signature)
+        assert [s.args for s in kernel.nopython_signatures] == [args], name
+
+
+@pytest.mark.parametrize('bad', [np.arange(3, dtype=np.int32), np.arange(3, dtype=np.float64),
+                                 np.arange(6)[::2]])
+def test_a_kernel_takes_only_the_types_of_its_signature(bad):
+    # What the kernels compiled ahead of time would misread, numba's refuse.
+    from dyngrid_ros.rules import differential
+
+    rule = make_rule('differential', 8)
+    with pytest.raises(TypeError):
+        differential.update_cells(bad, np.array([1.0]), rule.e, rule.run, rule.published,
+                                  0.4, 3)
+
+
+@pytest.mark.parametrize('cells', [np.arange(3, dtype=np.int32), np.arange(6)[::2],
+                                   np.array([5, 1], np.uint8), [2, 7]])
+def test_a_rule_takes_cells_of_any_integer_type_and_layout(cells):
+    rule = make_rule('majority', 8)
+    rule.update(cells, 1.0)
+    assert np.array_equal(np.flatnonzero(rule.known), np.sort(np.asarray(cells)))
+
+
+def test_cells_that_are_not_integers_are_refused():
+    with pytest.raises(TypeError, match='integers'):
+        make_rule('majority', 8).update(np.array([0.0, 1.0]), 1.0)
+
+
 # -- numba's cache and the warm-up --------------------------------------------------
 
 def test_kernels_are_cached_under_numba_cache_dir(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), DYNGRID_KERNELS='jit')
     code = 'from dyngrid_ros.rules import warm_up; warm_up("histogramic")'
     subprocess.run([sys.executable, '-c', code], env=env, check=True, timeout=300)
     assert any('histogramic' in path.name for path in tmp_path.rglob('*.nbi'))
@@ -822,7 +900,5 @@ def test_cache_dir_is_in_the_users_cache_without_numba_cache_dir(monkeypatch, tm
 
 
 @pytest.mark.parametrize('rule', list(CELL_RULES))
-def test_warm_up_compiles_the_kernels_a_reading_runs(rule):
-    module = sys.modules[rule_class(rule).__module__]
+def test_warm_up_runs_the_kernels_a_reading_runs(rule):
     assert warm_up(rule) > 0
-    assert module.update_cells.signatures

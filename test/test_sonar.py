@@ -11,6 +11,7 @@ from hypothesis import given, settings, strategies as st
 from numba import njit
 import numpy as np
 import pytest
+from test_rules import ahead_of_time, plain
 
 RES = 0.05
 N = 120          # a 6 m window: long readings leave it, short ones do not
@@ -491,13 +492,9 @@ def cone_cell_by_cell(x, y, yaw, half, near, far, axis_range, max_range, resolut
             np.array(silent, np.intp))
 
 
-def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
-    # The kernel visits only the rows and columns that can hold the cone:
-    # cells, order and observations are those of testing every cell, bit for
-    # bit, on random readings (any angle, range, window, options).
-    rng = np.random.default_rng(12)
-    side = 80
-    for _ in range(400):
+def random_cones(rng: np.random.Generator, count: int, side: int):
+    """Give ``count`` random arguments of :func:`cone_cells` (any angle, range, window, options)."""
+    for _ in range(count):
         half = float(rng.choice([0.2618, rng.uniform(1e-4, 0.6), rng.uniform(0.6, 3.14)]))
         r = float(rng.uniform(0.05, 3.0))
         echo = bool(rng.random() < 0.8)
@@ -507,12 +504,20 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
             near = -1.0                                     # too close: the arc only
         c0, r0 = (int(v) for v in rng.integers(0, 40, 2))
         c1, r1 = c0 + int(rng.integers(1, 41)), r0 + int(rng.integers(1, 41))
-        args = (float(rng.uniform(-0.5, 4.5)), float(rng.uniform(-0.5, 4.5)),
-                float(rng.uniform(-7, 7)), half, near, far, r if echo else -1.0,
-                float(rng.choice([5.0, r + 1.0])), RES, side, c0, c1, r0, r1,
-                bool(rng.random() < 0.1), bool(rng.random() < 0.7),
-                float(rng.choice([1.0, 0.75, 0.4])), float(rng.choice([1.0, 0.6])),
-                float(rng.choice([1.0, 0.5])))
+        yield (float(rng.uniform(-0.5, 4.5)), float(rng.uniform(-0.5, 4.5)),
+               float(rng.uniform(-7, 7)), half, near, far, r if echo else -1.0,
+               float(rng.choice([5.0, r + 1.0])), RES, side, c0, c1, r0, r1,
+               bool(rng.random() < 0.1), bool(rng.random() < 0.7),
+               float(rng.choice([1.0, 0.75, 0.4])), float(rng.choice([1.0, 0.6])),
+               float(rng.choice([1.0, 0.5])))
+
+
+def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
+    # The kernel visits only the rows and columns that can hold the cone:
+    # cells, order and observations are those of testing every cell, bit for
+    # bit, on random readings (any angle, range, window, options).
+    side = 80
+    for args in random_cones(np.random.default_rng(12), 400, side):
         cells, obs = np.empty(side * side + 1, np.intp), np.empty(side * side + 1)
         n_empty, total, end = cone_cells(*args, cells, obs)
         silent, cells, obs = cells[total:end], cells[:total], obs[:total]
@@ -521,6 +526,31 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
         assert n_empty == ref_empty
         assert np.array_equal(cells, ref_cells)
         assert np.array_equal(obs, ref_obs)
+
+
+def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time():
+    # The cone and the explained arc, numba's, uncompiled and compiled ahead
+    # of time (numba.pycc, setup.py), on the same random readings and maps:
+    # the same cells, observations and counts, bit for bit.
+    module = ahead_of_time()
+    side = 80
+    rng = np.random.default_rng(7)
+    ways = {'jit': (cone_cells, sonar.explain_arc),
+            'plain': (plain(cone_cells), plain(sonar.explain_arc)),
+            'aot': (module.sonar__cone_cells, module.sonar__explain_arc)}
+    for args in random_cones(rng, 150, side):
+        shown = rng.choice(np.array([-1, 0, 50, 70, 100], np.int8), side * side)
+        weight = float(rng.uniform(0.0, 1.0))
+        results = {}
+        for how, (cone, explain) in ways.items():
+            cells, obs = np.zeros(side * side + 1, np.intp), np.zeros(side * side + 1)
+            counts = cone(*args, cells, obs)
+            explained = explain(cells, obs, *counts, shown, sonar.OCCUPIED_VALUE, weight)
+            results[how] = (tuple(counts), bool(explained), cells[:counts[2]], obs[:counts[2]])
+        for how in ('plain', 'aot'):
+            assert results[how][:2] == results['jit'][:2], how
+            for a, b in zip(results[how][2:], results['jit'][2:]):
+                np.testing.assert_array_equal(a, b, err_msg=how)
 
 
 def _echo(model, shown=None):

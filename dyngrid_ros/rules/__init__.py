@@ -67,12 +67,14 @@ def make_rule(name: str, n_cells: int,
 
 def warm_up(name: str, params: ParamSet | Mapping[str, Any] | None = None) -> float:
     """
-    Compile, or load from numba's cache, the kernels that rule ``name`` runs.
+    Run the kernels that rule ``name`` runs once, before the first reading.
 
-    A rule's kernels are compiled at their first call: this makes those
-    calls on a tiny rule (readings with one observation for every cell and
-    with one per cell, a forgetting step, the belief), so that the first
-    real reading is not late. A rule with its own sensor model has none.
+    They are compiled ahead of time, or by numba when their module is
+    imported (``dyngrid_ros.kernels``); this calls each on a tiny rule
+    (readings with one observation for every cell and with one per cell, a
+    forgetting step, the belief), so that whatever a first call still sets
+    up is done before the first real reading. A rule with its own sensor
+    model has none.
 
     :returns: The seconds it took.
     """

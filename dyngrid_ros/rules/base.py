@@ -12,12 +12,15 @@ Writing a rule (``rules/histogramic.py`` is the shortest example):
 
 1. Its parameters: a frozen :class:`~dyngrid_ros.params.ParamSet` with a
    :func:`~dyngrid_ros.params.param` per parameter (description and range).
-2. Its equations as small functions of one cell, compiled with
-   ``@njit(cache=True)`` (numba): the update for one observation ``o``
+2. Its equations as small functions of one cell, decorated with
+   :func:`~dyngrid_ros.kernels.njit` (numba's ``njit``): the update for one observation ``o``
    (returning the cell's new state), the belief of a state, and, where the
    rule forgets, the forgetting step. Plain floats and ints in and out, named
    after the paper's symbols, with the equation number in a comment.
-3. The loops that apply them, also ``@njit(cache=True)``, one per operation:
+3. The loops that apply them, the *kernels*, one per operation, decorated
+   with :func:`~dyngrid_ros.kernels.kernel` and their exact signature
+   (``dyngrid_ros.kernels``: compiled ahead of time with the package, or by
+   numba at run time):
 
    - ``update_cells(cells, obs, <state arrays>, published, <parameters>)``:
      for each ``i``, cell ``c = checked_cell(cells, i, published.shape[0])``
@@ -37,16 +40,17 @@ Writing a rule (``rules/histogramic.py`` is the shortest example):
    - where the belief is more than plain arithmetic on the state, a
      ``beliefs(<state arrays>, <parameters>, out)`` loop for :meth:`Rule.belief`.
 
-   The parameters go in as arguments: one compiled loop serves every value,
-   and numba's cache keeps it between runs (see :func:`cache_dir`).
+   The parameters go in as arguments: one compiled loop serves every value.
+   The Rule passes exactly the signature's types (its own C-contiguous
+   state arrays, ints and floats).
 4. The :class:`Rule` subclass: ``name``, ``Params``, :meth:`Rule._allocate`
    making the state with :meth:`Rule._state`, :meth:`Rule._update` and
    :meth:`Rule._forget` calling the loops, :attr:`Rule.forgets`, and
    :meth:`Rule.belief` over every cell (through the same per-cell belief, so
    that the published values are that belief's, bit for bit).
 
-``test/test_rules.py`` holds every rule's kernels to the same functions run as
-plain Python (``.py_func``), and to the properties of SPEC §2–§3; a new rule
+``test/test_rules.py`` holds every rule's kernels, numba's and those compiled
+ahead of time, to the same functions run as plain Python (``.py_func``), and to the properties of SPEC §2–§3; a new rule
 is added to its tables (``DEFAULTS``, ``VARIANTS``). :func:`dyngrid_ros.rules.warm_up`
 compiles (or loads) a rule's kernels before the first reading.
 """
@@ -54,17 +58,13 @@ compiles (or loads) a rule's kernels before the first reading.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-import hashlib
-import os
-import tempfile
 from typing import Any, ClassVar, Mapping, NamedTuple
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import ParamSet
-import numba
-from numba import njit
 import numpy as np
 
-__all__ = ['Observations', 'Rule', 'SonarReading', 'UNKNOWN', 'UNKNOWN_TOLERANCE', 'cache_dir',
+__all__ = ['Observations', 'Rule', 'SonarReading', 'UNKNOWN', 'UNKNOWN_TOLERANCE',
            'checked_cell', 'decay_pair', 'observation', 'published_value']
 
 #: A cell whose state is this close to the initial state after forgetting is
@@ -78,53 +78,14 @@ UNKNOWN = -1
 Observations = 'float | np.ndarray'
 
 
-def cache_dir() -> str:
-    """
-    Give the directory where numba keeps the compiled kernels.
-
-    Under ``NUMBA_CACHE_DIR`` if set, else under ``dyngrid_ros/numba`` in the
-    user's cache directory (``XDG_CACHE_HOME``, default ``~/.cache``), or the
-    temporary directory if that cannot be written; never in the package, so a
-    read-only installation works. The last part of the path is a digest of
-    the rules' source: numba checks only the file of a compiled function, not
-    those of the functions it calls (``published_value`` here), so a change
-    of any rule module starts a fresh cache.
-    """
-    digest = hashlib.sha256()
-    for name in sorted(os.listdir(_HERE)):
-        if name.endswith('.py'):
-            with open(os.path.join(_HERE, name), 'rb') as source:
-                digest.update(name.encode() + b'\0' + source.read())
-    key = f'{numba.__version__}-{digest.hexdigest()[:16]}'
-    roots = [os.environ.get('NUMBA_CACHE_DIR')]
-    if not roots[0]:
-        user = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-        roots = [os.path.join(user, 'dyngrid_ros', 'numba'),
-                 os.path.join(tempfile.gettempdir(), f'dyngrid_ros-numba-{os.getuid()}')]
-    for root in roots:
-        path = os.path.join(root, key)
-        try:
-            os.makedirs(path, exist_ok=True)
-        except OSError:
-            continue
-        if os.access(path, os.W_OK):
-            return path
-    return os.path.join(roots[-1], key)
-
-
-_HERE = os.path.dirname(os.path.abspath(__file__))
-# Before any kernel is defined: numba picks a function's cache at @njit.
-numba.config.CACHE_DIR = cache_dir()
-
-
-@njit(cache=True)
+@njit
 def published_value(belief: float) -> int:
     """SPEC §2 for a known cell: ``round(50 (b + 1))`` clipped to 0..100."""
     value = np.rint(50.0 * (belief + 1.0))
     return int(min(max(value, 0.0), 100.0))
 
 
-@njit(cache=True)
+@kernel('void(float64[::1], float64[::1], int8[::1], float64)')
 def decay_pair(empty, occupied, published, decay):
     """
     One forgetting step of a rule whose cell holds a pair with belief ``occupied - empty``.
@@ -141,7 +102,7 @@ def decay_pair(empty, occupied, published, decay):
         published[c] = published_value(occupied[c] - empty[c]) if known else UNKNOWN
 
 
-@njit(cache=True)
+@njit
 def checked_cell(cells: np.ndarray, i: int, n_cells: int) -> int:
     """
     Give ``cells[i]``, a cell index from the caller; IndexError unless 0 <= it < ``n_cells``.
@@ -156,7 +117,7 @@ def checked_cell(cells: np.ndarray, i: int, n_cells: int) -> int:
     return c
 
 
-@njit(cache=True)
+@njit
 def observation(obs: np.ndarray, i: int) -> float:
     """Give the observation of a reading's ``i``-th cell: ``obs`` has one, or one per cell."""
     return obs[0] if obs.shape[0] == 1 else obs[i]
@@ -271,8 +232,16 @@ class Rule(ABC):
         """
         if not len(cells):
             return
+        # The kernels take C-contiguous intp cells and float64 observations only.
+        if cells.__class__ is not np.ndarray or cells.dtype != np.intp or (
+                not cells.flags.c_contiguous):
+            cells = np.asarray(cells)
+            if cells.dtype.kind not in 'iu' or cells.ndim != 1:
+                raise TypeError(f'cells must be a 1-d array of integers, got {cells.dtype} '
+                                f'of shape {cells.shape}')
+            cells = np.ascontiguousarray(cells, dtype=np.intp)
         if isinstance(obs, np.ndarray) and obs.ndim:
-            obs = obs.astype(np.float64, copy=False)
+            obs = np.ascontiguousarray(obs, dtype=np.float64)
             if obs.shape != (len(cells),):
                 raise ValueError(f'{len(cells)} cells but observations of shape {obs.shape}')
         else:

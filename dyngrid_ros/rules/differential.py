@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
                                     UNKNOWN, UNKNOWN_TOLERANCE)
-from numba import njit
 import numpy as np
 
 __all__ = ['Differential', 'DifferentialParams', 'step']
@@ -27,7 +27,7 @@ class DifferentialParams(ParamSet):
                               low_open=True)
 
 
-@njit(cache=True)
+@njit
 def step(e: float, run: int, o: float, speed: float, seq_length: int) -> tuple[float, int]:
     """
     One observation ``o`` on a cell with belief ``e`` and signed run length ``run``.
@@ -43,7 +43,7 @@ def step(e: float, run: int, o: float, speed: float, seq_length: int) -> tuple[f
     return min(max(e, -1.0), 1.0), sign * length
 
 
-@njit(cache=True)
+@kernel('void(intp[::1], float64[::1], float64[::1], int32[::1], int8[::1], float64, int64)')
 def update_cells(cells, obs, e, run, published, speed, seq_length):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
@@ -52,7 +52,7 @@ def update_cells(cells, obs, e, run, published, speed, seq_length):
         published[c] = published_value(e[c])
 
 
-@njit(cache=True)
+@kernel('void(float64[::1], int32[::1], int8[::1], float64)')
 def forget_cells(e, run, published, forgetting):
     """Apply e *= forgetting to every known cell; unknown again once |e| < tolerance."""
     for c in range(e.shape[0]):

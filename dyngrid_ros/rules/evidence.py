@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, decay_pair, observation, published_value,
                                     Rule)
-from numba import njit
 import numpy as np
 
 __all__ = ['Evidence', 'EvidenceParams', 'step']
@@ -29,7 +29,7 @@ class EvidenceParams(ParamSet):
                          low=0.0, high=1.0, low_open=True)
 
 
-@njit(cache=True)
+@njit
 def step(m_e: float, m_f: float, o: float, m_occ: float, m_emp: float,
          delta: float) -> tuple[float, float]:
     """
@@ -49,7 +49,9 @@ def step(m_e: float, m_f: float, o: float, m_occ: float, m_emp: float,
     return min(max(new_e, delta), 1.0 - delta), min(max(new_f, delta), 1.0 - delta)
 
 
-@njit(cache=True)
+@kernel(
+    'void(intp[::1], float64[::1], float64[::1], float64[::1], int8[::1], '
+    'float64, float64, float64)')
 def update_cells(cells, obs, m_empty, m_full, published, m_occ, m_emp, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, decay_pair, observation, published_value,
                                     Rule)
-from numba import njit
 import numpy as np
 
 __all__ = ['Fuzzy', 'FuzzyParams', 'UNIONS', 'step', 'union']
@@ -34,7 +34,7 @@ class FuzzyParams(ParamSet):
                          low=0.0, high=1.0, low_open=True)
 
 
-@njit(cache=True)
+@njit
 def union(a: float, b: float, kind: int, weight: float) -> float:
     """Give A ∪ B of a stored membership ``a`` and the reading's ``b``, by the union ``kind``."""
     if kind == ALGEBRAIC_SUM:
@@ -46,7 +46,7 @@ def union(a: float, b: float, kind: int, weight: float) -> float:
     return (1.0 - weight) * a + weight * b              # weighted_average
 
 
-@njit(cache=True)
+@njit
 def step(mu_e: float, mu_o: float, o: float, k_occ: float, k_emp: float, kind: int,
          weight: float) -> tuple[float, float]:
     """
@@ -60,7 +60,9 @@ def step(mu_e: float, mu_o: float, o: float, k_occ: float, k_emp: float, kind: i
     return union(mu_e, eps_k, kind, weight), union(mu_o, o_k, kind, weight)
 
 
-@njit(cache=True)
+@kernel(
+    'void(intp[::1], float64[::1], float64[::1], float64[::1], int8[::1], '
+    'float64, float64, int64, float64)')
 def update_cells(cells, obs, mu_empty, mu_occupied, published, k_occ, k_emp, kind, weight):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):

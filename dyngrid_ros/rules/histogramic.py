@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
                                     UNKNOWN)
-from numba import njit
 import numpy as np
 
 __all__ = ['Histogramic', 'HistogramicParams', 'belief_of', 'step']
@@ -27,20 +27,20 @@ class HistogramicParams(ParamSet):
                          low=0.0, high=1.0, low_open=True)
 
 
-@njit(cache=True)
+@njit
 def step(cv: int, o: float, cv_max: int, increment: int, decrement: int) -> int:
     """Eq. 11: CV up by ``increment`` for surface evidence, down by ``decrement``; clamped."""
     cv = cv + increment if o > 0 else cv - decrement
     return min(max(cv, 0), cv_max)
 
 
-@njit(cache=True)
+@njit
 def belief_of(cv: int, cv_max: int) -> float:
     """2 CV / cv_max - 1, divided last so that CV = cv_max gives exactly 1."""
     return cv * 2.0 / cv_max - 1.0
 
 
-@njit(cache=True)
+@kernel('void(intp[::1], float64[::1], int32[::1], int8[::1], int64, int64, int64)')
 def update_cells(cells, obs, cv, published, cv_max, increment, decrement):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
@@ -49,7 +49,7 @@ def update_cells(cells, obs, cv, published, cv_max, increment, decrement):
         published[c] = published_value(belief_of(cv[c], cv_max))
 
 
-@njit(cache=True)
+@kernel('void(int32[::1], int8[::1], int64, float64)')
 def forget_cells(cv, published, cv_max, decay):
     """CV = floor(CV decay) for every known cell (any decay < 1 makes progress); 0 is unknown."""
     for c in range(cv.shape[0]):

@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
                                     UNKNOWN)
-from numba import njit
 import numpy as np
 
 __all__ = ['Majority', 'MajorityParams', 'belief_of', 'holds_a_vote', 'push']
@@ -35,7 +35,7 @@ class MajorityParams(ParamSet):
                 'expected noise_th < saturation_th <= memory')
 
 
-@njit(cache=True)
+@njit
 def push(votes: np.ndarray, c: int, head: int, vote: int) -> tuple[int, int]:
     """
     Put ``vote`` into the memory of cell ``c`` in place of its oldest vote.
@@ -51,7 +51,7 @@ def push(votes: np.ndarray, c: int, head: int, vote: int) -> tuple[int, int]:
     return (head if head < votes.shape[0] else 0), oldest
 
 
-@njit(cache=True)
+@njit
 def holds_a_vote(votes: np.ndarray, c: int) -> bool:
     """Whether any of cell ``c``'s N votes is not 0."""
     for k in range(votes.shape[0]):
@@ -60,7 +60,7 @@ def holds_a_vote(votes: np.ndarray, c: int) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit
 def belief_of(total: int, noise_th: int, saturation_th: int) -> float:
     """Shape the accumulated evidence S = ``total`` into a belief (fig. 4)."""
     magnitude = abs(total)
@@ -70,7 +70,9 @@ def belief_of(total: int, noise_th: int, saturation_th: int) -> float:
     return math.copysign(shaped, total)
 
 
-@njit(cache=True)
+@kernel(
+    'void(intp[::1], float64[::1], int8[:, ::1], int32[::1], int32[::1], int8[::1], '
+    'int64, int64)')
 def update_cells(cells, obs, votes, head, total, published, noise_th, saturation_th):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``): each votes its sign."""
     for i in range(cells.shape[0]):
@@ -81,7 +83,7 @@ def update_cells(cells, obs, votes, head, total, published, noise_th, saturation
         published[c] = published_value(belief_of(total[c], noise_th, saturation_th))
 
 
-@njit(cache=True)
+@kernel('void(int8[:, ::1], int32[::1], int32[::1], int8[::1], int64, int64)')
 def forget_cells(votes, head, total, published, noise_th, saturation_th):
     """Push a neutral vote into every known cell's memory; unknown again once it holds none."""
     for c in range(total.shape[0]):
@@ -95,7 +97,7 @@ def forget_cells(votes, head, total, published, noise_th, saturation_th):
             published[c] = published_value(belief_of(total[c], noise_th, saturation_th))
 
 
-@njit(cache=True)
+@kernel('float64[::1](int32[::1], int64, int64, float64[::1])')
 def beliefs(total, noise_th, saturation_th, out):
     """Compute the belief of every cell into ``out``."""
     for c in range(total.shape[0]):

@@ -38,10 +38,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
                                     UNKNOWN, UNKNOWN_TOLERANCE)
-from numba import njit
 import numpy as np
 
 __all__ = ['Markov', 'MarkovParams', 'MAX_RATE', 'P_PRIOR', 'belief_of', 'logit', 'predict',
@@ -82,13 +82,13 @@ P_PRIOR = 0.5
 MAX_RATE = 0.45
 
 
-@njit(cache=True)
+@njit
 def logit(p: float) -> float:
     """Give the log-odds ln(p / (1 - p))."""
     return math.log(p / (1.0 - p))
 
 
-@njit(cache=True)
+@njit
 def step(p: float, o: float, p_occ: float, p_free: float, delta: float) -> float:
     """One observation ``o`` on a cell with P(occupied) = ``p``: Bayes in log-odds, clamped."""
     evidence = logit(p_occ) if o > 0 else logit(p_free)
@@ -97,20 +97,20 @@ def step(p: float, o: float, p_occ: float, p_free: float, delta: float) -> float
     return 1.0 / (1.0 + math.exp(-log_odds))
 
 
-@njit(cache=True)
+@njit
 def predict(p: float, transition: float) -> float:
     """One forgetting step, the chain's prediction: p <- lambda + (1 - 2 lambda) p."""
     return transition + (1.0 - 2.0 * transition) * p
 
 
-@njit(cache=True)
+@njit
 def rate(changes: float, steps: float, transition: float, prior_steps: float) -> float:
     """Give the counting estimate of a rate, (changes + a) / (steps + b), a / b = transition."""
     estimate = (changes + prior_steps * transition) / (steps + prior_steps)
     return min(estimate, max(MAX_RATE, transition))
 
 
-@njit(cache=True)
+@njit
 def side_of(p: float, state: int, state_threshold: float) -> int:
     """Give the cell's state after p: the side its belief last reached, else ``state``."""
     belief = belief_of(p)
@@ -121,13 +121,13 @@ def side_of(p: float, state: int, state_threshold: float) -> int:
     return state
 
 
-@njit(cache=True)
+@njit
 def belief_of(p: float) -> float:
     """Give the belief 2 p - 1."""
     return 2.0 * p - 1.0
 
 
-@njit(cache=True)
+@kernel('void(intp[::1], float64[::1], float64[::1], int8[::1], float64, float64, float64)')
 def update_cells(cells, obs, p, published, p_occ, p_free, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
@@ -136,7 +136,7 @@ def update_cells(cells, obs, p, published, p_occ, p_free, delta):
         published[c] = published_value(belief_of(p[c]))
 
 
-@njit(cache=True)
+@kernel('void(float64[::1], int8[::1], float64)')
 def forget_cells(p, published, transition):
     """Predict one step for every cell; a known cell now within tolerance of 0.5 is unknown."""
     for c in range(p.shape[0]):
@@ -147,7 +147,9 @@ def forget_cells(p, published, transition):
         published[c] = published_value(belief_of(p[c])) if known else UNKNOWN
 
 
-@njit(cache=True)
+@kernel(
+    'void(intp[::1], float64[::1], float64[::1], int8[::1], float64[::1], '
+    'float64[::1], int8[::1], float64, float64, float64, float64)')
 def update_cells_adaptive(cells, obs, p, state, entries, exits, published, p_occ, p_free, delta,
                           state_threshold):
     """Apply ``obs`` to ``cells`` in order, counting the changes of state."""
@@ -163,7 +165,9 @@ def update_cells_adaptive(cells, obs, p, state, entries, exits, published, p_occ
         published[c] = published_value(belief_of(p[c]))
 
 
-@njit(cache=True)
+@kernel(
+    'void(float64[::1], int8[::1], float64[::1], float64[::1], float64[::1], '
+    'float64[::1], int8[::1], float64, float64)')
 def forget_cells_adaptive(p, state, entries, exits, free_steps, occupied_steps, published,
                           transition, prior_steps):
     """Predict one step with the rate out of each cell's side; unknown again near 0.5."""
@@ -186,7 +190,9 @@ def forget_cells_adaptive(p, state, entries, exits, free_steps, occupied_steps, 
             published[c] = published_value(belief_of(p[c]))
 
 
-@njit(cache=True)
+@kernel(
+    'float64[:, ::1](int8[::1], float64[::1], float64[::1], float64[::1], float64[::1], '
+    'float64, float64, float64[:, ::1])')
 def rates(state, entries, exits, free_steps, occupied_steps, transition, prior_steps, out):
     """Give every cell's entry and exit rate into ``out`` (2 x cells)."""
     for c in range(state.shape[0]):
@@ -195,7 +201,7 @@ def rates(state, entries, exits, free_steps, occupied_steps, transition, prior_s
     return out
 
 
-@njit(cache=True)
+@kernel('float64[::1](float64[::1], float64[::1])')
 def beliefs(p, out):
     """Compute the belief of every cell into ``out``."""
     for c in range(p.shape[0]):

@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from dyngrid_ros.kernels import kernel, njit
 from dyngrid_ros.params import param, ParamSet
 from dyngrid_ros.rules.base import (checked_cell, observation, published_value, Rule,
                                     UNKNOWN, UNKNOWN_TOLERANCE)
-from numba import njit
 import numpy as np
 
 __all__ = ['Probabilistic', 'ProbabilisticParams', 'belief_of', 'odds', 'observation_odds',
@@ -40,13 +40,13 @@ class ProbabilisticParams(ParamSet):
 RHO_PRIOR = 1.0
 
 
-@njit(cache=True)
+@njit
 def odds(p: float) -> float:
     """Give the probability ratio rho = p / (1 - p), eq. 4."""
     return p / (1.0 - p)
 
 
-@njit(cache=True)
+@njit
 def observation_odds(o: float, p_occ: float, p_free: float, delta: float) -> float:
     """
     rho_obs of an observation ``o``: the ratio of p(occ | o), clamped to [delta, 1 - delta].
@@ -58,7 +58,7 @@ def observation_odds(o: float, p_occ: float, p_free: float, delta: float) -> flo
     return odds(min(max(p, delta), 1.0 - delta))
 
 
-@njit(cache=True)
+@njit
 def step(rho: float, rho_obs: float, delta: float) -> float:
     """
     Apply the incremental Bayes rule, eq. 5, then clamp p to [delta, 1 - delta].
@@ -69,13 +69,13 @@ def step(rho: float, rho_obs: float, delta: float) -> float:
     return min(max(rho, odds(delta)), odds(1.0 - delta))
 
 
-@njit(cache=True)
+@njit
 def belief_of(rho: float) -> float:
     """2 p - 1 with p = rho / (1 + rho)."""
     return (rho - 1.0) / (rho + 1.0)
 
 
-@njit(cache=True)
+@kernel('void(intp[::1], float64[::1], float64[::1], int8[::1], float64, float64, float64)')
 def update_cells(cells, obs, rho, published, p_occ, p_free, delta):
     """Apply ``obs`` to ``cells`` in order (see ``rules.base``)."""
     for i in range(cells.shape[0]):
@@ -84,7 +84,7 @@ def update_cells(cells, obs, rho, published, p_occ, p_free, delta):
         published[c] = published_value(belief_of(rho[c]))
 
 
-@njit(cache=True)
+@kernel('void(float64[::1], int8[::1], float64)')
 def forget_cells(rho, published, decay):
     """Decay the log-odds L = log rho of every known cell, L *= decay; unknown again near 0."""
     for c in range(rho.shape[0]):
@@ -98,7 +98,7 @@ def forget_cells(rho, published, decay):
             published[c] = published_value(belief_of(rho[c]))
 
 
-@njit(cache=True)
+@kernel('float64[::1](float64[::1], float64[::1])')
 def beliefs(rho, out):
     """Compute the belief of every cell into ``out``."""
     for c in range(rho.shape[0]):

@@ -1,0 +1,248 @@
+"""
+The compiled kernels: built ahead of time with the package, or by numba at run time.
+
+Every loop over cells (a rule's update, forgetting and belief loops, the
+sonar model's cone) is a *kernel*: a plain Python function decorated with
+:func:`kernel` and its exact signature. The small per-cell functions it
+calls (a rule's equations) are decorated with :func:`njit`. One source, two
+ways to compile it:
+
+- **ahead of time**: ``setup.py`` compiles every kernel with ``numba.pycc``
+  into the extension module ``dyngrid_ros._kernels_np<N>`` (N the major
+  version of the numpy it is built against: numpy 1's does not load in
+  numpy 2) when the package is built (``pip install``, ``colcon build``,
+  ``make setup``). A process using it never imports numba, whose code
+  generator is most of a JIT process's memory; the per-cell functions are
+  then plain Python (only the kernels run, compiled).
+- **just in time**: numba compiles each kernel for its signature when its
+  module is imported and keeps the code in its cache (:func:`cache_dir`).
+
+``DYNGRID_KERNELS`` picks: ``auto`` (the default) takes the extension when
+it was built from this very source (a digest of the modules that define
+kernels is compiled into it, :func:`source_digest`), else numba, with a
+one-line warning if the extension is there but stale; ``aot`` requires the
+extension; ``jit`` takes numba. :data:`MODE` says which one this process
+uses. A bad value, or ``aot`` without a current extension, ends the process
+with one line (SystemExit) when this module is imported.
+
+A kernel takes exactly the types of its signature, either way: C-contiguous
+arrays of the stated dtype and dimensions, int64 and float64 numbers and
+booleans (numba's JIT refuses others with a TypeError; the extension would
+misread an array of another dtype of the same size).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+import sys
+import tempfile
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build', 'cache_dir', 'describe',
+           'extension_name', 'kernel', 'njit', 'source_digest']
+
+#: The environment variable that picks the kernels, and its values.
+ENV = 'DYNGRID_KERNELS'
+MODES = ('auto', 'aot', 'jit')
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__))
+
+#: Every kernel defined so far, by its exported name (``<module>__<function>``):
+#: its Python function and signature. What :func:`build` compiles.
+KERNELS: dict[str, tuple[Callable[..., Any], str]] = {}
+
+
+def source_digest() -> int:
+    """
+    Give a digest (63 bits) of the modules that define kernels.
+
+    This module, ``sonar.py`` and every module of ``rules/``: any change to
+    one of them makes an extension built before it stale.
+    """
+    rules = os.path.join(_PACKAGE, 'rules')
+    paths = [os.path.join(_PACKAGE, 'kernels.py'), os.path.join(_PACKAGE, 'sonar.py')]
+    paths += [os.path.join(rules, name) for name in sorted(os.listdir(rules))
+              if name.endswith('.py')]
+    digest = hashlib.sha256()
+    for path in paths:
+        with open(path, 'rb') as source:
+            digest.update(os.path.relpath(path, _PACKAGE).encode() + b'\0' + source.read())
+    return int.from_bytes(digest.digest()[:8], 'little') >> 1
+
+
+def extension_name(numpy_version: str = np.__version__) -> str:
+    """Give the name of the extension module built against numpy ``numpy_version``."""
+    return f'_kernels_np{numpy_version.split(".")[0]}'
+
+
+def _extension() -> tuple[Any, str]:
+    """Give the extension module if it is built from this source (else None), and why not."""
+    names = [extension_name()]
+    if int(np.__version__.split('.')[0]) < 2:
+        names.append(extension_name('2'))        # numpy 2's loads in numpy 1 too
+    for name in names:
+        try:
+            module = importlib.import_module(f'dyngrid_ros.{name}')
+        except ImportError:
+            continue
+        if module.source_digest() != source_digest():
+            return None, (f'the compiled kernels ({os.path.basename(module.__file__)}) are '
+                          'older than their source: rebuild the package (make kernels, '
+                          'pip install, colcon build)')
+        return module, ''
+    return None, 'the package was built without its compiled kernels'
+
+
+def _mode() -> tuple[str, Any, str]:
+    # A bad setting ends the process with one line: nothing could run without kernels.
+    requested = os.environ.get(ENV) or 'auto'
+    if requested not in MODES:
+        raise SystemExit(f'dyngrid_ros: error: {ENV}={requested!r} is not allowed: expected '
+                         f'one of {", ".join(MODES)}')
+    if requested == 'jit':
+        return 'jit', None, f'{ENV}=jit'
+    module, why = _extension()
+    if module is not None:
+        return 'aot', module, ''
+    if requested == 'aot':
+        raise SystemExit(f'dyngrid_ros: error: {ENV}=aot but {why}')
+    if 'older' in why:
+        print(f'dyngrid_ros: {why}; running them with numba JIT', file=sys.stderr)
+    return 'jit', None, why
+
+
+#: ``'aot'`` or ``'jit'``: how this process runs its kernels.
+MODE, _AOT, _WHY = _mode()
+# False while build() defines the kernels: pycc compiles them, not the JIT.
+_compile_at_import = True
+
+
+def describe() -> str:
+    """Say in a few words which kernels this process runs (for the node's log)."""
+    if MODE == 'aot':
+        return f'compiled ahead of time ({_AOT.__name__})'
+    return f'numba JIT ({_WHY})'
+
+
+def cache_dir() -> str:
+    """
+    Give the directory where numba keeps the kernels it compiles (JIT).
+
+    Under ``NUMBA_CACHE_DIR`` if set, else under ``dyngrid_ros/numba`` in the
+    user's cache directory (``XDG_CACHE_HOME``, default ``~/.cache``), or the
+    temporary directory if that cannot be written; never in the package, so a
+    read-only installation works. The last part of the path is numba's
+    version and :func:`source_digest`: numba checks only the file of a
+    compiled function, not those of the functions it calls (``rules.base``'s
+    ``published_value``), so a change of any module with kernels starts a
+    fresh cache.
+    """
+    import numba
+    key = f'{numba.__version__}-{source_digest():016x}'
+    roots = [os.environ.get('NUMBA_CACHE_DIR')]
+    if not roots[0]:
+        user = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+        roots = [os.path.join(user, 'dyngrid_ros', 'numba'),
+                 os.path.join(tempfile.gettempdir(), f'dyngrid_ros-numba-{os.getuid()}')]
+    for root in roots:
+        path = os.path.join(root, key)
+        try:
+            os.makedirs(path, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(path, os.W_OK):
+            return path
+    return os.path.join(roots[-1], key)
+
+
+_numba = None
+
+
+def _jit() -> Any:
+    """Give numba, its cache pointed at :func:`cache_dir` (before any function is compiled)."""
+    global _numba
+    if _numba is None:
+        import numba
+        numba.config.CACHE_DIR = cache_dir()
+        _numba = numba
+    return _numba
+
+
+def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """
+    Decorate a per-cell function that kernels call: numba's ``njit(cache=True)``.
+
+    The function as it is when the kernels are compiled ahead of time.
+    ``options`` go to numba (``error_model='numpy'``).
+    """
+    def decorate(f: Callable[..., Any]) -> Any:
+        return f if MODE == 'aot' else _jit().njit(cache=True, **options)(f)
+    return decorate if function is None else decorate(function)
+
+
+def kernel(signature: str, **options: Any) -> Callable[[Callable[..., Any]], Any]:
+    """
+    Decorate a kernel: a loop that Python calls, with its exact numba ``signature``.
+
+    Gives the extension's compiled function when the kernels are compiled
+    ahead of time, else numba's, compiled (or loaded from the cache) now for
+    ``signature`` only. ``options`` go to numba (``error_model='numpy'``).
+    """
+    def decorate(f: Callable[..., Any]) -> Any:
+        name = f'{f.__module__.rsplit(".", 1)[-1]}__{f.__name__}'
+        if MODE == 'aot':
+            KERNELS[name] = (f, signature)
+            return getattr(_AOT, name)
+        dispatcher = _jit().njit(cache=True, **options)(f)
+        KERNELS[name] = (dispatcher, signature)
+        if _compile_at_import:
+            dispatcher.compile(signature)
+            dispatcher.disable_compile()
+        return dispatcher
+    return decorate
+
+
+def build(path: str) -> None:
+    """
+    Compile every kernel ahead of time into the extension module at ``path``.
+
+    What ``setup.py``'s ``build_ext`` runs (in a process of its own, before
+    any module with kernels is imported): numba.pycc compiles each kernel
+    for its signature, through numba's function for it, so that the
+    options (``error_model``) are the JIT's; and :func:`source_digest`, which
+    the module gives back at import.
+    """
+    global _compile_at_import
+    if MODE != 'jit' or 'dyngrid_ros.sonar' in sys.modules:
+        raise RuntimeError(f'build() needs {ENV}=jit, before any kernel is defined')
+    _compile_at_import = False
+    import dyngrid_ros.rules  # noqa: F401 (every rule's kernels)
+    import dyngrid_ros.sonar  # noqa: F401
+    from numba.core import sigutils
+    from numba.pycc import CC
+    name = os.path.basename(path).split('.')[0]
+    module = CC(name)
+    module.output_dir, module.output_file = os.path.split(path)
+    for exported, (dispatcher, signature) in sorted(KERNELS.items()):
+        args, _ = sigutils.normalize_signature(signature)
+        module.export(exported, signature)(_forward(dispatcher, len(args)))
+    namespace: dict[str, Any] = {}
+    exec(f'def source_digest():\n    return {source_digest()}\n', namespace)
+    module.export('source_digest', 'int64()')(namespace['source_digest'])
+    module.compile()
+
+
+def _forward(dispatcher: Any, n_args: int) -> Callable[..., Any]:
+    """Give a function of ``n_args`` arguments that calls ``dispatcher`` with them."""
+    args = ', '.join(f'a{i}' for i in range(n_args))
+    namespace = {'dispatcher': dispatcher}
+    exec(f'def forward({args}):\n    return dispatcher({args})\n', namespace)
+    return namespace['forward']
+
+
+if __name__ == '__main__':
+    print(f'dyngrid_ros kernels: {describe()}')
