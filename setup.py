@@ -35,7 +35,7 @@ class BuildKernels(build_ext):
 
 
 def kernel_extensions():
-    """The extension of the compiled kernels, named for the numpy it is built against."""
+    """Give the extension of the compiled kernels, named for the numpy it is built against."""
     try:
         numpy_major = version('numpy').split('.')[0]
     except PackageNotFoundError:

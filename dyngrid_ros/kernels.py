@@ -43,7 +43,7 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build', 'cache_dir', 'describe',
-           'extension_name', 'kernel', 'njit', 'source_digest']
+           'extension_name', 'kernel', 'njit', 'source_digest', 'source_files']
 
 #: The environment variable that picks the kernels, and its values.
 ENV = 'DYNGRID_KERNELS'
@@ -52,23 +52,26 @@ MODES = ('auto', 'aot', 'jit')
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
 #: Every kernel defined so far, by its exported name (``<module>__<function>``):
-#: its Python function and signature. What :func:`build` compiles.
+#: numba's function for it (JIT) or its Python function, and its signature. What
+#: :func:`build` compiles.
 KERNELS: dict[str, tuple[Callable[..., Any], str]] = {}
+
+
+def source_files() -> list[str]:
+    """Give the modules that define kernels: this one, ``sonar.py`` and every one of ``rules/``."""
+    rules = os.path.join(_PACKAGE, 'rules')
+    return [os.path.join(_PACKAGE, 'kernels.py'), os.path.join(_PACKAGE, 'sonar.py')] + [
+        os.path.join(rules, name) for name in sorted(os.listdir(rules)) if name.endswith('.py')]
 
 
 def source_digest() -> int:
     """
-    Give a digest (63 bits) of the modules that define kernels.
+    Give a digest (63 bits) of :func:`source_files`.
 
-    This module, ``sonar.py`` and every module of ``rules/``: any change to
-    one of them makes an extension built before it stale.
+    Any change to one of them makes an extension built before it stale.
     """
-    rules = os.path.join(_PACKAGE, 'rules')
-    paths = [os.path.join(_PACKAGE, 'kernels.py'), os.path.join(_PACKAGE, 'sonar.py')]
-    paths += [os.path.join(rules, name) for name in sorted(os.listdir(rules))
-              if name.endswith('.py')]
     digest = hashlib.sha256()
-    for path in paths:
+    for path in source_files():
         with open(path, 'rb') as source:
             digest.update(os.path.relpath(path, _PACKAGE).encode() + b'\0' + source.read())
     return int.from_bytes(digest.digest()[:8], 'little') >> 1
@@ -172,11 +175,15 @@ def _jit() -> Any:
     return _numba
 
 
+if MODE == 'jit':
+    _jit()
+
+
 def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
     """
-    Decorate a per-cell function that kernels call: numba's ``njit(cache=True)``.
+    Decorate a per-cell function that kernels call: numba compiles it, with its cache.
 
-    The function as it is when the kernels are compiled ahead of time.
+    The function stays as it is when the kernels are compiled ahead of time.
     ``options`` go to numba (``error_model='numpy'``).
     """
     def decorate(f: Callable[..., Any]) -> Any:

@@ -9,13 +9,14 @@ huge limits, stamps far off), as fast as this process can send them. Its
 resident memory must stay at most 150 MB all along, and it must keep
 publishing and count what it dropped.
 
-Resident memory here is the node's anonymous memory (``RssAnon``: its heap,
-its arrays, what it allocates), and it must also not grow over the flood by
-more than :data:`MAX_GROWTH_MB`. The pages of shared libraries mapped from
-files (``RssFile``) are left out of the limit: numba's LLVM alone
-(``libllvmlite.so``) keeps about 90 MB of them resident from the moment numba
-is imported, whatever the node does, clean pages that the kernel can drop and
-that every process using numba shares. ``VmRSS``, both together, is printed.
+The node runs the kernels compiled ahead of time (``DYNGRID_KERNELS=aot``:
+the test fails if the package was built without them), so numba is never
+imported: neither numba's modules nor its LLVM (``libllvmlite.so``, about 90
+MB resident from the moment numba is imported) are mapped into the process.
+Its resident memory (``VmRSS``: its heap and arrays, and the pages of the
+shared libraries it maps) must stay at most 150 MB all along, and must not
+grow over the flood by more than :data:`MAX_GROWTH_MB`. ``RssAnon`` (what
+it allocates) and ``RssFile`` (the libraries' pages) are printed.
 """
 
 from __future__ import annotations
@@ -87,10 +88,19 @@ def reading(rng: np.random.Generator, now_ns: int) -> tuple[Range, bool]:
     return msg, valid
 
 
+def numba_mapped(pid: int) -> list[str]:
+    """Give the files of numba and llvmlite that process ``pid`` maps (none: never imported)."""
+    paths = {line.split()[-1] for line in Path(f'/proc/{pid}/maps').read_text().splitlines()
+             if len(line.split()) >= 6}
+    return sorted(p for p in paths if '/numba/' in p or 'llvmlite' in p)
+
+
 def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     log = tmp_path / 'node.log'
-    with closing(Listener()) as listener, mapper_node(ros_env, log) as node:
+    env = dict(ros_env, DYNGRID_KERNELS='aot')
+    with closing(Listener()) as listener, mapper_node(env, log) as node:
         wait_node_up(listener, node, log)
+        assert numba_mapped(node.pid) == []
         sonars = [listener.node.create_publisher(Range, f'sonar_{i}',
                                                  qos_profile_sensor_data)
                   for i in range(16)]
@@ -130,12 +140,14 @@ def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
         status = listener.mapper_status()
         listener.wait_grids(2)              # still publishing after the flood
         assert node.poll() is None, 'the node stopped'
+        assert numba_mapped(node.pid) == []
     text = log.read_text()
     assert 'Traceback' not in text
+    assert 'compiled ahead of time' in text
     memory = ', '.join(f'{k} {start_mb[k]:.0f} / {peak_mb[k]:.0f}' for k in start_mb)
     print(f'node memory (MB) at the start / at most: {memory}; {valid_sent} valid and '
           f'{bad_sent} malformed readings sent in {FLOOD_S:g} s')
-    assert peak_mb['RssAnon'] <= MAX_RSS_MB, f'anonymous memory reached {peak_mb} MB'
+    assert peak_mb['VmRSS'] <= MAX_RSS_MB, f'resident memory reached {peak_mb} MB'
     growth = peak_mb['VmRSS'] - start_mb['VmRSS']
     assert growth <= MAX_GROWTH_MB, f'resident memory grew by {growth:.0f} MB'
     assert grids_during >= FLOOD_S * 2, f'only {grids_during} grids during the flood'
@@ -144,3 +156,17 @@ def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     assert applied > 1000, status
     for reason in ('nan', 'bad_fov', 'bad_limits'):
         assert dropped.get(f'dropped.{reason}', 0) > 100, status
+
+
+def test_a_node_on_numba_jit_runs_and_maps_numba(ros_env, tmp_path):
+    # The fallback, and what the check above sees when numba is imported.
+    import dyngrid_ros.rules  # noqa: F401 (numba's kernels compiled into its cache first,
+    import dyngrid_ros.sonar  # noqa: F401  so that the node only loads them)
+
+    log = tmp_path / 'node.log'
+    env = dict(ros_env, DYNGRID_KERNELS='jit')
+    with closing(Listener()) as listener, mapper_node(env, log) as node:
+        wait_node_up(listener, node, log)
+        mapped = numba_mapped(node.pid)
+    assert any('libllvmlite' in path for path in mapped), mapped
+    assert 'rule kernels numba JIT' in log.read_text()

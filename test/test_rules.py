@@ -772,7 +772,7 @@ def ahead_of_time():
     except ImportError as error:
         pytest.fail(f'no kernels compiled ahead of time ({error}): make kernels')
     assert module.source_digest() == kernels.source_digest(), (
-        f'{module.__file__} is older than the kernels\' source: make kernels')
+        f"{module.__file__} is older than the kernels' source: make kernels")
     return module
 
 
@@ -798,7 +798,7 @@ def _kernels(rule: Rule, how: str):
 
 
 def _outputs(rule: Rule) -> list[np.ndarray]:
-    """What a rule's belief loops give: its belief, and markov's rates."""
+    """Give what a rule's belief loops give: its belief, and markov's rates."""
     return [rule.belief()] + ([rule.rates()] if hasattr(rule, 'rates') else [])
 
 

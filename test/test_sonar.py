@@ -493,7 +493,7 @@ def cone_cell_by_cell(x, y, yaw, half, near, far, axis_range, max_range, resolut
 
 
 def random_cones(rng: np.random.Generator, count: int, side: int):
-    """Give ``count`` random arguments of :func:`cone_cells` (any angle, range, window, options)."""
+    """Give ``count`` random arguments of :func:`cone_cells`: any angle, range, window, options."""
     for _ in range(count):
         half = float(rng.choice([0.2618, rng.uniform(1e-4, 0.6), rng.uniform(0.6, 3.14)]))
         r = float(rng.uniform(0.05, 3.0))

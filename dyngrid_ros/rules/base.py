@@ -50,9 +50,10 @@ Writing a rule (``rules/histogramic.py`` is the shortest example):
    that the published values are that belief's, bit for bit).
 
 ``test/test_rules.py`` holds every rule's kernels, numba's and those compiled
-ahead of time, to the same functions run as plain Python (``.py_func``), and to the properties of SPEC §2–§3; a new rule
-is added to its tables (``DEFAULTS``, ``VARIANTS``). :func:`dyngrid_ros.rules.warm_up`
-compiles (or loads) a rule's kernels before the first reading.
+ahead of time, to the same functions run as plain Python (``.py_func``), and
+to the properties of SPEC §2–§3; a new rule is added to its tables
+(``DEFAULTS``, ``VARIANTS``). :func:`dyngrid_ros.rules.warm_up` runs a rule's
+kernels once before the first reading.
 """
 
 from __future__ import annotations

@@ -1,0 +1,166 @@
+"""
+How a process gets its kernels (``dyngrid_ros.kernels``): compiled ahead of time, or numba JIT.
+
+The kernels themselves are held to their plain Python and to each other in
+``test_rules.py`` and ``test_sonar.py``; here, which ones a process takes
+(``DYNGRID_KERNELS``, a missing or stale extension), and that a replay gives
+the same maps, bit for bit, either way.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+from dyngrid_ros import kernels
+import pytest
+
+PACKAGE = Path(kernels.__file__).parent
+
+#: What a process prints: its kernels, and whether numba is imported (with every kernel
+#: defined when they are compiled ahead of time; numba's would compile them all).
+PROBE = """
+import sys
+# A copy of the package only: an editable installation's finder would find the
+# source tree's extension when the copy has none.
+sys.meta_path = [f for f in sys.meta_path
+                 if not getattr(f, '__module__', '').startswith('__editable_')]
+from dyngrid_ros import kernels
+if kernels.MODE == 'aot':
+    import dyngrid_ros.rules, dyngrid_ros.sonar
+print(kernels.MODE, 'numba' in sys.modules)
+"""
+
+
+def _run(env_value: str | None, path: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env.pop(kernels.ENV, None)
+    if env_value is not None:
+        env[kernels.ENV] = env_value
+    if path is not None:
+        env['PYTHONPATH'] = str(path)
+    return subprocess.run([sys.executable, '-c', PROBE], env=env, cwd=path or PACKAGE.parent,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture
+def copy(tmp_path: Path) -> Path:
+    """Give a copy of the package with its kernels compiled ahead of time, to change."""
+    shutil.copytree(PACKAGE, tmp_path / 'dyngrid_ros',
+                    ignore=shutil.ignore_patterns('__pycache__'))
+    assert list((tmp_path / 'dyngrid_ros').glob(f'{kernels.extension_name()}.*')), (
+        'the package was built without its compiled kernels: make kernels')
+    return tmp_path
+
+
+def test_by_default_a_process_runs_the_compiled_kernels_without_numba(copy):
+    result = _run(None, copy)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ''
+    assert result.stdout.split() == ['aot', 'False']
+    jit = _run('jit', copy)
+    assert jit.returncode == 0, jit.stderr
+    assert jit.stdout.split() == ['jit', 'True']
+
+
+def test_a_change_of_a_kernels_source_falls_back_to_numba_with_one_warning(copy):
+    with open(copy / 'dyngrid_ros' / 'rules' / 'histogramic.py', 'a') as source:
+        source.write('# changed\n')
+    result = _run(None, copy)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ['jit', 'True']
+    [line] = result.stderr.splitlines()
+    assert 'older than their source' in line and 'numba JIT' in line
+    required = _run('aot', copy)
+    assert required.returncode == 1 and required.stdout == ''
+    [line] = required.stderr.splitlines()
+    assert line.startswith('dyngrid_ros: error: DYNGRID_KERNELS=aot but ')
+
+
+def test_without_the_extension_a_process_runs_numba_quietly(copy):
+    for path in (copy / 'dyngrid_ros').glob('_kernels_np*'):
+        path.unlink()
+    result = _run(None, copy)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ['jit', 'True']
+    assert result.stderr == ''
+    required = _run('aot', copy)
+    assert required.returncode == 1
+    assert 'built without its compiled kernels' in required.stderr
+
+
+def test_a_bad_setting_is_refused_in_one_line():
+    result = _run('fast')
+    assert result.returncode == 1
+    assert result.stderr.strip() == ("dyngrid_ros: error: DYNGRID_KERNELS='fast' is not "
+                                     'allowed: expected one of auto, aot, jit')
+
+
+# -- the same maps either way ---------------------------------------------------
+
+#: Every rule, and the options that take other kernels or other call sites
+#: (forgetting, markov's adaptive rates, the held arc, the axis beam, no taper).
+CONFIGS = [{'rule': rule} for rule in ('probabilistic', 'evidence', 'fuzzy', 'histogramic',
+                                       'differential', 'majority', 'markov', 'nav2')] + [
+    {'rule': 'probabilistic', 'probabilistic.decay': 0.95},
+    {'rule': 'evidence', 'evidence.decay': 0.95},
+    {'rule': 'fuzzy', 'fuzzy.decay': 0.95, 'fuzzy.union': 'max'},
+    {'rule': 'histogramic', 'histogramic.decay': 0.9},
+    {'rule': 'markov', 'markov.adaptive': True},
+    {'rule': 'differential', 'sonar.echo_hold': 0.5, 'sonar.beam': 'axis'},
+    {'rule': 'evidence', 'sonar.evidence_profile': 'uniform', 'sonar.explained_weight': 1.0},
+]
+
+REPLAY = """
+import hashlib, json, sys
+from dyngrid_ros import kernels
+from dyngrid_ros.config import MapperConfig
+from dyngrid_ros.replay import MapFrame, replay
+digests = []
+for values in json.loads(sys.argv[2]):
+    digest, n = hashlib.sha256(), 0
+    for frame in replay(sys.argv[1], MapperConfig.from_parameters(values)):
+        if isinstance(frame, MapFrame):
+            g = frame.grid
+            digest.update(repr((frame.stamp_ns, g.origin_x, g.origin_y)).encode())
+            digest.update(g.data.tobytes())
+            n += 1
+    digests.append([n, digest.hexdigest()])
+print(json.dumps([kernels.MODE, 'numba' in sys.modules, digests]))
+"""
+
+
+@pytest.mark.slow
+def test_a_replay_gives_the_same_maps_with_either_kernels(tmp_path_factory):
+    from scene_bags import scene_bag
+
+    bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    results = {}
+    for mode in ('aot', 'jit'):
+        env = dict(os.environ, DYNGRID_KERNELS=mode)
+        result = subprocess.run([sys.executable, '-c', REPLAY, str(bag), json.dumps(CONFIGS)],
+                                env=env, capture_output=True, text=True, timeout=600)
+        assert result.returncode == 0, result.stderr
+        results[mode] = json.loads(result.stdout)
+    assert results['aot'][:2] == ['aot', False]
+    assert results['jit'][:2] == ['jit', True]
+    for values, aot, jit in zip(CONFIGS, results['aot'][2], results['jit'][2], strict=True):
+        assert aot[0] > 100, values
+        assert aot == jit, values
+    # Different options, different maps: the digests see what the kernels do.
+    assert len({d for _, d in results['aot'][2]}) == len(CONFIGS)
+
+
+def test_the_digest_covers_every_module_with_kernels():
+    # An extension is stale after a change of any module whose functions it compiled.
+    import dyngrid_ros.rules  # noqa: F401
+    import dyngrid_ros.sonar  # noqa: F401
+
+    defining = {sys.modules[kernel.py_func.__module__].__file__
+                for kernel, _ in kernels.KERNELS.values()}
+    assert defining <= set(kernels.source_files())
+    assert str(PACKAGE / 'kernels.py') in kernels.source_files()
