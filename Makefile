@@ -24,7 +24,7 @@ STOCK_STAMP := $(STOCK_VENV)/.installed
 STOCK_TESTS := test/test_dependencies.py test/test_domain.py test/test_rules.py \
 	test/test_sonar.py test/test_grid.py test/test_mapper.py test/test_config.py \
 	test/test_odometry.py test/test_node.py test/test_node_help.py test/test_vfh.py \
-	test/test_avoider_node.py
+	test/test_avoider_node.py test/test_kernels.py test/test_node_memory.py
 STOCK_MARKS := (not slow or stock) and not hypothesis
 
 .PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table lint clean

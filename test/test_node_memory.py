@@ -95,6 +95,7 @@ def numba_mapped(pid: int) -> list[str]:
     return sorted(p for p in paths if '/numba/' in p or 'llvmlite' in p)
 
 
+@pytest.mark.stock
 def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     log = tmp_path / 'node.log'
     env = dict(ros_env, DYNGRID_KERNELS='aot')

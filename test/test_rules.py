@@ -802,18 +802,15 @@ def _outputs(rule: Rule) -> list[np.ndarray]:
     return [rule.belief()] + ([rule.rates()] if hasattr(rule, 'rates') else [])
 
 
-@pytest.mark.parametrize('rule', list(CELL_RULES))
-@LIGHT
-@given(data=st.data())
-def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time(rule, data):
-    # The same readings and forgetting steps through numba's kernels, through
-    # the same functions uncompiled and through the kernels compiled ahead of
-    # time (numba.pycc, setup.py): the same state, bit for bit.
-    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
-    events = data.draw(_events(), label='events')
-    jit, others = make_rule(rule, N_CELLS, values), {}
-    for how in ('plain', 'aot'):
-        others[how] = make_rule(rule, N_CELLS, values)
+def _same_every_way(rule: str, values: dict, events) -> None:
+    """
+    Apply ``events`` to ``rule`` through numba's kernels, plain Python and the compiled ones.
+
+    The same state after every event and the same belief (and rates) at the
+    end, bit for bit.
+    """
+    jit = make_rule(rule, N_CELLS, values)
+    others = {how: make_rule(rule, N_CELLS, values) for how in ('plain', 'aot')}
     for event in events:
         _apply(jit, [event])
         for how, other in others.items():
@@ -826,6 +823,38 @@ def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time(rule,
         with _kernels(other, how):
             for a, b in zip(_outputs(jit), _outputs(other), strict=True):
                 np.testing.assert_array_equal(a, b, err_msg=how)
+
+
+@pytest.mark.parametrize('rule', list(CELL_RULES))
+@LIGHT
+@given(data=st.data())
+def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time(rule, data):
+    # The same readings and forgetting steps through numba's kernels, through
+    # the same functions uncompiled and through the kernels compiled ahead of
+    # time (numba.pycc, setup.py): the same state, bit for bit.
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    _same_every_way(rule, values, data.draw(_events(), label='events'))
+
+
+@pytest.mark.parametrize('rule', list(CELL_RULES))
+def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time_seeded(rule):
+    # The same on seeded random readings, every variant (what the stock
+    # profile, which runs no Hypothesis, checks of its numba and its build).
+    rng = np.random.default_rng(3)
+    for values in VARIANTS[rule]:
+        events = []
+        for _ in range(60):
+            if rng.random() < 0.2:
+                events.append(None)
+                continue
+            cells = rng.permutation(N_CELLS)[:rng.integers(1, N_CELLS + 1)].astype(np.intp)
+            if rng.random() < 0.5:
+                obs = float(rng.choice([-1.0, 1.0]))
+            else:
+                obs = rng.uniform(-1.0, 1.0, len(cells))
+                obs[np.abs(obs) < 1e-3] = 0.5
+            events.append((cells, obs))
+        _same_every_way(rule, values, events)
 
 
 def test_plain_python_is_not_compiled():
