@@ -29,7 +29,7 @@ COLCON = Path(sys.executable).parent / 'colcon'
 #: What a source checkout holds besides the package itself.
 _NOT_PACKAGE = shutil.ignore_patterns(
     '.git', '.venv', '.venv-stock', 'venv', 'build', 'install', 'log', 'out', '.pytest_cache',
-    '.hypothesis', '__pycache__', '*.egg-info', '*.pyc', 'test')
+    '.hypothesis', '__pycache__', '*.egg-info', '*.pyc', 'test', '*.so')
 
 
 def _sourced_env(workspace: Path, env: dict[str, str]) -> dict[str, str]:
@@ -94,4 +94,7 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
     finally:
         stop(proc)
         listener.close()
+    # The build compiled the kernels ahead of time, and the installed node runs them.
+    assert list((Path(module).parent).glob('_kernels_np*.so'))
     assert 'rule majority' in log.read_text()
+    assert 'rule kernels compiled ahead of time' in log.read_text()
