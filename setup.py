@@ -23,6 +23,8 @@ class BuildKernels(build_ext):
     def build_extension(self, ext):
         path = os.path.abspath(self.get_ext_fullpath(ext.name))
         os.makedirs(os.path.dirname(path), exist_ok=True)
+        if os.path.exists(path):
+            os.remove(path)             # a failed build must not leave an older one
         env = dict(os.environ, DYNGRID_KERNELS='jit',
                    PYTHONPATH=os.pathsep.join([HERE, os.environ.get('PYTHONPATH', '')]))
         code = 'import sys; from dyngrid_ros.kernels import build; build(sys.argv[1])'
@@ -30,7 +32,8 @@ class BuildKernels(build_ext):
                                 capture_output=True, text=True)
         if result.returncode != 0 or not os.path.exists(path):
             lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
-            print(f'dyngrid_ros: kernels not compiled ahead of time ({lines[-1]}); '
+            errors = [line for line in lines if line.split(':')[0].endswith(('Error', 'Exception'))]
+            print(f'dyngrid_ros: kernels not compiled ahead of time ({(errors or lines)[-1]}); '
                   'the package runs them with numba JIT', file=sys.stderr)
 
 

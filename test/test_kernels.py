@@ -15,6 +15,7 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+import zipfile
 
 from dyngrid_ros import kernels
 import pytest
@@ -164,3 +165,27 @@ def test_the_digest_covers_every_module_with_kernels():
                 for kernel, _ in kernels.KERNELS.values()}
     assert defining <= set(kernels.source_files())
     assert str(PACKAGE / 'kernels.py') in kernels.source_files()
+
+
+@pytest.mark.slow
+def test_without_a_c_compiler_the_package_builds_without_its_compiled_kernels(tmp_path):
+    # setup.py says so in one line and the wheel has no extension: the
+    # package then runs numba JIT (test_without_the_extension_...).
+    source = tmp_path / 'src'
+    shutil.copytree(PACKAGE.parent, source, ignore=shutil.ignore_patterns(
+        '.git', '.venv*', 'build', 'install', 'log', 'out', '.pytest_cache', '.hypothesis',
+        '__pycache__', '*.egg-info', '*.so', 'test'))
+    env = dict(os.environ, CC=str(tmp_path / 'no-such-cc'))
+    result = subprocess.run(
+        [sys.executable, '-m', 'pip', 'wheel', '-v', '--no-deps', '--no-build-isolation',
+         '-w', str(tmp_path / 'wheel'), str(source)],
+        env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    notices = [line.strip() for line in (result.stdout + result.stderr).splitlines()
+               if 'kernels not compiled ahead of time' in line]
+    assert len(notices) == 1 and notices[0].endswith('the package runs them with numba JIT')
+    [wheel] = (tmp_path / 'wheel').glob('*.whl')
+    with zipfile.ZipFile(wheel) as archive:
+        names = archive.namelist()
+    assert 'dyngrid_ros/kernels.py' in names
+    assert not [name for name in names if name.endswith('.so')]
