@@ -32,7 +32,8 @@ class BuildKernels(build_ext):
                                 capture_output=True, text=True)
         if result.returncode != 0 or not os.path.exists(path):
             lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
-            errors = [line for line in lines if line.split(':')[0].endswith(('Error', 'Exception'))]
+            errors = [line for line in lines
+                      if line.split(':')[0].endswith(('Error', 'Exception'))]
             print(f'dyngrid_ros: kernels not compiled ahead of time ({(errors or lines)[-1]}); '
                   'the package runs them with numba JIT', file=sys.stderr)
 

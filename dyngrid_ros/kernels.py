@@ -18,9 +18,9 @@ ways to compile it:
   module is imported and keeps the code in its cache (:func:`cache_dir`).
 
 ``DYNGRID_KERNELS`` picks: ``auto`` (the default) takes the extension when
-it was built from this very source (a digest of the modules that define
-kernels is compiled into it, :func:`source_digest`), else numba, with a
-one-line warning if the extension is there but stale; ``aot`` requires the
+it was built from this very source for this processor (a digest of both is
+compiled into it, :func:`build_digest`), else numba, with a one-line
+warning if the extension is there but stale; ``aot`` requires the
 extension; ``jit`` takes numba. :data:`MODE` says which one this process
 uses. A bad value, or ``aot`` without a current extension, ends the process
 with one line (SystemExit) when this module is imported.
@@ -42,8 +42,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build', 'cache_dir', 'describe',
-           'extension_name', 'kernel', 'njit', 'source_digest', 'source_files']
+__all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build', 'build_digest', 'cache_dir', 'describe',
+           'extension_name', 'kernel', 'njit', 'processor', 'source_files']
 
 #: The environment variable that picks the kernels, and its values.
 ENV = 'DYNGRID_KERNELS'
@@ -64,13 +64,23 @@ def source_files() -> list[str]:
         os.path.join(rules, name) for name in sorted(os.listdir(rules)) if name.endswith('.py')]
 
 
-def source_digest() -> int:
-    """
-    Give a digest (63 bits) of :func:`source_files`.
+def processor() -> str:
+    """Give the processor's features (``flags`` of ``/proc/cpuinfo``), '' where unknown."""
+    try:
+        with open('/proc/cpuinfo') as info:
+            return next((line for line in info if line.startswith('flags')), '').strip()
+    except OSError:
+        return ''
 
-    Any change to one of them makes an extension built before it stale.
+
+def build_digest() -> int:
     """
-    digest = hashlib.sha256()
+    Give a digest (63 bits) of :func:`source_files` and of the :func:`processor`.
+
+    Any change to one of the files makes an extension built before it stale;
+    so does another processor, since :func:`build` compiles for this one's.
+    """
+    digest = hashlib.sha256(processor().encode())
     for path in source_files():
         with open(path, 'rb') as source:
             digest.update(os.path.relpath(path, _PACKAGE).encode() + b'\0' + source.read())
@@ -92,10 +102,10 @@ def _extension() -> tuple[Any, str]:
             module = importlib.import_module(f'dyngrid_ros.{name}')
         except ImportError:
             continue
-        if module.source_digest() != source_digest():
+        if module.build_digest() != build_digest():
             return None, (f'the compiled kernels ({os.path.basename(module.__file__)}) are '
-                          'older than their source: rebuild the package (make kernels, '
-                          'pip install, colcon build)')
+                          'older than their source or built on another processor: rebuild '
+                          'the package (make kernels, pip install, colcon build)')
         return module, ''
     return None, 'the package was built without its compiled kernels'
 
@@ -139,13 +149,13 @@ def cache_dir() -> str:
     user's cache directory (``XDG_CACHE_HOME``, default ``~/.cache``), or the
     temporary directory if that cannot be written; never in the package, so a
     read-only installation works. The last part of the path is numba's
-    version and :func:`source_digest`: numba checks only the file of a
+    version and :func:`build_digest`: numba checks only the file of a
     compiled function, not those of the functions it calls (``rules.base``'s
     ``published_value``), so a change of any module with kernels starts a
     fresh cache.
     """
     import numba
-    key = f'{numba.__version__}-{source_digest():016x}'
+    key = f'{numba.__version__}-{build_digest():016x}'
     roots = [os.environ.get('NUMBA_CACHE_DIR')]
     if not roots[0]:
         user = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
@@ -220,8 +230,8 @@ def build(path: str) -> None:
     What ``setup.py``'s ``build_ext`` runs (in a process of its own, before
     any module with kernels is imported): numba.pycc compiles each kernel
     for its signature, through numba's function for it, so that the
-    options (``error_model``) are the JIT's; and :func:`source_digest`, which
-    the module gives back at import.
+    options (``error_model``) are the JIT's, for this processor; and
+    :func:`build_digest`, which the module gives back at import.
     """
     global _compile_at_import
     if MODE != 'jit' or 'dyngrid_ros.sonar' in sys.modules:
@@ -234,12 +244,15 @@ def build(path: str) -> None:
     name = os.path.basename(path).split('.')[0]
     module = CC(name)
     module.output_dir, module.output_file = os.path.split(path)
+    # This processor's instructions, as numba's JIT has them (the generic x86-64 of
+    # pycc's default takes 1.7 times as long for the cone); build_digest covers it.
+    module.target_cpu = 'host'
     for exported, (dispatcher, signature) in sorted(KERNELS.items()):
         args, _ = sigutils.normalize_signature(signature)
         module.export(exported, signature)(_forward(dispatcher, len(args)))
     namespace: dict[str, Any] = {}
-    exec(f'def source_digest():\n    return {source_digest()}\n', namespace)
-    module.export('source_digest', 'int64()')(namespace['source_digest'])
+    exec(f'def build_digest():\n    return {build_digest()}\n', namespace)
+    module.export('build_digest', 'int64()')(namespace['build_digest'])
     module.compile()
 
 

@@ -771,8 +771,8 @@ def ahead_of_time():
         module = importlib.import_module(name)
     except ImportError as error:
         pytest.fail(f'no kernels compiled ahead of time ({error}): make kernels')
-    assert module.source_digest() == kernels.source_digest(), (
-        f"{module.__file__} is older than the kernels' source: make kernels")
+    assert module.build_digest() == kernels.build_digest(), (
+        f'{module.__file__} is stale (another source or processor): make kernels')
     return module
 
 
@@ -874,7 +874,7 @@ def test_every_kernel_is_compiled_ahead_of_time_for_its_signature():
     from numba.core import sigutils
 
     module = ahead_of_time()
-    names = {n for n in dir(module) if not n.startswith('_')} - {'source_digest'}
+    names = {n for n in dir(module) if not n.startswith('_')} - {'build_digest'}
     assert names == set(kernels.KERNELS)
     for name, (kernel, signature) in kernels.KERNELS.items():
         args, _ = sigutils.normalize_signature(signature)
