@@ -22,6 +22,9 @@
   <depend>rcl_interfaces</depend>
   <depend>builtin_interfaces</depend>
   <depend>rosgraph_msgs</depend>
+  <!-- setup.py compiles the kernels ahead of time with numba.pycc and the C compiler
+       (without them the package builds all the same and runs them with numba's JIT). -->
+  <build_depend>python3-numba</build_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
