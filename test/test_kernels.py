@@ -94,6 +94,20 @@ def test_without_the_extension_a_process_runs_numba_quietly(copy):
     assert 'built without its compiled kernels' in required.stderr
 
 
+def test_numpy_1_takes_the_build_against_numpy_2_when_it_has_none_of_its_own(copy):
+    # What an isolated `pip install .` gives on a numpy 1 machine (its build
+    # environment has numpy 2): numpy 2's extension loads in numpy 1 too.
+    if not kernels.extension_name().endswith('1'):
+        pytest.skip('numpy 2 does not load an extension built against numpy 1')
+    if not list(PACKAGE.glob(f'{kernels.extension_name("2")}.*')):
+        pytest.skip("no extension built against numpy 2 here (the main profile's)")
+    for path in (copy / 'dyngrid_ros').glob(f'{kernels.extension_name()}.*'):
+        path.unlink()
+    result = _run(None, copy)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ['aot', 'False']
+
+
 def test_a_bad_setting_is_refused_in_one_line():
     result = _run('fast')
     assert result.returncode == 1
