@@ -92,8 +92,12 @@ def extension_name(numpy_version: str = np.__version__) -> str:
     return f'_kernels_np{numpy_version.split(".")[0]}'
 
 
-def _extension() -> tuple[Any, str]:
-    """Give the extension module if it is built from this source (else None), and why not."""
+def _extension() -> tuple[Any, str, bool]:
+    """
+    Give the extension module if it was built from this source for this processor.
+
+    Else None and why not, and whether it is there but stale.
+    """
     names = [extension_name()]
     if int(np.__version__.split('.')[0]) < 2:
         names.append(extension_name('2'))        # numpy 2's loads in numpy 1 too
@@ -105,9 +109,9 @@ def _extension() -> tuple[Any, str]:
         if module.build_digest() != build_digest():
             return None, (f'the compiled kernels ({os.path.basename(module.__file__)}) are '
                           'older than their source or built on another processor: rebuild '
-                          'the package (make kernels, pip install, colcon build)')
-        return module, ''
-    return None, 'the package was built without its compiled kernels'
+                          'the package (make kernels, pip install, colcon build)'), True
+        return module, '', False
+    return None, 'the package was built without its compiled kernels', False
 
 
 def _mode() -> tuple[str, Any, str]:
@@ -118,12 +122,12 @@ def _mode() -> tuple[str, Any, str]:
                          f'one of {", ".join(MODES)}')
     if requested == 'jit':
         return 'jit', None, f'{ENV}=jit'
-    module, why = _extension()
+    module, why, stale = _extension()
     if module is not None:
         return 'aot', module, ''
     if requested == 'aot':
         raise SystemExit(f'dyngrid_ros: error: {ENV}=aot but {why}')
-    if 'older' in why:
+    if stale:
         print(f'dyngrid_ros: {why}; running them with numba JIT', file=sys.stderr)
     return 'jit', None, why
 
