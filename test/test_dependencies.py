@@ -128,7 +128,8 @@ def _requirements() -> tuple[dict[str, str], dict[str, set[str]]]:
     for line in importlib.metadata.requires('dyngrid_ros') or []:
         spec, _, marker = line.partition(';')
         name = re.match(r'[A-Za-z0-9_.-]+', spec.strip()).group(0).lower()
-        extra = re.search(r'extra\s*==\s*"([^"]+)"', marker)
+        # Quoted either way: setuptools 65 (the stock profile's build) writes 'test'.
+        extra = re.search(r'extra\s*==\s*["\']([^"\']+)["\']', marker)
         if extra:
             extras.setdefault(extra.group(1), set()).add(name)
         else:
