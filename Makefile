@@ -37,15 +37,17 @@ setup: $(STAMP)
 
 setup-stock: $(STOCK_STAMP)
 
-# The package is built with the venv's own numba and numpy (--no-build-isolation): its
-# kernels are compiled ahead of time against them (setup.py; about 30 s). The last line
-# says which kernels the package runs.
+# Install the package editable into the venv whose bin is $(1), built with that venv's own
+# numba and numpy (--no-build-isolation): its kernels are compiled ahead of time against
+# them (setup.py; about 30 s). The last line says which kernels the package runs.
+install_package = $(1)/pip install --quiet --no-build-isolation --no-deps -e . && \
+	$(1)/python -m dyngrid_ros.kernels
+
 $(STAMP): requirements.txt requirements-ros.txt setup.py pyproject.toml package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -r requirements-ros.txt -r requirements.txt
-	$(BIN)/pip install --quiet --no-build-isolation --no-deps -e .
-	$(BIN)/python -m dyngrid_ros.kernels
+	$(call install_package,$(BIN))
 	touch $(STAMP)
 
 # pip check: the ROS wheels and setup.py's install_requires accept these versions.
@@ -55,16 +57,13 @@ $(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py pyproject.t
 	rm -rf $(STOCK_VENV)
 	$(PYTHON) -m venv $(STOCK_VENV)
 	$(STOCK_BIN)/pip install --quiet --no-compile -r requirements-ros.txt -r requirements-stock.txt
-	$(STOCK_BIN)/pip install --quiet --no-build-isolation --no-deps -e .
-	$(STOCK_BIN)/python -m dyngrid_ros.kernels
+	$(call install_package,$(STOCK_BIN))
 	$(STOCK_BIN)/pip check
 	touch $(STOCK_STAMP)
 
 kernels: $(STAMP) $(STOCK_STAMP)
-	$(BIN)/pip install --quiet --no-build-isolation --no-deps -e .
-	$(BIN)/python -m dyngrid_ros.kernels
-	$(STOCK_BIN)/pip install --quiet --no-build-isolation --no-deps -e .
-	$(STOCK_BIN)/python -m dyngrid_ros.kernels
+	$(call install_package,$(BIN))
+	$(call install_package,$(STOCK_BIN))
 
 # Both runs, whatever the first gives (the whole suite's summary last); fails if either fails.
 test: $(STAMP) $(STOCK_STAMP)

@@ -407,8 +407,7 @@ class SonarModel:
 
     Positions given to :meth:`footprint` are in metres from the corner of cell
     (0, 0); flat index = row * width + column, row 0 at the lowest y. A model
-    compiles (or loads from numba's cache) its kernels when it is made, so the
-    first reading is not late.
+    calls its kernels once when it is made, so the first reading is not late.
 
     :ivar params: The :class:`SonarParams`.
     :ivar resolution: Metres per cell.
@@ -432,8 +431,9 @@ class SonarModel:
         p = self.params
         self._options = (p.beam == 'axis', p.evidence_profile == 'tapered',
                          float(p.arc_fraction), float(p.clear_fraction), float(p.clear_edge))
-        # Compile or load the kernels now (explain_arc too, which only an echo with the
-        # map's values calls), so that the first reading is not late.
+        # Call the kernels once now (explain_arc too, which only an echo with the map's
+        # values calls): numba's first call of a kernel compiled at import still takes
+        # about 10 ms, which the first reading must not pay.
         self.observations(0.0, 0.0, 0.0, self.resolution, 0.5, max_range=1.0,
                           shown=np.full(self.width * self.height, -1, np.int8))
 
