@@ -81,7 +81,8 @@ class AvoiderParams(ParamSet):
 
 #: The ``goal`` parameter: unset (or ``[]``) for none, else ``[x, y]`` in ``map_frame``.
 GOAL = ParamInfo(FLOAT_LIST, [], ParamSpec(
-    'goal [x, y] in map_frame (m); unset or [] for none (goal_pose sets one too)'))
+    'goal [x, y] in map_frame (m); unset for none, [] clears it at run time (goal_pose sets '
+    'one too)'))
 
 #: Every node parameter: name -> (type, default, spec), in declaration order.
 AVOIDER_PARAMETERS: dict[str, ParamInfo] = {

@@ -27,9 +27,10 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
+import yaml
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
-           'missing_params_file', 'parameter_lines', 'plain', 'refusal', 'ros_type',
+           'empty_lists', 'missing_params_file', 'parameter_lines', 'plain', 'refusal', 'ros_type',
            'ros_value', 'run_node', 'stamp_seconds', 'WarningThrottle']
 
 
@@ -207,6 +208,43 @@ def missing_params_file(args: Sequence[str]) -> str | None:
     return None
 
 
+def _empty_in(section: Any, prefix: str = '') -> list[str]:
+    if not isinstance(section, dict):
+        return []
+    names = []
+    for key, value in section.items():
+        if isinstance(value, dict):
+            names += _empty_in(value, f'{prefix}{key}.')
+        elif value == []:
+            names.append(f'{prefix}{key}')
+    return names
+
+
+def empty_lists(args: Sequence[str]) -> list[str]:
+    """
+    Name the parameters given as ``[]`` (``-p NAME:=[]`` or in a ``--params-file``).
+
+    rcl gives an empty list no type, and rclpy cannot declare it: the node
+    would stop with a traceback that names no parameter.
+    """
+    names = []
+    for flag, value in zip(args, args[1:]):
+        if flag in ('-p', '--param'):
+            name, sep, text = value.partition(':=')
+            if sep and text.strip() == '[]':
+                names.append(name)
+        elif flag == '--params-file':
+            try:
+                with open(value, encoding='utf-8') as f:
+                    nodes = yaml.safe_load(f)
+            except (OSError, yaml.YAMLError):
+                continue
+            for section in (nodes.values() if isinstance(nodes, dict) else ()):
+                if isinstance(section, dict):
+                    names += _empty_in(section.get('ros__parameters'))
+    return names
+
+
 def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
              args: Sequence[str] | None = None) -> int:
     """
@@ -240,6 +278,16 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
         node = make_node()
     except (StartupError, ParameterException) as error:
         print(f'{name}: error: {str(error).splitlines()[0]}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except ValueError as error:
+        # rclpy declaring what was given: an empty list has no type.
+        empty = empty_lists(list(sys.argv if args is None else args))
+        if 'PARAMETER_NOT_SET' not in str(error) or not empty:
+            raise
+        print(f'{name}: error: {empty[0]}=[] cannot be given at start-up (ROS cannot tell '
+              f'the type of an empty list): leave {empty[0]} out for its default',
+              file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     try:

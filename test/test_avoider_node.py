@@ -411,6 +411,24 @@ def test_bad_start_up_parameter_exits_2(ros_env):
         'in [0.0, 5.0]']
 
 
+@slow
+@pytest.mark.parametrize('given', ['-p', '--params-file'])
+def test_empty_goal_at_start_up_exits_2_naming_it(given, ros_env, tmp_path):
+    # rcl gives [] no type: rclpy's own error was a traceback naming no parameter.
+    if given == '--params-file':
+        path = tmp_path / 'goal.yaml'
+        path.write_text('dyngrid_avoider:\n  ros__parameters:\n    goal: []\n')
+        args = ['--params-file', str(path)]
+    else:
+        args = ['-p', 'goal:=[]']
+    done = subprocess.run(command('avoider') + ['--ros-args'] + args,
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        'dyngrid_avoider: error: goal=[] cannot be given at start-up (ROS cannot tell the '
+        'type of an empty list): leave goal out for its default']
+
+
 def test_params_file_holds_every_parameter_at_its_default():
     from dyngrid_ros.config import load_params_file
 

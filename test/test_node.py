@@ -592,6 +592,8 @@ def test_namespace(ros_env, tmp_path):
 @pytest.mark.parametrize('param, words', [
     ('rule:=bogus', ['rule', 'bogus', 'majority']),
     ('majority.noise_th:=20', ['majority.noise_th', '20', 'saturation_th']),
+    # rcl gives [] no type: rclpy's own error named no parameter.
+    ('sensor_x:=[]', ['sensor_x=[]', 'leave sensor_x out']),
 ])
 def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
     result = subprocess.run(
