@@ -270,6 +270,29 @@ def test_existing_outputs_are_refused_unless_overwrite(capsys, tmp_path, tmp_pat
     assert (out / 'metadata.yaml').exists() and _leftovers(tmp_path) == []
 
 
+def test_side_outputs_in_a_new_directory_or_one_that_cannot_be_had(capsys, tmp_path,
+                                                                  tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'a'),
+                          '--metrics', str(tmp_path / 'new' / 'm.json'),
+                          '--render', str(tmp_path / 'pictures' / 'r.png'))
+    assert status == 0, err            # made as the output bag's directory is
+    assert (tmp_path / 'new' / 'm.json').exists() and (tmp_path / 'pictures' / 'r.png').exists()
+    (tmp_path / 'file').write_text('not a directory')
+    long_name = 'm' * 250 + '.json'    # a valid name, too long for its temporary name
+    for option, target, words in (
+            ('--metrics', tmp_path / 'file' / 'm.json', ['--metrics', 'file', 'directory']),
+            ('--render', tmp_path / 'file' / 'r.gif', ['--render', 'file', 'directory']),
+            ('--metrics', tmp_path / long_name, ['cannot write', long_name])):
+        status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'b'),
+                              option, str(target))
+        lines = err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, err
+        assert lines[0].startswith('dyngrid process: error: ')
+        assert all(w in lines[0] for w in words), lines[0]
+        assert not (tmp_path / 'b').exists() and _leftovers(tmp_path) == []
+
+
 def test_an_interrupt_leaves_nothing_behind(tmp_path, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'arrive_leave')
     calls = []

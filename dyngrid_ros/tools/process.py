@@ -16,7 +16,7 @@ error or Ctrl-C leaves nothing behind.
 from __future__ import annotations
 
 import argparse
-from contextlib import ExitStack
+from contextlib import ExitStack, suppress
 from dataclasses import replace
 import json
 import math
@@ -367,6 +367,13 @@ def _check_output(path: str | None, suffixes: Sequence[str], what: str,
         raise BagError(f'{what} {path} must end in {" or ".join(suffixes)}')
     if target.exists() and not overwrite:
         raise BagError(f'output {path} exists already (use --overwrite)')
+    # Made now, as the output bag's is: not after the whole bag is replayed.
+    parent = target.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise BagError(f'{what} {path}: cannot create its directory {parent}: '
+                       f'{error.strerror or error}') from None
     return target
 
 
@@ -487,25 +494,29 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
                 result['clouds'] = clouds
             # Write the side outputs under temporary names while the bag is
             # still uncommitted: a failure here leaves no bag either.
-            if metrics_path is not None:
-                tmp = metrics_path.with_name(f'.{metrics_path.name}.partial-{os.getpid()}')
-                temps.append((tmp, metrics_path))
-                summary = dict(result, rule=config.rule, bag=str(bag))
-                tmp.write_text(json.dumps(summary, indent=2) + '\n')
-            if render_path is not None:
-                tmp = render_path.with_name(
-                    f'.{render_path.stem}.partial-{os.getpid()}{render_path.suffix}')
-                temps.append((tmp, render_path))
-                title = f'{config.rule} map'
-                if gif:
-                    render_gif(tmp, recorder.snapshots, title=title)
-                else:
-                    render_png(tmp, recorder.final(), title=title)
+            try:
+                if metrics_path is not None:
+                    tmp = metrics_path.with_name(f'.{metrics_path.name}.partial-{os.getpid()}')
+                    temps.append((tmp, metrics_path))
+                    summary = dict(result, rule=config.rule, bag=str(bag))
+                    tmp.write_text(json.dumps(summary, indent=2) + '\n')
+                if render_path is not None:
+                    tmp = render_path.with_name(
+                        f'.{render_path.stem}.partial-{os.getpid()}{render_path.suffix}')
+                    temps.append((tmp, render_path))
+                    title = f'{config.rule} map'
+                    if gif:
+                        render_gif(tmp, recorder.snapshots, title=title)
+                    else:
+                        render_png(tmp, recorder.final(), title=title)
+            except OSError as error:
+                raise BagError(f'cannot write {temps[-1][1]}: {error.strerror or error}'
+                               ) from None
         for tmp, final in temps:
             os.replace(tmp, final)
     finally:
         for tmp, _ in temps:
-            if tmp.exists():
+            with suppress(OSError):  # never written, or cannot be
                 tmp.unlink()
     return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
             'odometry': {k: mapper.counts[k] for k in ODOM_OUTCOMES if mapper.counts[k]},
