@@ -111,6 +111,27 @@ def test_compare_table_and_plot(capsys, tmp_path, tmp_path_factory):
     assert status == 2 and 'nope' in err and len(err.strip().splitlines()) == 1
 
 
+def test_compare_outputs_that_cannot_be_written_are_one_line(capsys, tmp_path,
+                                                             tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    (tmp_path / 'file').write_text('not a directory')
+    long_name = 'c' * 250 + '.json'    # a valid name, too long for its temporary name
+    for option, target, words in (
+            ('--json', tmp_path / 'file' / 'c.json', ['--json', 'file', 'directory']),
+            ('--plot', tmp_path / 'file' / 'c.png', ['--plot', 'file', 'directory']),
+            ('--json', tmp_path / long_name, ['cannot write', long_name])):
+        status, _, err = _run(capsys, 'compare', str(bag), '--rules', 'majority', option,
+                              str(target))
+        lines = err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, err
+        assert lines[0].startswith('dyngrid compare: error: ')
+        assert all(w in lines[0] for w in words), lines[0]
+    assert _leftovers(tmp_path) == []
+    status, _, err = _run(capsys, 'compare', str(bag), '--rules', 'majority', '--json',
+                          str(tmp_path / 'new' / 'c.json'))
+    assert status == 0 and (tmp_path / 'new' / 'c.json').exists(), err
+
+
 def test_compare_by_kind_of_event(capsys, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'corridor')
     status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'markov,majority')

@@ -306,18 +306,45 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def _output_directory(option: str, path: str | None) -> None:
+    """Make the directory of an output now, not after every rule has run."""
+    if path is None or path == '-':
+        return
+    parent = Path(path).absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise BagError(f'{option} {path}: cannot create its directory {parent}: '
+                       f'{error.strerror or error}') from None
+
+
 def run(args: argparse.Namespace) -> int:
     rules = parse_rules(args.rules)
     if args.plot and Path(args.plot).suffix.lower() != '.png':
         raise ParamError(f'--plot {args.plot} must end in .png')
     try:
+        _output_directory('--json', args.json)
+        _output_directory('--plot', args.plot)
         results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
                           truth_topic=args.truth_topic, sonar=cloud_options(args),
                           require_truth=bool(args.plot))
+        _report(args, results)
     except BagError as error:
         print(f'dyngrid compare: error: {error}', file=sys.stderr)
         return 1
+    return 0
+
+
+def _save(path: str, save: Callable[[], Any]) -> None:
+    """Write one output: a failure is one line naming it."""
+    try:
+        save()
+    except OSError as error:
+        raise BagError(f'cannot write {path}: {error.strerror or error}') from None
+
+
+def _report(args: argparse.Namespace, results: dict[str, Any]) -> None:
     data = results_json(args.bag, results)
     path_only = all(isinstance(m, PathMetrics) for m in results.values())
     if args.json == '-':
@@ -327,7 +354,7 @@ def run(args: argparse.Namespace) -> int:
               f'occupied under the robot, on its last 2 s of path, among known cells)')
         print(format_path_table(results))
         if args.json:
-            write_json(args.json, data)
+            _save(args.json, lambda: write_json(args.json, data))
             print(f'{args.json}: written')
     else:
         print(f'{args.bag}: scene metrics per rule (latencies in s; never/events)')
@@ -337,10 +364,9 @@ def run(args: argparse.Namespace) -> int:
             print('\nscene TSO/TSH per kind of event: median s (never/events)')
             print(by_kind)
         if args.json:
-            write_json(args.json, data)
+            _save(args.json, lambda: write_json(args.json, data))
             print(f'{args.json}: written')
     if args.plot:
-        plot_comparison(args.plot, results, title=str(args.bag))
+        _save(args.plot, lambda: plot_comparison(args.plot, results, title=str(args.bag)))
         if args.json != '-':
             print(f'{args.plot}: written')
-    return 0
