@@ -274,3 +274,17 @@ def test_cli_render_draws_the_first_run(tmp_path, capsys) -> None:
     from PIL import Image
     with Image.open(gif) as image:
         assert image.n_frames == 4              # one every 0.5 s of the 2 s
+
+
+def test_cli_render_where_it_cannot_be_written_is_one_line(tmp_path, capsys) -> None:
+    (tmp_path / 'file').write_text('not a directory')
+    long_name = 'r' * 250 + '.gif'      # a valid name, too long for its temporary name
+    for target, words in ((tmp_path / 'file' / 'run.gif', ['--render', 'directory']),
+                          (tmp_path / long_name, ['cannot write', long_name])):
+        status = main(['drive', '--scene', 'open', '--rule', GROUND_TRUTH, '--duration', '1',
+                       '--render', str(target)])
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, lines
+        assert lines[0].startswith('dyngrid drive: error: ')
+        assert all(w in lines[0] for w in words), lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['file']

@@ -41,7 +41,7 @@ from dyngrid_ros.rosaria import CloudOptions
 from dyngrid_ros.rules import RULES
 from dyngrid_ros.sim.event_kinds import EventKinds, KINDS, OTHER
 from dyngrid_ros.tools.process import (add_config_arguments, build_config, cloud_options,
-                                       sonar_plan)
+                                       make_output_directory, sonar_plan)
 
 __all__ = ['compare', 'format_kinds_table', 'format_table', 'parse_rules', 'plot_comparison',
            'register', 'run']
@@ -306,25 +306,14 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-def _output_directory(option: str, path: str | None) -> None:
-    """Make the directory of an output now, not after every rule has run."""
-    if path is None or path == '-':
-        return
-    parent = Path(path).absolute().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise BagError(f'{option} {path}: cannot create its directory {parent}: '
-                       f'{error.strerror or error}') from None
-
-
 def run(args: argparse.Namespace) -> int:
     rules = parse_rules(args.rules)
     if args.plot and Path(args.plot).suffix.lower() != '.png':
         raise ParamError(f'--plot {args.plot} must end in .png')
     try:
-        _output_directory('--json', args.json)
-        _output_directory('--plot', args.plot)
+        for option, path in (('--json', args.json), ('--plot', args.plot)):
+            if path not in (None, '-'):
+                make_output_directory(option, path)
         results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
                           truth_topic=args.truth_topic, sonar=cloud_options(args),

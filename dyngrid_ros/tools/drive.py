@@ -19,12 +19,13 @@ import textwrap
 import time
 from typing import Any, Sequence
 
+from dyngrid_ros.bagio import BagError
 from dyngrid_ros.drive import DriveResult, GROUND_TRUTH, run_drive, summarize
 from dyngrid_ros.rules import RULES
 from dyngrid_ros.sim.drive_scenes import DRIVE_SCENES
 from dyngrid_ros.sim.stepper import RobotParams
 from dyngrid_ros.tools import argtypes
-from dyngrid_ros.tools.process import build_config, parse_param
+from dyngrid_ros.tools.process import build_config, make_output_directory, parse_param
 
 __all__ = ['main', 'register', 'report', 'rule_names', 'run', 'seed_count', 'table', 'targets']
 
@@ -112,6 +113,12 @@ def run(args: argparse.Namespace) -> int:
     config = build_config(params=mapper_params)
     robot = RobotParams.from_mapping(robot_values)
     planner = _planner_factory(vfh)
+    if args.render:
+        try:
+            make_output_directory('--render', args.render)
+        except BagError as error:
+            print(f'dyngrid drive: error: {error}', file=sys.stderr)
+            return 1
     scenes = list(DRIVE_SCENES) if args.scene == 'all' else [args.scene]
     rules = rule_names() if args.rule == 'all' else [args.rule]
     seeds = range(args.seed, args.seed + args.seeds)
@@ -144,8 +151,13 @@ def run(args: argparse.Namespace) -> int:
     if frames:
         from dyngrid_ros.render import render_gif
         first = results[0]
-        render_gif(args.render, frames,
-                   title=f'{first.scene}: {first.rule} map (seed {first.seed})')
+        try:
+            render_gif(args.render, frames,
+                       title=f'{first.scene}: {first.rule} map (seed {first.seed})')
+        except OSError as error:
+            print(f'dyngrid drive: error: cannot write {args.render}: '
+                  f'{error.strerror or error}', file=sys.stderr)
+            return 1
         print(f'wrote {args.render} ({len(frames)} frames)', file=sys.stderr)
     return 0
 

@@ -37,7 +37,8 @@ from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CloudOptions, DEFAULT_CLOUD_TOP
 from dyngrid_ros.rules import RULES
 import yaml
 
-__all__ = ['MAP_TOPIC', 'build_config', 'parse_param', 'process', 'register', 'run']
+__all__ = ['MAP_TOPIC', 'build_config', 'make_output_directory', 'parse_param', 'process',
+           'register', 'run']
 
 #: The output topic, as the node publishes it (in the root namespace).
 MAP_TOPIC = '/local_map'
@@ -367,14 +368,24 @@ def _check_output(path: str | None, suffixes: Sequence[str], what: str,
         raise BagError(f'{what} {path} must end in {" or ".join(suffixes)}')
     if target.exists() and not overwrite:
         raise BagError(f'output {path} exists already (use --overwrite)')
-    # Made now, as the output bag's is: not after the whole bag is replayed.
-    parent = target.absolute().parent
+    make_output_directory(what, path)
+    return target
+
+
+def make_output_directory(option: str, path: str | os.PathLike[str]) -> None:
+    """
+    Make the directory of an output file now, as :class:`BagWriter` makes a bag's.
+
+    Now, not when the file is written after the whole run.
+
+    :raises BagError: naming ``option`` and ``path`` if it cannot be made.
+    """
+    parent = Path(path).absolute().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise BagError(f'{what} {path}: cannot create its directory {parent}: '
+        raise BagError(f'{option} {path}: cannot create its directory {parent}: '
                        f'{error.strerror or error}') from None
-    return target
 
 
 def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
