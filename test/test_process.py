@@ -291,8 +291,8 @@ def test_existing_outputs_are_refused_unless_overwrite(capsys, tmp_path, tmp_pat
     assert (out / 'metadata.yaml').exists() and _leftovers(tmp_path) == []
 
 
-def test_side_outputs_in_a_new_directory_or_one_that_cannot_be_had(capsys, tmp_path,
-                                                                  tmp_path_factory):
+def test_side_outputs_in_a_new_directory_or_one_that_cannot_be_had(
+        capsys, tmp_path, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'a'),
                           '--metrics', str(tmp_path / 'new' / 'm.json'),
