@@ -22,7 +22,7 @@ import re
 from typing import Any, Iterable, Mapping, Sequence
 
 from dyngrid_ros.params import ParamError, ParamSet
-from dyngrid_ros.rules import CELL_RULES, make_rule, Rule, rule_class
+from dyngrid_ros.rules import CELL_RULES, make_rule, Rule, rule_class, RULES
 import numpy as np
 
 __all__ = [
@@ -124,12 +124,12 @@ def check_theta(theta: float) -> float:
 
 def cell_rule_class(rule: str) -> type[Rule]:
     """Find a rule with a single-cell update by name, or raise :class:`ParamError`."""
-    cls = rule_class(rule)
-    if cls.models_sensor:
+    if rule not in CELL_RULES:
+        why = ('it has its own sensor model and maps whole readings, with no single-cell '
+               'update; ' if rule in RULES else '')
         raise ParamError(
-            f'rule={rule!r} is not allowed: it has its own sensor model and maps whole '
-            f'readings, with no single-cell update; expected one of {", ".join(CELL_RULES)}')
-    return cls
+            f'rule={rule!r} is not allowed: {why}expected one of {", ".join(CELL_RULES)}')
+    return rule_class(rule)
 
 
 def _rule(rule: str | Rule, params: ParamSet | Mapping[str, Any] | None, n_cells: int) -> Rule:

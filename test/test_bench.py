@@ -34,6 +34,8 @@ def test_bench_refuses_an_unknown_rule_in_one_line(capsys):
     assert main(['bench', '--rules', 'bayes']) == 2
     err = capsys.readouterr().err
     assert 'bayes' in err and len(err.strip().splitlines()) == 1
+    # The rules it lists are those bench measures: not the nav2 baseline.
+    assert 'markov' in err and 'nav2' not in err
 
 
 def test_missed_targets_names_each_figure_on_the_wrong_side():

@@ -165,6 +165,17 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, words):
         assert word in err
 
 
+@pytest.mark.parametrize('argv,words', [
+    (['--rule', 'sixth'], ["rule='sixth'"]),
+    (['--param', 'majoraty.memory=3'], ["--param 'majoraty.memory=3'", "rule='majoraty'"]),
+])
+def test_an_unknown_rule_lists_only_the_rules_dynamics_runs(capsys, argv, words):
+    status, out, err = _run(capsys, *argv)
+    assert status == 2 and err.count('\n') == 1
+    assert all(w in err for w in words), err
+    assert 'markov' in err and 'nav2' not in err    # nav2 has no single-cell update
+
+
 @pytest.mark.slow
 def test_console_script(tmp_path):
     script = pathlib.Path(sys.executable).parent / 'dyngrid'

@@ -71,7 +71,10 @@ def sweep_params(items: Sequence[str], rules: Sequence[str]) -> dict[str, list[P
         scope: str | None = None
         if '.' in name:
             scope, name = name.split('.', 1)
-            cell_rule_class(scope)
+            try:
+                cell_rule_class(scope)
+            except ParamError as error:
+                raise ParamError(f'--param {item!r}: {error}') from None
             if scope not in rules:
                 raise ParamError(f'--param {item!r}: rule {scope!r} is not selected '
                                  f'(selected: {", ".join(rules)})')
