@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import array
 import math
+import re
 import sys
 import time
 import typing
@@ -30,8 +31,9 @@ from rclpy.parameter import Parameter
 import yaml
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
-           'empty_lists', 'missing_params_file', 'parameter_lines', 'plain', 'refusal', 'ros_type',
-           'ros_value', 'run_node', 'stamp_seconds', 'WarningThrottle']
+           'empty_lists', 'missing_params_file', 'params_files_not_applied', 'parameter_lines',
+           'plain', 'refusal', 'ros_type', 'ros_value', 'run_node', 'stamp_seconds',
+           'WarningThrottle']
 
 
 class StartupError(Exception):
@@ -245,6 +247,37 @@ def empty_lists(args: Sequence[str]) -> list[str]:
     return names
 
 
+def _section_matches(key: str, node: str) -> bool:
+    """Say whether a params file's section ``key`` applies to the node ``node`` (as rcl)."""
+    tokens = (key if key.startswith('/') else '/' + key).split('/')[1:]
+    pattern = ''.join('(?:/[^/]+)*' if t == '**' else '/[^/]+' if t == '*'
+                      else '/' + re.escape(t) for t in tokens)
+    return re.fullmatch(pattern, node) is not None
+
+
+def params_files_not_applied(args: Sequence[str], node: str) -> list[str]:
+    """
+    Name each ``--params-file`` that has no section for the node ``node`` (its full name).
+
+    rcl ignores such a file without a word: a node started with a file for
+    another node name (``mapper:`` for ``dyngrid_mapper``) runs on its defaults.
+    """
+    problems = []
+    for flag, path in zip(args, args[1:]):
+        if flag != '--params-file':
+            continue
+        try:
+            with open(path, encoding='utf-8') as f:
+                nodes = yaml.safe_load(f)
+        except (OSError, yaml.YAMLError):
+            continue                # rcl has read it: it would have said otherwise
+        keys = [str(k) for k in nodes] if isinstance(nodes, dict) else []
+        if not any(_section_matches(k, node) for k in keys):
+            problems.append(f'--params-file {path} has no section for {node} (its sections: '
+                            f'{", ".join(keys) or "none"}): none of its parameters apply')
+    return problems
+
+
 def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
              args: Sequence[str] | None = None) -> int:
     """
@@ -290,6 +323,9 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
               file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    for problem in params_files_not_applied(list(sys.argv if args is None else args),
+                                            node.get_fully_qualified_name()):
+        node.get_logger().warning(problem)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -607,6 +607,38 @@ def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
 
 
 @slow
+@pytest.mark.parametrize('section, applies', [
+    ('mapper', False),                  # the executable's name, not the node's
+    ('dyngrid_mapper', False),          # the node's, but not under the namespace
+    ('robot1/dyngrid_mapper', True),
+    ('/**/dyngrid_mapper', True),
+])
+def test_a_params_file_for_another_node_is_warned_about(section, applies, ros_env, tmp_path):
+    # rcl ignores a file without a section for the node, silently.
+    path = tmp_path / 'params.yaml'
+    path.write_text(f'"{section}":\n  ros__parameters:\n    rule: majority\n')
+    log = tmp_path / 'node.log'
+    with open(log, 'w') as out:
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'dyngrid_ros.node', '--ros-args', '--params-file', str(path),
+             '-r', '__ns:=/robot1'], env=ros_env, stdout=out, stderr=subprocess.STDOUT,
+            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while 'publishing local_map' not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        time.sleep(0.5)
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert ('rule majority,' in text) == applies, text
+    warning = (f'--params-file {path} has no section for /robot1/dyngrid_mapper (its '
+               f'sections: {section}): none of its parameters apply')
+    assert (warning in text) != applies, text
+
+
+@slow
 def test_live_bench_runs(ros_env, tmp_path):
     # A short run of `dyngrid bench --live`: the figures are there and consistent.
     dyngrid = Path(sys.executable).parent / 'dyngrid'
