@@ -139,6 +139,8 @@ def test_help(capsys):
     out = capsys.readouterr().out
     for option in ('--rule', '--param', '--series', '--theta', '--json', '--plot', '--paper'):
         assert option in out
+    # It points to what a user has: the node's help, not the project's SPEC.
+    assert 'SPEC' not in out and 'mapper --help' in out
 
 
 @pytest.mark.parametrize('argv,words', [

@@ -112,7 +112,7 @@ def _param_set(cls: type[ParamSet], values: dict[str, str]) -> ParamSet:
         # A value that cannot even be described (nan, inf): still one clear line.
         shown = ', '.join(f'{cls.qualified(k)}={v}' for k, v in values.items())
         raise ParamError(f'{shown} is not allowed: expected finite values in the ranges '
-                         'of dyngrid dynamics --help and SPEC §3') from None
+                         'of mapper --help') from None
 
 
 def _fmt(value: Any) -> str:
@@ -357,7 +357,7 @@ def register(subparsers: Any) -> None:
             'Run update rules on one cell over a test series and measure how fast the '
             'belief follows each change (TSO: time to show an obstacle, TSH: time to show '
             'a hole, in readings) and how often wrong readings fool it (robustness). '
-            "Paper §2.1, SPEC §4. The nav2 baseline (nav2 RangeSensorLayer's model, "
+            "Paper §2.1. The nav2 baseline (nav2 RangeSensorLayer's model, "
             'ported) is not here: it has its own sensor model and no single-cell update '
             '(run it on a bag with dyngrid process or compare).'),
         epilog=(
@@ -371,7 +371,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--rule', default='all', metavar='RULE|all',
                         help=f'the rule ({rules}) or all of them (default: all)')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
-                        help='set a rule parameter by its SPEC §3 name (memory=12); '
+                        help='set a rule parameter by its name in the rule (memory=12: '
+                        'majority.memory of mapper --help, which gives its range); '
                         'repeat for several; comma-separated values sweep it '
                         '(speed=1,0.6,0.4); RULE.NAME=VALUE for one rule of --rule all')
     parser.add_argument('--series', default=DEFAULT_SERIES, metavar='TOKENS',
