@@ -79,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         'nav2: see dyngrid process --bench)')
     parser.add_argument('--readings', type=int, default=4000, metavar='N',
                         help='readings per rule and run (default 4000)')
-    parser.add_argument('--seed', type=int, default=1, help='random seed of the ranges (default 1)')
+    parser.add_argument('--seed', type=int, default=1,
+                        help='random seed of the ranges (default 1)')
     parser.add_argument('--live', nargs=argparse.REMAINDER, default=None, metavar='ARGS',
                         help='measure the live node instead (dyngrid_ros.live_bench); '
                              'the remaining arguments go to it')
