@@ -123,3 +123,12 @@ def test_the_default_search_takes_at_most_ten_seconds_per_rule():
         start = time.perf_counter()
         tune(rule, 8, 8)
         assert time.perf_counter() - start <= 10.0, rule
+
+
+def test_help_says_what_tso_and_tsh_are(capsys):
+    with pytest.raises(SystemExit) as caught:
+        main(['tune', '--help'])
+    assert caught.value.code == 0
+    out = ' '.join(capsys.readouterr().out.split())
+    # In words a user has, not a section of the project's SPEC.
+    assert 'time to show an obstacle and a hole, in readings' in out and 'SPEC' not in out

@@ -403,8 +403,9 @@ def register(subparsers: Any) -> None:
         'tune', help="search a rule's parameters for the TSO and TSH you want",
         description=(
             'Search the main parameters of an update rule for those whose TSO and TSH '
-            '(readings, SPEC §4) on the test series are within the targets, the most robust '
-            'first, and print the trade-off front; or say plainly that the rule cannot meet '
+            '(time to show an obstacle and a hole, in readings, as dyngrid dynamics measures '
+            'them) on the test series are within the targets, the most robust first, and '
+            'print the trade-off front; or say plainly that the rule cannot meet '
             f'the targets and what comes closest. The series is "{DEFAULT_SERIES}" with a '
             'forgetting step after every --forget-every readings. Robustness: at --p-err, the '
             'expected wrong-side crossings of 0 (belief sign; optimised) and of +-theta '
