@@ -13,6 +13,7 @@ reads a ``ros__parameters`` YAML file without ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import difflib
 import math
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
@@ -215,9 +216,11 @@ class MapperConfig:
         """
         unknown = [name for name in values if name not in NODE_PARAMETERS]
         if unknown:
+            close = difflib.get_close_matches(unknown[0], NODE_PARAMETERS, n=1)
+            guess = f' (did you mean {close[0]!r}?)' if close else ''
             raise ParamError(
-                f'unknown parameter {unknown[0]!r} ({len(unknown)} unknown in all); '
-                'see `dyngrid` docs or config/pioneer16.yaml for the known names')
+                f'unknown parameter {unknown[0]!r}{guess} ({len(unknown)} unknown in all); '
+                'mapper --help and config/pioneer16.yaml list the known names')
         merged = (base or cls()).to_parameters()
         merged.update(values)
         scalars = GridParams.from_mapping({n: merged[n] for n in GridParams.specs()})

@@ -125,6 +125,18 @@ def test_bad_values_name_the_parameter(values, name):
     assert '\n' not in str(error.value)
 
 
+@pytest.mark.parametrize('name, guess', [
+    ('majoraty.memory', 'majority.memory'),
+    ('resolutoin', 'resolution'),
+    ('sonar.arcwidth', 'sonar.arc_width'),
+])
+def test_a_misspelt_parameter_gets_the_known_name_it_is_close_to(name, guess):
+    with pytest.raises(ParamError) as error:
+        MapperConfig.from_parameters({name: 3})
+    assert f'unknown parameter {name!r} (did you mean {guess!r}?)' in str(error.value)
+    assert 'mapper --help' in str(error.value)
+
+
 def test_bad_rule_params_of_an_unselected_rule_are_still_refused():
     with pytest.raises(ParamError, match='evidence.m_occ'):
         MapperConfig.from_parameters({'rule': 'majority', 'evidence.m_occ': 1.5})
