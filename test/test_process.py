@@ -314,6 +314,16 @@ def test_side_outputs_in_a_new_directory_or_one_that_cannot_be_had(
         assert not (tmp_path / 'b').exists() and _leftovers(tmp_path) == []
 
 
+@pytest.mark.parametrize('interval', ['-1', '0', 'nan', 'often'])
+def test_a_gif_interval_that_is_not_a_positive_number_is_refused(interval, capsys, tmp_path):
+    with pytest.raises(SystemExit) as exit_:
+        main(['process', str(tmp_path / 'bag'), '--out', str(tmp_path / 'out'),
+              '--render', str(tmp_path / 'r.gif'), '--gif-interval', interval])
+    assert exit_.value.code == 2
+    assert 'argument --gif-interval: ' in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_an_interrupt_leaves_nothing_behind(tmp_path, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'arrive_leave')
     calls = []

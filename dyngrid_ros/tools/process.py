@@ -35,6 +35,7 @@ from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CloudOptions, DEFAULT_CLOUD_TOP
                                  DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS,
                                  REPEAT_POLICIES, SONAR_FORMATS)
 from dyngrid_ros.rules import RULES
+from dyngrid_ros.tools import argtypes
 import yaml
 
 __all__ = ['MAP_TOPIC', 'build_config', 'make_output_directory', 'parse_param', 'process',
@@ -197,7 +198,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--render', metavar='FILE.png|FILE.gif',
                         help='the final map beside the ground truth (.png) or the whole '
                              'run (.gif)')
-    parser.add_argument('--gif-interval', type=float, default=0.5, metavar='S',
+    parser.add_argument('--gif-interval', type=argtypes.positive_up_to(3600.0, 'seconds'),
+                        default=0.5, metavar='S',
                         help='seconds of bag time between GIF frames (default 0.5; longer '
                              f'on long bags, at most {MAX_GIF_FRAMES} frames)')
     parser.add_argument('--bench', action='store_true',
