@@ -278,6 +278,16 @@ def params_files_not_applied(args: Sequence[str], node: str) -> list[str]:
     return problems
 
 
+def _init_problem(error: Exception) -> str:
+    """Say in one line why rcl refused the arguments, without its source locations."""
+    text = str(error).splitlines()[0] if str(error) else type(error).__name__
+    if type(error).__name__ == 'UnknownROSArgsError':
+        # rclpy says only "['--help']".
+        return (f'unknown ROS argument(s) after --ros-args: {text.strip("[]")} '
+                '(-h and --help go before --ros-args)')
+    return re.sub(r',? at /\S+:\d+', '', text)
+
+
 def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
              args: Sequence[str] | None = None) -> int:
     """
@@ -293,6 +303,12 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
     if '-h' in own or '--help' in own:
         print(usage())
         return 0
+    if own:
+        # Without --ros-args, rcl would ignore them and the node run on its defaults.
+        print(f'{name}: error: unrecognized argument(s) {" ".join(own)}: ROS arguments '
+              '(-p NAME:=VALUE, --params-file FILE, -r FROM:=TO) go after --ros-args',
+              file=sys.stderr)
+        return 2
     problem = missing_params_file(list(sys.argv if args is None else args))
     if problem is None:
         try:
@@ -305,7 +321,7 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
     try:
         rclpy.init(args=args)
     except Exception as error:  # noqa: B902 - rcl reports bad arguments as RCLError
-        print(f'{name}: error: {str(error).splitlines()[0]}', file=sys.stderr)
+        print(f'{name}: error: {_init_problem(error)}', file=sys.stderr)
         return 2
     try:
         node = make_node()
