@@ -31,9 +31,9 @@ from rclpy.parameter import Parameter
 import yaml
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
-           'empty_lists', 'missing_params_file', 'params_files_not_applied', 'parameter_lines',
-           'plain', 'refusal', 'ros_type', 'ros_value', 'run_node', 'stamp_seconds',
-           'WarningThrottle']
+           'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
+           'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
+           'stamp_seconds', 'WarningThrottle']
 
 
 class StartupError(Exception):
@@ -278,7 +278,7 @@ def params_files_not_applied(args: Sequence[str], node: str) -> list[str]:
     return problems
 
 
-def _init_problem(error: Exception) -> str:
+def init_problem(error: Exception) -> str:
     """Say in one line why rcl refused the arguments, without its source locations."""
     text = str(error).splitlines()[0] if str(error) else type(error).__name__
     if type(error).__name__ == 'UnknownROSArgsError':
@@ -321,7 +321,7 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
     try:
         rclpy.init(args=args)
     except Exception as error:  # noqa: B902 - rcl reports bad arguments as RCLError
-        print(f'{name}: error: {_init_problem(error)}', file=sys.stderr)
+        print(f'{name}: error: {init_problem(error)}', file=sys.stderr)
         return 2
     try:
         node = make_node()

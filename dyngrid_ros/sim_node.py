@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 from builtin_interfaces.msg import Time
 from dyngrid_ros.domain import check_domain_id, DomainIdError
+from dyngrid_ros.ros_params import init_problem
 from dyngrid_ros.sim.drive_scenes import build_drive_scene
 from dyngrid_ros.sim.groundtruth import GroundTruth
 from dyngrid_ros.sim.stepper import Simulation
@@ -229,7 +230,11 @@ def run(args: argparse.Namespace, ros_args: Sequence[str] = ()) -> int:
     except DomainIdError as error:
         print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
         return 2
-    rclpy.init(args=['dyngrid_sim', '--ros-args', *ros_args] if ros_args else None)
+    try:
+        rclpy.init(args=['dyngrid_sim', '--ros-args', *ros_args] if ros_args else None)
+    except Exception as error:  # noqa: B902 - rcl reports bad arguments as RCLError
+        print(f'{NODE_NAME}: error: {init_problem(error)}', file=sys.stderr)
+        return 2
     node = None
     try:
         node = SimNode(args.scene, seed=args.seed, clock=args.clock, rate=args.rate,

@@ -66,6 +66,35 @@ def test_bad_options_name_the_value() -> None:
         assert done.returncode == 2 and word in done.stderr, done.stderr
 
 
+def test_ros_arguments_after_ros_args_reach_the_node(ros_env, tmp_path) -> None:
+    # dyngrid sim --help offers --ros-args; argparse refused it as an unknown option.
+    log = tmp_path / 'sim.log'
+    with open(log, 'w') as out:
+        proc = subprocess.Popen(
+            command('dyngrid') + ['sim', '--scene', 'open', '--clock', '--duration', '30',
+                                  '--exit', '--ros-args', '-r', '__ns:=/robot1'],
+            env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('test_sim_namespace', context=context)
+        deadline = time.monotonic() + 30
+        names: dict[str, Any] = {}
+        while '/robot1/odom' not in names:
+            assert proc.poll() is None and time.monotonic() < deadline, (names, log.read_text())
+            time.sleep(0.2)
+            names = dict(node.get_topic_names_and_types())
+        assert '/robot1/sonar_0' in names and '/odom' not in names
+    finally:
+        stop(proc)
+        rclpy.try_shutdown(context=context)
+    done = subprocess.run(command('dyngrid') + ['sim', '--scene', 'open', '--ros-args', '-r'],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    ours = [line for line in done.stderr.splitlines() if line.startswith('dyngrid_sim:')]
+    assert done.returncode == 2 and len(ours) == 1 and '-r' in ours[0], done.stderr
+    assert 'Traceback' not in done.stderr
+
+
 def test_publishes_the_robot_and_follows_cmd_vel(ros_env, tmp_path) -> None:
     log = tmp_path / 'sim.log'
     got: dict[str, list[Any]] = {'clock': [], 'odom': [], 'sonar': [], 'truth': [], 'goal': []}

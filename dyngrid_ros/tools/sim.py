@@ -58,14 +58,14 @@ def register(subparsers: Any) -> None:
             'the mapper and the avoider, both on use_sim_time:=true, it closes the loop over '
             'DDS:', 79) + '\n\n' + EXAMPLE)
     add_arguments(parser)
-    parser.add_argument('ros_args', nargs=argparse.REMAINDER, metavar='--ros-args ...',
-                        help='ROS arguments of the node (remappings, namespace)')
+    # An option, not a positional: argparse takes a positional REMAINDER that
+    # starts with an option (--ros-args) for an unknown option.
+    parser.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER, default=[],
+                        metavar='ARG', help='ROS arguments of the node, the rest of the line '
+                        '(remappings, namespace: --ros-args -r __ns:=/robot1)')
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from dyngrid_ros.sim_node import run as run_node
-    ros_args = list(args.ros_args)
-    if ros_args and ros_args[0] == '--ros-args':
-        ros_args = ros_args[1:]
-    return run_node(args, ros_args)
+    return run_node(args, list(args.ros_args))
