@@ -196,7 +196,8 @@ def _load(options: argparse.Namespace, node: subprocess.Popen,
     from sensor_msgs.msg import Range
 
     context = rclpy.Context()
-    rclpy.init(context=context)
+    # Not sys.argv: rcl would take the node's -p NAME:=VALUE for remappings of this one.
+    rclpy.init(args=[], context=context)
     bench = rclpy.create_node('dyngrid_live_bench', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(bench)

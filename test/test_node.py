@@ -643,9 +643,12 @@ def test_live_bench_runs(ros_env, tmp_path):
     # A short run of `dyngrid bench --live`: the figures are there and consistent.
     dyngrid = Path(sys.executable).parent / 'dyngrid'
     result = subprocess.run(
-        [str(dyngrid), 'bench', '--live', '--duration=2', '--warmup=0.5', '--json'],
+        [str(dyngrid), 'bench', '--live', '--duration=2', '--warmup=0.5', '--json',
+         '-p', 'map_frame:=odom'],
         env=ros_env, capture_output=True, text=True, timeout=90, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
+    # The node's -p went to the node only, not to rcl of the bench as a remapping.
+    assert 'remap' not in result.stderr, result.stderr
     figures = json.loads(result.stdout)
     assert figures['readings_published'] >= 500
     counted = figures['readings_counted_by_node']
