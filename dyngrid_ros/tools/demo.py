@@ -41,6 +41,7 @@ from typing import Any
 
 from dyngrid_ros.bagio import bag_info, BagError, BagWriter, OCCUPANCY_GRID, TYPESTORE
 from dyngrid_ros.domain import check_domain_id
+from dyngrid_ros.tools import argtypes
 
 __all__ = ['register', 'run']
 
@@ -63,11 +64,13 @@ def register(subparsers: Any) -> None:
                'closed loop: every rule driving the avoider through every drive scene.')
     parser.add_argument('--out', default='out', metavar='DIR',
                         help='directory for everything (default out)')
-    parser.add_argument('--duration', type=float, default=120.0, metavar='S',
+    parser.add_argument('--duration', type=argtypes.positive_up_to(86_400.0, 'seconds'),
+                        default=120.0, metavar='S',
                         help='seconds of the simulated scene (default 120: the person '
                              'crosses, the door opens and closes)')
-    parser.add_argument('--seed', type=int, default=1, help='simulation seed (default 1)')
-    parser.add_argument('--rate', type=float, default=3.0, metavar='X',
+    parser.add_argument('--seed', type=argtypes.seed, default=1,
+                        help='simulation seed (default 1)')
+    parser.add_argument('--rate', type=argtypes.positive_up_to(100.0), default=3.0, metavar='X',
                         help='speed of the live replay (default 3: three times real time)')
     from dyngrid_ros.tools.drive import seed_count
     parser.add_argument('--drive-seeds', type=seed_count, default=3, metavar='N',
