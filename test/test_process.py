@@ -132,6 +132,18 @@ def test_compare_outputs_that_cannot_be_written_are_one_line(capsys, tmp_path,
     assert status == 0 and (tmp_path / 'new' / 'c.json').exists(), err
 
 
+def test_compare_plot_without_ground_truth_says_it_is_the_plot_that_needs_it(
+        capsys, tmp_path, tmp_path_factory):
+    bag = scene_bag(tmp_path_factory, 'static')
+    args = ['compare', str(bag), '--rules', 'majority', '--truth-topic', '/no_truth']
+    status, _, err = _run(capsys, *args, '--plot', str(tmp_path / 'c.png'))
+    lines = err.strip().splitlines()
+    assert status == 1 and len(lines) == 1, err
+    assert '/no_truth' in lines[0] and '--plot' in lines[0], lines[0]
+    status, stdout, err = _run(capsys, *args)
+    assert status == 0 and 'path metrics' in stdout, err
+
+
 def test_compare_by_kind_of_event(capsys, tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'corridor')
     status, stdout, err = _run(capsys, 'compare', str(bag), '--rules', 'markov,majority')

@@ -88,7 +88,8 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
     first: MapperConfig = next(iter(configs.values()))
     if truth not in info['topics']:
         if require_truth:
-            raise BagError(f'bag {bag} has no ground truth ({truth}): the comparison needs it')
+            raise BagError(f'bag {bag} has no ground truth ({truth}): the scene metrics need '
+                           'it (--plot draws them; without it a real log gets the path metrics)')
         truth = None
     plan = sonar_plan(first, info, truth=truth, sonar=sonar)
     messages = load_messages(bag, plan)
