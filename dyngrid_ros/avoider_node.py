@@ -29,7 +29,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.config import FLOAT_LIST, ParamInfo
 from dyngrid_ros.params import param, ParamError, ParamSet, ParamSpec
 from dyngrid_ros.ros_params import (declare_parameters, parameter_lines, plain, run_node,
-                                    stamp_seconds, StartupError, WarningThrottle)
+                                    stamp_seconds, StartupError, WarningThrottle,
+                                    with_guesses)
 from dyngrid_ros.vfh import Command, VFHParams, VFHPlanner
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
@@ -210,8 +211,10 @@ class AvoiderNode(Node):
     def _declare_parameters(self) -> None:
         unknown = declare_parameters(self, AVOIDER_PARAMETERS)
         if unknown:
-            self.get_logger().warning('ignoring unknown parameter(s): ' + ', '.join(unknown)
-                                      + ' (avoider --help lists the known ones)')
+            self.get_logger().warning(
+                'ignoring unknown parameter(s): '
+                + ', '.join(with_guesses(unknown, list(AVOIDER_PARAMETERS)))
+                + ' (avoider --help lists the known ones)')
 
     def _parameter_values(self) -> dict[str, Any]:
         values = {}

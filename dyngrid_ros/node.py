@@ -37,7 +37,7 @@ from dyngrid_ros.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODO
 from dyngrid_ros.params import ParamError
 from dyngrid_ros.ros_params import (declare_parameters, parameter_lines, plain as _plain,
                                     run_node, stamp_seconds as _stamp_seconds, StartupError,
-                                    WarningThrottle)
+                                    WarningThrottle, with_guesses)
 from dyngrid_ros.rosaria import cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS, CloudError
 from dyngrid_ros.rules import warm_up
 from nav_msgs.msg import OccupancyGrid, Odometry
@@ -175,8 +175,9 @@ class MapperNode(Node):
 
     def _warn_unknown(self, unknown: list[str]) -> None:
         if unknown:
+            known = [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS]
             self.get_logger().warning(
-                'ignoring unknown parameter(s): ' + ', '.join(unknown)
+                'ignoring unknown parameter(s): ' + ', '.join(with_guesses(unknown, known))
                 + ' (see config/pioneer16.yaml for the known ones)')
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:

@@ -11,6 +11,7 @@ packages only.
 from __future__ import annotations
 
 import array
+import difflib
 import math
 import re
 import sys
@@ -33,7 +34,7 @@ import yaml
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
            'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
            'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
-           'stamp_seconds', 'WarningThrottle']
+           'stamp_seconds', 'WarningThrottle', 'with_guesses']
 
 
 class StartupError(Exception):
@@ -179,6 +180,15 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     for name in unknown:
         node.undeclare_parameter(name)
     return [n for n in unknown if not n.startswith('qos_overrides.')]
+
+
+def with_guesses(unknown: Sequence[str], known: Sequence[str]) -> list[str]:
+    """Give each unknown name with the known one it is close to, if any (a typo)."""
+    out = []
+    for name in unknown:
+        close = difflib.get_close_matches(name, known, n=1)
+        out.append(f'{name} (did you mean {close[0]}?)' if close else name)
+    return out
 
 
 def parameter_lines(declared: Mapping[str, tuple[Any, Any, ParamSpec]]) -> list[str]:

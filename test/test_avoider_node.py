@@ -83,7 +83,8 @@ def test_parameters_declared_with_ranges(context):
 
 def test_goal_and_unknown_names_given_at_start_up(context, capfd):
     given = [Parameter('goal', value=[2.0, -1.0]), Parameter('vfh.max_speed', value=0.3),
-             Parameter('no_such_thing', value=1), Parameter('qos_overrides./odom.depth', value=5)]
+             Parameter('no_such_thing', value=1), Parameter('qos_overrides./odom.depth', value=5),
+             Parameter('vfh.max_sped', value=0.3)]
     node = AvoiderNode(context=context, parameter_overrides=given)
     try:
         assert node.goal == (2.0, -1.0)
@@ -95,7 +96,8 @@ def test_goal_and_unknown_names_given_at_start_up(context, capfd):
         node.destroy_node()
     warnings = [line for line in capfd.readouterr().err.splitlines() if 'unknown' in line]
     assert len(warnings) == 1 and warnings[0].endswith(
-        'ignoring unknown parameter(s): no_such_thing (avoider --help lists the known ones)')
+        'ignoring unknown parameter(s): no_such_thing, vfh.max_sped (did you mean '
+        'vfh.max_speed?) (avoider --help lists the known ones)')
 
 
 @pytest.mark.parametrize('override, words', [

@@ -711,6 +711,19 @@ def test_bad_value_at_start_up_in_process(override, words, context):
     assert all(w in text for w in words), text
 
 
+def test_a_misspelt_parameter_is_warned_about_with_the_name_it_is_close_to(context, capfd):
+    from dyngrid_ros.node import MapperNode
+    from rclpy.parameter import Parameter
+
+    given = [Parameter('majoraty.memory', value=3), Parameter('no_such_thing', value=1)]
+    node = MapperNode(context=context, parameter_overrides=given)
+    node.destroy_node()
+    warnings = [line for line in capfd.readouterr().err.splitlines() if 'unknown' in line]
+    assert len(warnings) == 1 and warnings[0].endswith(
+        'ignoring unknown parameter(s): majoraty.memory (did you mean majority.memory?), '
+        'no_such_thing (see config/pioneer16.yaml for the known ones)')
+
+
 def test_malformed_messages_in_process(context):
     from dyngrid_ros.node import MapperNode
     from nav_msgs.msg import Odometry
