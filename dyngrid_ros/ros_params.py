@@ -209,14 +209,23 @@ def parameter_lines(declared: Mapping[str, tuple[Any, Any, ParamSpec]]) -> list[
 
 
 def missing_params_file(args: Sequence[str]) -> str | None:
-    """Name a ``--params-file`` argument that cannot be read (rcl would log a cryptic error)."""
+    """
+    Name a ``--params-file`` argument that cannot be read or is not YAML.
+
+    rcl would log a cryptic error, and then an error line of its own.
+    """
     for flag, path in zip(args, args[1:]):
         if flag == '--params-file':
             try:
-                with open(path, 'rb'):
-                    pass
+                with open(path, 'rb') as f:
+                    yaml.safe_load(f)
             except OSError as error:
                 return f'--params-file {path}: {error.strerror}'
+            except yaml.YAMLError as error:
+                mark = getattr(error, 'problem_mark', None)
+                where = f' at line {mark.line + 1}' if mark is not None else ''
+                problem = getattr(error, 'problem', None) or 'a syntax error'
+                return f'--params-file {path} is not valid YAML{where}: {problem}'
     return None
 
 

@@ -607,6 +607,20 @@ def test_bad_start_up_parameter(param, words, ros_env, tmp_path):
 
 
 @slow
+def test_a_params_file_that_is_not_yaml_is_one_line(ros_env, tmp_path):
+    # rcl said it in two: an [ERROR] log line of its own, then ours.
+    path = tmp_path / 'params.yaml'
+    path.write_text('dyngrid_mapper:\n  ros__parameters:\n    sensor_x: [0.1, 0.2\n    rule: x\n')
+    result = subprocess.run(
+        [sys.executable, '-m', 'dyngrid_ros.node', '--ros-args', '--params-file', str(path)],
+        env=ros_env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f'dyngrid_mapper: error: --params-file {path} is not valid YAML at line 4'), lines
+
+
+@slow
 @pytest.mark.parametrize('section, applies', [
     ('mapper', False),                  # the executable's name, not the node's
     ('dyngrid_mapper', False),          # the node's, but not under the namespace
