@@ -323,15 +323,19 @@ class TopicPlan:
                     raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
             elif want is not None and kind != want and not (self.cloud and topic in self.sonars):
                 raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
+        # Which topics it has, so that a bag of another robot's names says them.
+        has = f'its topics: {", ".join(sorted(topic_types)) or "none"}'
         if self.cloud:
             if self.cloud not in topic_types or counts.get(self.cloud, 1) == 0:
-                raise ReplayError(f'no sonar messages: topic {self.cloud} is not in the bag')
+                raise ReplayError(f'no sonar messages: topic {self.cloud} is not in the bag '
+                                  f'({has})')
         elif not [t for t in self.sonars if t in topic_types and counts.get(t, 1) > 0]:
             raise ReplayError(
                 f'no sonar messages: none of the {len(self.sonars)} sonar topics '
-                f'({_span(list(self.sonars))}) is in the bag')
+                f'({_span(list(self.sonars))}) is in the bag ({has}; use --sonar-topics)')
         if self.odom not in topic_types or counts.get(self.odom, 1) == 0:
-            raise ReplayError(f'no odometry messages: topic {self.odom} is not in the bag')
+            raise ReplayError(f'no odometry messages: topic {self.odom} is not in the bag '
+                              f'({has}; use --odom-topic)')
 
 
 def _span(names: Sequence[str]) -> str:

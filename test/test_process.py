@@ -266,6 +266,23 @@ def test_every_bad_bag_gives_one_line_and_leaves_nothing(capsys, tmp_path, tmp_p
     assert list(outputs.iterdir()) == []
 
 
+def test_a_bag_with_other_topic_names_is_refused_naming_its_topics(capsys, tmp_path):
+    t = 10 ** 12
+    odom, reading = odometry_msg(t, 0, 0, 0, 0, 0), range_msg(t, 's', 1, 0.5, 0.1, 5)
+    for topics, words in (
+            ({'/odom': ODOMETRY, '/robot1/sonar_0': RANGE},
+             ['/sonar_0 ... /sonar_15', 'its topics: /odom, /robot1/sonar_0', '--sonar-topics']),
+            ({'/robot1/odom': ODOMETRY, '/sonar_0': RANGE},
+             ['topic /odom', 'its topics: /robot1/odom, /sonar_0', '--odom-topic'])):
+        name = '_'.join(t.strip('/').replace('/', '_') for t in topics)
+        bag = _bag_with(tmp_path / name, topics, [
+            (topic, t, odom if kind == ODOMETRY else reading) for topic, kind in topics.items()])
+        status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'out'))
+        lines = err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, err
+        assert all(w in lines[0] for w in words), lines[0]
+
+
 def test_bad_odometry_is_counted_and_does_not_stall_the_replay(capsys, tmp_path):
     # One odometry stamped 1000 s ahead of its log time (accepted, every later
     # pose would be out of order and every reading dropped) and one with a zero
