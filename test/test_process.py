@@ -238,6 +238,27 @@ def _bad_bags(tmp_path: Path, good: Path) -> dict[str, tuple[Path, str]]:
     return bags
 
 
+def test_a_params_file_the_node_wrote_maps_as_the_node_does(capsys, tmp_path, tmp_path_factory):
+    # What `ros2 param dump /dyngrid_mapper` writes: rclpy's own parameters and
+    # the cloud's at their defaults beside the mapper's. They were unknown here.
+    bag = scene_bag(tmp_path_factory, 'static')
+    dump = tmp_path / 'dump.yaml'
+    dump.write_text('/dyngrid_mapper:\n  ros__parameters:\n    rule: majority\n'
+                    '    use_sim_time: false\n    start_type_description_service: true\n'
+                    '    qos_overrides:\n      /parameter_events:\n        publisher:\n'
+                    "          depth: 1000\n    sonar_cloud_topic: ''\n"
+                    '    sonar_max_range: 5.0\n')
+    status, stdout, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'a'),
+                               '--params-file', str(dump))
+    assert status == 0 and 'rule majority' in stdout, err
+    # A cloud parameter that would change something says which option does it here.
+    status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'b'),
+                          '--param', 'sonar_max_range=3.0')
+    assert status == 2 and err.strip().splitlines() == [
+        'dyngrid process: error: sonar_max_range=3.0 (--param) is a parameter of the node '
+        'only: here the option --max-range gives it']
+
+
 def test_every_bad_bag_gives_one_line_and_leaves_nothing(capsys, tmp_path, tmp_path_factory):
     good = scene_bag(tmp_path_factory, 'static')
     bad_dir = tmp_path / 'bad'

@@ -31,9 +31,9 @@ from dyngrid_ros.bagio import (Bag, BagError, BagWriter, normalize_topic, normal
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.echo_metrics import EchoMetrics
 from dyngrid_ros.params import ParamError
-from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CloudOptions, DEFAULT_CLOUD_TOPIC,
-                                 DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS,
-                                 REPEAT_POLICIES, SONAR_FORMATS)
+from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, CloudOptions,
+                                 DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
+                                 DEFAULT_REPEATS, REPEAT_POLICIES, SONAR_FORMATS)
 from dyngrid_ros.rules import RULES
 from dyngrid_ros.tools import argtypes
 import yaml
@@ -62,6 +62,32 @@ def parse_param(text: str) -> tuple[str, Any]:
     return name, parsed
 
 
+#: What the tools take instead of the node's sonar cloud parameters.
+CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --sonar-topic gives it',
+                 'sonar_cloud_type': 'the bag gives it',
+                 'sonar_max_range': 'the option --max-range gives it',
+                 'sonar_cloud_tolerance': 'the option --axis-tolerance gives it (in degrees)',
+                 'sonar_cloud_repeats': 'the option --cloud-repeats gives it',
+                 'sonar_cloud_repeat_refresh': 'the option --repeat-refresh gives it'}
+#: Parameters rclpy declares on the node (``ros2 param dump`` writes them): nothing offline.
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def _node_only(values: dict[str, Any], where: str) -> dict[str, Any]:
+    """Leave out what only the node has: rclpy's own, and the cloud's at their defaults."""
+    out = {}
+    for name, value in values.items():
+        if name in RCLPY_PARAMETERS or name.startswith('qos_overrides.'):
+            continue
+        if name in CLOUD_NODE_PARAMETERS:
+            if value == CLOUD_NODE_PARAMETERS[name][1]:
+                continue
+            raise ParamError(f'{name}={value!r} ({where}) is a parameter of the node only: '
+                             f'here {CLOUD_OPTIONS[name]}')
+        out[name] = value
+    return out
+
+
 def build_config(*, rule: str | None = None, params: Sequence[str] = (),
                  params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
                  odom_topic: str | None = None) -> MapperConfig:
@@ -75,10 +101,10 @@ def build_config(*, rule: str | None = None, params: Sequence[str] = (),
     """
     values: dict[str, Any] = {}
     if params_file:
-        values.update(load_params_file(params_file))
+        values.update(_node_only(load_params_file(params_file), params_file))
     for text in params:
         name, value = parse_param(text)
-        values[name] = value
+        values.update(_node_only({name: value}, '--param'))
     if rule is not None:
         values['rule'] = rule
     if sonar_topics:
