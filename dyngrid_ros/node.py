@@ -561,7 +561,8 @@ def usage() -> str:
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
         '',
-        'parameters (name, default: description; config/pioneer16.yaml lists them all):',
+        'parameters (name, default: description; config/pioneer16.yaml lists all but the '
+        'sonar cloud ones):',
     ]
     declared = {name: (info.kind, info.default, info.spec) for name, info in
                 NODE_PARAMETERS.items()}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 
 from dyngrid_ros.config import NODE_PARAMETERS
@@ -23,6 +24,13 @@ def test_help_lists_the_interface_and_every_parameter(capsys):
         line = next(line for line in out.splitlines() if line.startswith(f'  {name} = '))
         assert info.spec.description in line
     assert '  size = 10.0:' in out and "  rule = 'differential':" in out
+    # What it says config/pioneer16.yaml lists, the file lists.
+    from dyngrid_ros.config import load_params_file
+    from dyngrid_ros.rosaria import CLOUD_NODE_PARAMETERS
+    listed = set(load_params_file(Path(__file__).resolve().parents[1] / 'config' /
+                                  'pioneer16.yaml'))
+    assert 'lists all but the sonar cloud ones' in out
+    assert listed == set(NODE_PARAMETERS) and not listed & set(CLOUD_NODE_PARAMETERS)
 
 
 def test_help_of_the_console_script_exits_at_once(ros_env):
