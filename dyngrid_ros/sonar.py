@@ -245,6 +245,159 @@ _SLACK = 1e-6
 _EMPTY, _ARC, _INSIDE = 1, 2, 4
 
 
+@njit(error_model='numpy', inline='always')
+def _axis_cell(x, y, ux, uy, axis_range, resolution, width, c0, c1, r0, r1):
+    """Give the flat index of the cell on the axis at ``axis_range``; -1 if none or outside."""
+    if axis_range < 0.0:
+        return -1
+    col = _floor_within((x + axis_range * ux) / resolution, c0 - 1, c1)
+    row = _floor_within((y + axis_range * uy) / resolution, r0 - 1, r1)
+    return row * width + col if c0 <= col < c1 and r0 <= row < r1 else -1
+
+
+@njit(error_model='numpy', inline='always')
+def _spans(x, y, yaw, half, far, resolution, c0, c1, r0, r1, convex):
+    """
+    Give the rows of the cone's bounding box in the window, and each row's columns in the cone.
+
+    The box is the cone's apex, the ends of its edges and the points of its
+    arc that face along a grid axis; a row's columns are those whose centres
+    lie where the row's line crosses the cone (:func:`_crossing`), and those
+    a millionth of a cell beyond (far more than the rounding of either
+    side): the tests of :func:`_evidence` decide.
+
+    :returns: (first row, the (first, last) column of each row, the number
+        of cells).
+    """
+    ux, uy, cos_half = math.cos(yaw), math.sin(yaw), math.cos(half)
+    edges = ((math.cos(yaw - half), math.sin(yaw - half)),
+             (math.cos(yaw + half), math.sin(yaw + half)))
+    ys = (0.0, far * edges[0][1], far * edges[1][1])
+    y_lo = -far if -uy >= cos_half else min(ys)
+    y_hi = far if uy >= cos_half else max(ys)
+    row_lo = _floor_within((y + y_lo) / resolution - 0.5, r0, r1)
+    row_hi = _floor_within((y + y_hi) / resolution + 0.5, r0 - 1, r1 - 1)
+    spans = np.empty((max(row_hi - row_lo + 1, 0), 2), np.int64)
+    n = 0
+    for i in range(spans.shape[0]):
+        dy = (row_lo + i + 0.5) * resolution - y
+        x_lo, x_hi = _crossing(dy, far, ux, uy, cos_half, edges, convex, resolution)
+        spans[i, 0] = _floor_within((x + x_lo) / resolution - 0.5 - _SLACK, c0 - 1, c1) + 1
+        spans[i, 1] = _floor_within((x + x_hi) / resolution - 0.5 + _SLACK, c0 - 1, c1 - 1)
+        n += max(spans[i, 1] - spans[i, 0] + 1, 0)
+    return row_lo, spans, n
+
+
+@njit(error_model='numpy', inline='always')
+def _candidates(x, y, resolution, width, row_lo, spans, n, axis_cell):
+    """
+    Give the cells of the rows' spans, row by row: flat index and centre from the sensor.
+
+    And where ``axis_cell`` is among them (-1 if it is not).
+    """
+    index, dx, dy = np.empty(n, np.intp), np.empty(n), np.empty(n)
+    axis_row, axis_col = divmod(axis_cell, width) if axis_cell >= 0 else (-1, -1)
+    axis_at = -1
+    m = 0
+    for i in range(spans.shape[0]):
+        row, col_lo = row_lo + i, spans[i, 0]
+        n_cols = max(spans[i, 1] - col_lo + 1, 0)
+        if row == axis_row and col_lo <= axis_col < col_lo + n_cols:
+            axis_at = m + axis_col - col_lo
+        for k in range(n_cols):
+            index[m + k] = row * width + col_lo + k
+            dx[m + k] = (col_lo + k + 0.5) * resolution - x
+            dy[m + k] = (row + 0.5) * resolution - y
+        m += n_cols
+    return index, dx, dy, axis_at
+
+
+@njit(error_model='numpy', inline='always')
+def _evidence(dx, dy, ux, uy, half, near, far, max_range, echo, axis_beam, tapered,
+              arc_fraction, clear_fraction, clear_edge, resolution):
+    """
+    Give each cell's kind (bits EMPTY, ARC, INSIDE) and its strength |o|.
+
+    In the cone: within bearing ``half`` of the axis (the axis beam: crossed
+    by the axis) and no farther than ``far``. Emptiness: nearer than
+    ``near``, within ``clear_fraction`` and inside the lobe. Surface: from
+    ``near`` to ``far`` within ``arc_fraction``, when there is an ``echo``.
+    In loops without branches, which the compiler turns into vector
+    instructions.
+    """
+    cos_half = math.cos(half)
+    # The fractions' bearing limits as cosines: |theta| <= b when along >= d cos(b).
+    cos_clear = -1.0 if axis_beam else math.cos(half * clear_fraction)
+    cos_arc = -1.0 if axis_beam else math.cos(half * arc_fraction)
+    inv_half = 1.0 / half if half > 0.0 else 0.0        # a cone too narrow to taper
+    need_angle = not axis_beam and (tapered or clear_edge < 1.0)     # else theta = 0
+    angle = _angles(dx, dy, ux, uy, half if need_angle else -1.0)
+    m = dx.shape[0]
+    on_axis = np.empty(m if axis_beam else 0, np.bool_)
+    if axis_beam:
+        for k in range(m):
+            on_axis[k] = _on_axis(dx[k], dy[k], ux, uy, far, 0.5 * resolution)
+    kind, strength = np.empty(m, np.int8), np.empty(m)
+    lobe = 1.0 - clear_edge
+    taper = 0.5 / max_range
+    for k in range(m):
+        d = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
+        along = dx[k] * ux + dy[k] * uy                         # d cos(theta)
+        off = (angle[k] * inv_half) ** 2                        # (theta / a)^2
+        inside = (d <= far) & (on_axis[k] if axis_beam else along >= d * cos_half)
+        empty = inside & (d < near) & (along >= d * cos_clear) & (
+            d < near * (1.0 - lobe * off))
+        on_arc = inside & echo & (d >= near) & (along >= d * cos_arc)
+        kind[k] = _EMPTY * empty + _ARC * on_arc + _INSIDE * inside
+        # The tapered profile's |o|: across the cone, times along it.
+        strength[k] = max((1.0 - off) * (1.0 - d * taper), TAPER_FLOOR) if tapered else 1.0
+    return kind, strength
+
+
+@njit(error_model='numpy', inline='always')
+def _gather(index, kind, strength, axis_cell, axis_at, cells, obs):
+    """
+    Write the empty cells, then those of the arc, then the silent ones, into ``cells`` and ``obs``.
+
+    The cell on the axis at the range, ``axis_cell`` (-1 for none; at
+    ``axis_at`` among the candidates, or -1), is on the arc: with its
+    strength when the cone holds it, else added with |o| = 1. The empty
+    cells are gathered without branches: each cell is written, and the count
+    moves on for those of the kind.
+
+    :returns: (n_empty, total, end), as :func:`cone_cells` gives them.
+    """
+    m = index.shape[0]
+    if cells.shape[0] < m + 1 or obs.shape[0] < cells.shape[0]:
+        raise ValueError('cone_cells: cells and obs are shorter than the cells of the window')
+    if axis_at >= 0 and kind[axis_at] & _INSIDE:
+        kind[axis_at] = _ARC                                    # the cone holds the axis cell
+        axis_cell = -1
+    arc, arc_obs = np.empty(m + 1, np.intp), np.empty(m + 1)
+    silent = np.empty(m, np.intp)
+    n_empty = n_arc = n_silent = 0
+    for k in range(m):
+        cells[n_empty] = index[k]
+        obs[n_empty] = -strength[k]
+        n_empty += int(kind[k] & _EMPTY)       # int8 as plain Python (the reference test)
+        if kind[k] & _ARC:
+            arc[n_arc] = index[k]
+            arc_obs[n_arc] = strength[k]
+            n_arc += 1
+        elif kind[k] == _INSIDE:
+            silent[n_silent] = index[k]
+            n_silent += 1
+    if axis_cell >= 0:
+        arc[n_arc] = axis_cell
+        arc_obs[n_arc] = 1.0
+        n_arc += 1
+    total = n_empty + n_arc
+    cells[n_empty:total] = arc[:n_arc]
+    obs[n_empty:total] = arc_obs[:n_arc]
+    cells[total:total + n_silent] = silent[:n_silent]
+    return n_empty, total, total + n_silent
+
+
 @kernel('UniTuple(int64, 3)(float64, float64, float64, float64, float64, float64, float64, '
         'float64, float64, int64, int64, int64, int64, int64, boolean, boolean, float64, '
         'float64, float64, intp[::1], float64[::1])', error_model='numpy')
@@ -269,113 +422,20 @@ def cone_cells(x, y, yaw, half, near, far, axis_range, max_range, resolution, wi
         surface evidence; ``cells[total:end]`` are the other cells of the cone
         up to ``far``, which get no evidence (outside the lobe, the fractions).
     """
-    echo = axis_range >= 0.0
+    # The rows and columns the cone can reach, their cells, each cell's evidence by
+    # SPEC section 5 (bearing within the half-angle, distance against the range and
+    # the arc), then the cells by kind.
     ux, uy = math.cos(yaw), math.sin(yaw)
     if axis_beam:
         half = 0.0
-    cos_half = math.cos(half)
-    # The fractions' bearing limits as cosines: |theta| <= b when along >= d cos(b).
-    cos_clear = -1.0 if axis_beam else math.cos(half * clear_fraction)
-    cos_arc = -1.0 if axis_beam else math.cos(half * arc_fraction)
-    inv_half = 1.0 / half if half > 0.0 else 0.0        # a cone too narrow to taper
-    need_angle = not axis_beam and (tapered or clear_edge < 1.0)     # else theta = 0
-    axis_cell = -1
-    if echo:
-        col = _floor_within((x + axis_range * ux) / resolution, c0 - 1, c1)
-        row = _floor_within((y + axis_range * uy) / resolution, r0 - 1, r1)
-        if c0 <= col < c1 and r0 <= row < r1:
-            axis_cell = row * width + col
-    # The rows of the cone's bounding box around the sensor (its apex, the
-    # ends of its edges, the points of its arc that face along a grid axis),
-    # and in each row the columns where the row's line crosses the cone.
-    edges = ((math.cos(yaw - half), math.sin(yaw - half)),
-             (math.cos(yaw + half), math.sin(yaw + half)))
+    axis_cell = _axis_cell(x, y, ux, uy, axis_range, resolution, width, c0, c1, r0, r1)
     convex = not axis_beam and half <= 0.5 * math.pi
-    ys = (0.0, far * edges[0][1], far * edges[1][1])
-    y_lo = -far if -uy >= cos_half else min(ys)
-    y_hi = far if uy >= cos_half else max(ys)
-    row_lo = _floor_within((y + y_lo) / resolution - 0.5, r0, r1)
-    row_hi = _floor_within((y + y_hi) / resolution + 0.5, r0 - 1, r1 - 1)
-    n_rows = max(row_hi - row_lo + 1, 0)
-    columns = np.empty((n_rows, 2), np.int64)
-    n = 0
-    for i in range(n_rows):
-        dy = (row_lo + i + 0.5) * resolution - y
-        x_lo, x_hi = _crossing(dy, far, ux, uy, cos_half, edges, convex, resolution)
-        # The columns whose centres lie in [x_lo, x_hi], and those a millionth
-        # of a cell beyond (far more than the rounding of either side): the
-        # tests below decide.
-        columns[i, 0] = _floor_within((x + x_lo) / resolution - 0.5 - _SLACK, c0 - 1, c1) + 1
-        columns[i, 1] = _floor_within((x + x_hi) / resolution - 0.5 + _SLACK, c0 - 1, c1 - 1)
-        n += max(columns[i, 1] - columns[i, 0] + 1, 0)
-    # The candidate cells, row by row: their flat index and centre from the sensor.
-    index, dx, dy = np.empty(n, np.intp), np.empty(n), np.empty(n)
-    axis_at = -1
-    axis_row, axis_col = divmod(axis_cell, width) if axis_cell >= 0 else (-1, -1)
-    m = 0
-    for i in range(n_rows):
-        row, col_lo = row_lo + i, columns[i, 0]
-        n_cols = max(columns[i, 1] - col_lo + 1, 0)
-        if row == axis_row and col_lo <= axis_col < col_lo + n_cols:
-            axis_at = m + axis_col - col_lo
-        for k in range(n_cols):
-            index[m + k] = row * width + col_lo + k
-            dx[m + k] = (col_lo + k + 0.5) * resolution - x
-            dy[m + k] = (row + 0.5) * resolution - y
-        m += n_cols
-    index, dx, dy = index[:m], dx[:m], dy[:m]
-    angle = _angles(dx, dy, ux, uy, half if need_angle else -1.0)
-    on_axis = np.empty(m if axis_beam else 0, np.bool_)
-    if axis_beam:
-        for k in range(m):
-            on_axis[k] = _on_axis(dx[k], dy[k], ux, uy, far, 0.5 * resolution)
-    # Each cell's evidence, in a loop without branches: EMPTY inside the lobe
-    # and clear_fraction, ARC on the arc within arc_fraction, else none.
-    kind, strength = np.empty(m, np.int8), np.empty(m)
-    lobe = 1.0 - clear_edge
-    taper = 0.5 / max_range
-    for k in range(m):
-        d = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
-        along = dx[k] * ux + dy[k] * uy                         # d cos(theta)
-        off = (angle[k] * inv_half) ** 2                        # (theta / a)^2
-        inside = (d <= far) & (on_axis[k] if axis_beam else along >= d * cos_half)
-        empty = inside & (d < near) & (along >= d * cos_clear) & (
-            d < near * (1.0 - lobe * off))
-        on_arc = inside & echo & (d >= near) & (along >= d * cos_arc)
-        kind[k] = _EMPTY * empty + _ARC * on_arc + _INSIDE * inside
-        # The tapered profile's |o|: across the cone, times along it.
-        strength[k] = max((1.0 - off) * (1.0 - d * taper), TAPER_FLOOR) if tapered else 1.0
-    if axis_at >= 0 and kind[axis_at] & _INSIDE:
-        kind[axis_at] = _ARC                                    # the cone holds the axis cell
-        axis_cell = -1
-    # The empty cells, then those of the arc (the order the rule takes them),
-    # the empty ones without branches: each cell is written, and the count
-    # moves on for those of the kind.
-    if cells.shape[0] < m + 1 or obs.shape[0] < cells.shape[0]:
-        raise ValueError('cone_cells: cells and obs are shorter than the cells of the window')
-    arc, arc_obs = np.empty(m + 1, np.intp), np.empty(m + 1)
-    silent = np.empty(m, np.intp)
-    n_empty = n_arc = n_silent = 0
-    for k in range(m):
-        cells[n_empty] = index[k]
-        obs[n_empty] = -strength[k]
-        n_empty += int(kind[k] & _EMPTY)       # int8 as plain Python (the reference test)
-        if kind[k] & _ARC:
-            arc[n_arc] = index[k]
-            arc_obs[n_arc] = strength[k]
-            n_arc += 1
-        elif kind[k] == _INSIDE:
-            silent[n_silent] = index[k]
-            n_silent += 1
-    if axis_cell >= 0:
-        arc[n_arc] = axis_cell
-        arc_obs[n_arc] = 1.0
-        n_arc += 1
-    total = n_empty + n_arc
-    cells[n_empty:total] = arc[:n_arc]
-    obs[n_empty:total] = arc_obs[:n_arc]
-    cells[total:total + n_silent] = silent[:n_silent]
-    return n_empty, total, total + n_silent
+    row_lo, spans, n = _spans(x, y, yaw, half, far, resolution, c0, c1, r0, r1, convex)
+    index, dx, dy, axis_at = _candidates(x, y, resolution, width, row_lo, spans, n, axis_cell)
+    kind, strength = _evidence(dx, dy, ux, uy, half, near, far, max_range, axis_range >= 0.0,
+                               axis_beam, tapered, arc_fraction, clear_fraction, clear_edge,
+                               resolution)
+    return _gather(index, kind, strength, axis_cell, axis_at, cells, obs)
 
 
 @kernel('boolean(intp[::1], float64[::1], int64, int64, int64, int8[::1], int64, float64)')
