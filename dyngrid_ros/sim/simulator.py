@@ -127,6 +127,98 @@ def _check(name: str, value: float, ok: bool, allowed: str) -> None:
         raise ValueError(f'{name} = {value} is out of range {allowed}')
 
 
+def _checked_duration(scene: str, duration: float | None, *, seed: int, odom_rate: float,
+                      gt_rate: float, sonar_format: str, fov: float | None) -> float:
+    """Check :func:`simulate`'s arguments; give the duration (the scene's if None)."""
+    if scene not in SCENES:
+        raise ValueError(f'unknown scene {scene!r} (choose from {", ".join(SCENES)})')
+    duration = SCENES[scene].default_duration if duration is None else float(duration)
+    _check('duration', duration, math.isfinite(duration) and 0 < duration <= MAX_DURATION,
+           f'(0, {MAX_DURATION:g}] seconds')
+    _check('seed', seed, isinstance(seed, (int, np.integer)) and seed >= 0, 'integers >= 0')
+    _check('odom_rate', odom_rate, 0 < odom_rate <= 1000, '(0, 1000] Hz')
+    _check('gt_rate', gt_rate, 0 < gt_rate <= 100, '(0, 100] Hz')
+    if sonar_format not in SONAR_OUTPUTS:
+        raise ValueError(f'sonar_format = {sonar_format!r} is out of range '
+                         f'({", ".join(SONAR_OUTPUTS)})')
+    if fov is not None:
+        _check('fov', fov, 0 < fov < math.pi, '(0, pi) radians')
+    return duration
+
+
+#: The kinds of message of a run, in the order they go at equal stamps.
+_ODOMETRY, _TRUTH, _SONAR, _CLOUD = range(4)
+
+
+def _message_order(odom_ns: np.ndarray, gt_ns: np.ndarray, fire_ns: np.ndarray,
+                   sensors: np.ndarray, n_clouds: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Give every message of a run in log-time order: ``(kinds, index, stamps, order)``.
+
+    Message ``order[n]`` is number ``index`` of its kind (a reading counts
+    each array of a firing), at ``stamps`` ns from the start; at equal
+    stamps odometry first, then the ground truth, then the sonars (a cloud
+    has the stamp of the odometry of its cycle).
+    """
+    kinds = np.concatenate([np.full(odom_ns.size, _ODOMETRY), np.full(gt_ns.size, _TRUTH),
+                            np.full(sensors.size, _SONAR), np.full(n_clouds, _CLOUD)])
+    index = np.concatenate([np.arange(odom_ns.size), np.arange(gt_ns.size),
+                            np.arange(sensors.size), np.arange(n_clouds)])
+    stamps = np.concatenate([odom_ns, gt_ns, np.repeat(fire_ns, sensors.shape[1]),
+                             odom_ns[:n_clouds]])
+    return kinds, index, stamps, np.lexsort((index, kinds, stamps))
+
+
+class _Messages:
+    """Build and write message ``i`` of each kind of a run into ``bag``."""
+
+    def __init__(self, bag: BagWriter, *, model: SonarModel, ring: Sequence[SensorPose],
+                 run: SonarRun, clouds: np.ndarray | None, truth: Any, odom: Any,
+                 truth_gt: GroundTruth, odom_ns: np.ndarray, gt_ns: np.ndarray,
+                 odom_topic: str) -> None:
+        self.bag, self.model, self.clouds, self.odom_topic = bag, model, clouds, odom_topic
+        self.truth, self.odom, self.truth_gt, self.gt_ns = truth, odom, truth_gt, gt_ns
+        self.ox, self.oy, self.oyaw = odom.at(odom_ns * 1e-9)
+        self.ov, self.ow = odom.velocity_at(odom_ns * 1e-9)
+        self.sensors = run.sensors.reshape(-1)
+        self.ranges = run.ranges.reshape(-1).astype(np.float32)
+        finite = np.isfinite(self.ranges)
+        self.variance = np.where(
+            finite, model.sigma(np.where(finite, self.ranges, 0.0)) ** 2, 0.0)
+        self.frames = [f'sonar_{i}' for i in range(len(ring))]
+        self.write = (self.odometry, self.ground_truth, self.sonar, self.cloud)
+
+    def odometry(self, i: int, stamp: int) -> None:
+        self.bag.write(self.odom_topic, stamp, odometry_msg(
+            stamp, self.ox[i], self.oy[i], _wrap(self.oyaw[i]), self.ov[i], self.ow[i]))
+
+    def ground_truth(self, i: int, stamp: int) -> None:
+        t = self.gt_ns[i] * 1e-9
+        tx, ty, tyaw = (float(a[0]) for a in self.truth.at(np.array([t])))
+        qx, qy, qyaw = (float(a[0]) for a in self.odom.at(np.array([t])))
+        frame = self.truth_gt.frame(t, (tx, ty, tyaw), (qx, qy, qyaw))
+        self.bag.write('/ground_truth', stamp, occupancy_grid_msg(
+            stamp, 'odom', frame.origin_x, frame.origin_y, frame.resolution, frame.width,
+            frame.height, frame.data))
+
+    def sonar(self, i: int, stamp: int) -> None:
+        sensor = int(self.sensors[i])
+        if sensor >= 0:
+            m = self.model
+            self.bag.write(sonar_topic(sensor), stamp, range_msg(
+                stamp, self.frames[sensor], self.ranges[i], m.fov, m.min_range, m.max_range,
+                variance=float(self.variance[i])))
+
+    def cloud(self, i: int, stamp: int) -> None:
+        point32 = TYPESTORE.types['geometry_msgs/msg/Point32']
+        self.bag.write(_CLOUD_TOPIC, stamp, TYPESTORE.types[_POINT_CLOUD](
+            header=_header_msg(stamp, 'base_link'),
+            points=[point32(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+                    for p in self.clouds[i]],
+            channels=[]))
+
+
 def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
              duration: float | None = None, seed: int = 0, fov: float | None = None,
              drift: bool = False, model: SonarModel | None = None,
@@ -149,29 +241,16 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     :raises ValueError: for an unknown scene or a value out of range.
     :raises dyngrid_ros.bagio.BagError: if the bag cannot be written.
     """
-    if scene not in SCENES:
-        raise ValueError(f'unknown scene {scene!r} (choose from {", ".join(SCENES)})')
-    duration = SCENES[scene].default_duration if duration is None else float(duration)
-    _check('duration', duration, math.isfinite(duration) and 0 < duration <= MAX_DURATION,
-           f'(0, {MAX_DURATION:g}] seconds')
-    _check('seed', seed, isinstance(seed, (int, np.integer)) and seed >= 0, 'integers >= 0')
-    _check('odom_rate', odom_rate, 0 < odom_rate <= 1000, '(0, 1000] Hz')
-    _check('gt_rate', gt_rate, 0 < gt_rate <= 100, '(0, 100] Hz')
-    if sonar_format not in SONAR_OUTPUTS:
-        raise ValueError(f'sonar_format = {sonar_format!r} is out of range '
-                         f'({", ".join(SONAR_OUTPUTS)})')
+    duration = _checked_duration(scene, duration, seed=seed, odom_rate=odom_rate,
+                                 gt_rate=gt_rate, sonar_format=sonar_format, fov=fov)
     rosaria = sonar_format == 'rosaria'
     model = model or SonarModel()
     if fov is not None:
-        _check('fov', fov, 0 < fov < math.pi, '(0, pi) radians')
         model = replace(model, fov=float(fov))
 
     built = build_scene(scene, duration)
     seeds = np.random.SeedSequence(int(seed)).spawn(2)
-    truth = built.truth
-    odom = odometry(truth, drift=drift, rng=np.random.default_rng(seeds[1]))
-    truth_gt = GroundTruth(built.world, resolution=gt_resolution, size=gt_size)
-
+    odom = odometry(built.truth, drift=drift, rng=np.random.default_rng(seeds[1]))
     duration_ns = int(round(duration * 1e9))
     odom_step = ROSARIA_CYCLE_NS if rosaria else int(round(1e9 / odom_rate))
     odom_ns = np.arange(0, duration_ns, odom_step, dtype=np.int64)
@@ -179,46 +258,26 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     fired_ring = list(ring[:8]) if front_only else list(ring)
     run = sonar_run(built, duration, seed=seed, model=model, ring=fired_ring,
                     progress=None if progress is None else (lambda f: progress(0.5 * f)))
-    fire_ns, sensors, ranges = run
     clouds = None
+    fire_ns, sensors = run.times_ns, run.sensors
     if rosaria:
         clouds = rosaria_clouds(run, odom_ns, ring, max_range=model.max_range,
                                 present=[i < len(fired_ring) for i in range(len(ring))])
         # One cloud per cycle, after the pose at the same stamp.
         sensors = np.empty((0, 1), dtype=int)
         fire_ns = np.empty(0, dtype=np.int64)
+    kinds, index, stamps, order = _message_order(
+        odom_ns, gt_ns, fire_ns, sensors, 0 if clouds is None else len(clouds))
 
-    # All messages in log-time order; at equal stamps odometry first, then the
-    # ground truth, then the sonars.
-    n_clouds = 0 if clouds is None else len(clouds)
-    kinds = np.concatenate([np.zeros(odom_ns.size, int), np.ones(gt_ns.size, int),
-                            np.full(sensors.size, 2), np.full(n_clouds, 3)])
-    index = np.concatenate([np.arange(odom_ns.size), np.arange(gt_ns.size),
-                            np.arange(sensors.size), np.arange(n_clouds)])
-    stamps = np.concatenate([odom_ns, gt_ns, np.repeat(fire_ns, sensors.shape[1]),
-                             odom_ns[:n_clouds]])
-    order = np.lexsort((index, kinds, stamps))
-
-    ox, oy, oyaw = odom.at(odom_ns * 1e-9)
-    ov, ow = odom.velocity_at(odom_ns * 1e-9)
-    flat_sensors = sensors.reshape(-1)
-    flat_ranges = ranges.reshape(-1).astype(np.float32)
-    frames = [f'sonar_{i}' for i in range(len(ring))]
-    fov_f, rmin, rmax = model.fov, model.min_range, model.max_range
-    variance = np.where(np.isfinite(flat_ranges),
-                        model.sigma(np.where(np.isfinite(flat_ranges), flat_ranges, 0.0)) ** 2,
-                        0.0)
     out = Path(out)
     step = max(1, len(order) // 200)
     events = {k: v for k, v in built.events.items() if isinstance(v, (float, list))}
     provenance = {'scene': scene, 'duration': duration, 'seed': int(seed), 'drift': bool(drift),
-                  'fov': fov_f, 'model': dict(model.__dict__),
+                  'fov': model.fov, 'model': dict(model.__dict__),
                   'events': events}
     if rosaria or front_only:
         provenance.update(sonar_format=sonar_format, front_only=bool(front_only))
     odom_topic = _POSE_TOPIC if rosaria else '/odom'
-    point32 = TYPESTORE.types['geometry_msgs/msg/Point32']
-    cloud_type = TYPESTORE.types[_POINT_CLOUD]
     with BagWriter(out, overwrite=overwrite,
                    custom_data={'dyngrid.simulate': json.dumps(provenance, sort_keys=True)}
                    ) as bag:
@@ -229,33 +288,13 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
                 bag.add_topic(sonar_topic(i), RANGE)
         bag.add_topic(odom_topic, ODOMETRY)
         bag.add_topic('/ground_truth', OCCUPANCY_GRID)
+        messages = _Messages(bag, model=model, ring=ring, run=run, clouds=clouds,
+                             truth=built.truth, odom=odom,
+                             truth_gt=GroundTruth(built.world, resolution=gt_resolution,
+                                                  size=gt_size),
+                             odom_ns=odom_ns, gt_ns=gt_ns, odom_topic=odom_topic)
         for n, j in enumerate(order):
-            kind, i = kinds[j], int(index[j])
-            stamp = start_ns + int(stamps[j])
-            if kind == 3:
-                pts = clouds[i]
-                bag.write(_CLOUD_TOPIC, stamp, cloud_type(
-                    header=_header_msg(stamp, 'base_link'),
-                    points=[point32(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pts],
-                    channels=[]))
-            elif kind == 2:
-                sensor = int(flat_sensors[i])
-                if sensor < 0:
-                    continue
-                bag.write(sonar_topic(sensor), stamp,
-                          range_msg(stamp, frames[sensor], flat_ranges[i], fov_f, rmin, rmax,
-                                    variance=float(variance[i])))
-            elif kind == 0:
-                bag.write(odom_topic, stamp, odometry_msg(stamp, ox[i], oy[i], _wrap(oyaw[i]),
-                                                          ov[i], ow[i]))
-            else:
-                t = gt_ns[i] * 1e-9
-                tx, ty, tyaw = (float(a[0]) for a in truth.at(np.array([t])))
-                qx, qy, qyaw = (float(a[0]) for a in odom.at(np.array([t])))
-                frame = truth_gt.frame(t, (tx, ty, tyaw), (qx, qy, qyaw))
-                bag.write('/ground_truth', stamp, occupancy_grid_msg(
-                    stamp, 'odom', frame.origin_x, frame.origin_y, frame.resolution,
-                    frame.width, frame.height, frame.data))
+            messages.write[kinds[j]](int(index[j]), start_ns + int(stamps[j]))
             if progress is not None and n % step == 0:
                 progress(0.5 + 0.5 * n / len(order))
         counts = dict(bag.counts)
@@ -264,7 +303,7 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     valid = run.ranges.reshape(-1)[run.sensors.reshape(-1) >= 0]
     size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
     return {'scene': scene, 'duration': duration, 'seed': int(seed), 'drift': bool(drift),
-            'fov': fov_f, 'path': str(out), 'counts': counts, 'messages': sum(counts.values()),
+            'fov': model.fov, 'path': str(out), 'counts': counts, 'messages': sum(counts.values()),
             'size_bytes': size,
             'no_echo_fraction': float(np.isposinf(valid).sum() / max(1, valid.size)),
             'too_close_fraction': float(np.isneginf(valid).sum() / max(1, valid.size)),
