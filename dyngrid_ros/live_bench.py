@@ -42,7 +42,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 from dyngrid_ros.domain import domain_id
 from dyngrid_ros.params import ParamError
@@ -185,142 +185,178 @@ def measure(options: argparse.Namespace) -> dict[str, Any]:
                 node.wait(timeout=10)
 
 
-def _load(options: argparse.Namespace, node: subprocess.Popen,
-          output: list[str]) -> dict[str, Any]:
-    from diagnostic_msgs.msg import DiagnosticArray
-    from dyngrid_ros.node import MAP_QOS
-    from nav_msgs.msg import OccupancyGrid, Odometry
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import Range
+class _Load(NamedTuple):
+    """What :func:`_load` measured while it loaded the node."""
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    bench = rclpy.create_node('dyngrid_live_bench', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(bench)
-    grids: list[tuple[int, int]] = []               # (header stamp ns, received ns)
-    statuses: list[tuple[float, dict[str, str]]] = []
+    stamps: np.ndarray          # each reading's stamp (ns)
+    sent: np.ndarray            # when it was published (perf_counter ns)
+    warm_index: int             # the first reading after the warm-up
+    cpu: float                  # the node's CPU seconds after the warm-up
+    wall: float                 # seconds after the warm-up
+    rss: float                  # the node's VmRSS at the end (MB)
+    peak: float                 # and its VmHWM (MB)
 
-    def on_grid(msg: OccupancyGrid) -> None:
-        grids.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                      time.perf_counter_ns()))
 
-    def on_diagnostics(msg: DiagnosticArray) -> None:
+class _Client:
+    """The benchmark's side of the graph: the sonar and odometry it sends, what it hears."""
+
+    def __init__(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from dyngrid_ros.node import MAP_QOS
+        from nav_msgs.msg import OccupancyGrid, Odometry
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import Range
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('dyngrid_live_bench', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.grids: list[tuple[int, int]] = []          # (header stamp ns, received ns)
+        self.statuses: list[tuple[float, dict[str, str]]] = []
+        self.node.create_subscription(OccupancyGrid, 'local_map', self._on_grid, MAP_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.sonars = [self.node.create_publisher(Range, f'sonar_{i}', qos_profile_sensor_data)
+                       for i in range(16)]
+        self.odom_pub = self.node.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
+        self.odom = Odometry()
+        self.odom.header.frame_id = 'odom'
+        self.odom.child_frame_id = 'base_link'
+        self.reading = Range()
+        self.reading.radiation_type = Range.ULTRASOUND
+        self.reading.field_of_view, self.reading.min_range, self.reading.max_range = (
+            FOV, MIN_RANGE, MAX_RANGE)
+        self._last_stamp = 0
+        self._stop = threading.Event()
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_grid(self, msg: Any) -> None:
+        self.grids.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                           time.perf_counter_ns()))
+
+    def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
             if status.name.endswith('dyngrid_mapper: mapper'):
-                statuses.append((time.monotonic(), {kv.key: kv.value for kv in status.values}))
+                self.statuses.append((time.monotonic(),
+                                      {kv.key: kv.value for kv in status.values}))
 
-    bench.create_subscription(OccupancyGrid, 'local_map', on_grid, MAP_QOS)
-    bench.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    sonars = [bench.create_publisher(Range, f'sonar_{i}', qos_profile_sensor_data)
-              for i in range(16)]
-    odom_pub = bench.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
-    try:
-        # Wait for the node: its first grid, and every publisher matched.
+    def wait_for(self, node: subprocess.Popen, output: list[str]) -> None:
+        """Wait for the node: its first grid, and every publisher matched."""
         end = time.monotonic() + 30.0
-        while not grids or any(p.get_subscription_count() == 0 for p in sonars + [odom_pub]):
+        while not self.grids or any(p.get_subscription_count() == 0
+                                    for p in self.sonars + [self.odom_pub]):
             if node.poll() is not None:
                 raise BenchError('the node exited: ' + ''.join(output).strip()[-500:])
             if time.monotonic() > end:
                 raise BenchError('the node did not come up within 30 s')
             time.sleep(0.05)
 
-        odom = Odometry()
-        odom.header.frame_id = 'odom'
-        odom.child_frame_id = 'base_link'
-        ranges = _ranges(options.seed)
-        reading = Range()
-        reading.radiation_type = Range.ULTRASOUND
-        reading.field_of_view, reading.min_range, reading.max_range = FOV, MIN_RANGE, MAX_RANGE
+    def send_odometry(self, t: float) -> None:
+        """Publish the pose at ``t`` s on a circle of radius 1.5 m at 0.3 m/s, stamped now."""
+        w = 0.2
+        header = self.odom.header
+        header.stamp.sec, header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        p = self.odom.pose.pose
+        p.position.x = 1.5 * math.sin(w * t)
+        p.position.y = 1.5 * (1.0 - math.cos(w * t))
+        yaw = w * t
+        p.orientation.z, p.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        self.odom_pub.publish(self.odom)
 
-        slot = PIONEER_PERIOD / options.speed      # two readings per slot
-        total = options.warmup + options.duration
-        n_slots = int(round(total / slot))
-        stamps = np.zeros(2 * n_slots, np.int64)
-        sent = np.zeros(2 * n_slots, np.int64)
-        odom_period = 1.0 / ODOM_RATE
-        last_stamp = 0
+    def send_reading(self, sensor: int, range_: float) -> int:
+        """Publish a reading of ``sensor`` with a stamp of its own (ns), and give the stamp."""
+        stamp = max(time.time_ns(), self._last_stamp + 1)
+        self._last_stamp = stamp
+        reading = self.reading
+        reading.header.stamp.sec, reading.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        reading.header.frame_id = f'sonar_{sensor}'
+        reading.range = range_
+        self.sonars[sensor].publish(reading)
+        return stamp
 
-        def send_odometry(t: float, stamp: int) -> None:
-            # A circle of radius 1.5 m at 0.3 m/s.
-            w = 0.2
-            odom.header.stamp.sec, odom.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            p = odom.pose.pose
-            p.position.x = 1.5 * math.sin(w * t)
-            p.position.y = 1.5 * (1.0 - math.cos(w * t))
-            yaw = w * t
-            p.orientation.z, p.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            odom_pub.publish(odom)
+    def odometry_for(self, seconds: float, t0: float) -> None:
+        """Send only odometry for ``seconds``, on the time line that started at ``t0``."""
+        start = time.monotonic()
+        while time.monotonic() - start < seconds:
+            self.send_odometry(time.perf_counter() - t0)
+            time.sleep(1.0 / ODOM_RATE)
 
+    def close(self) -> None:
+        self._stop.set()
+        self._spinner.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def _load(options: argparse.Namespace, node: subprocess.Popen,
+          output: list[str]) -> dict[str, Any]:
+    client = _Client()
+    try:
+        client.wait_for(node, output)
         # Odometry alone first, so that the first readings have a pose.
+        client.odometry_for(0.5, time.perf_counter())
         t0 = time.perf_counter()
-        while time.perf_counter() - t0 < 0.5:
-            send_odometry(time.perf_counter() - t0, time.time_ns())
-            time.sleep(odom_period)
-        start_cpu = None
-        start_wall = 0.0
-        warm_index = 0
-        t0 = time.perf_counter()
-        next_odom = 0.0
-        k = 0
-        for i in range(n_slots):
-            due = t0 + i * slot
-            while True:
-                now = time.perf_counter()
-                if now - t0 >= next_odom:
-                    send_odometry(now - t0, time.time_ns())
-                    next_odom += odom_period
-                if now >= due:
-                    break
-                time.sleep(min(due - now, 0.001))
-            if start_cpu is None and now - t0 >= options.warmup:
-                start_cpu, start_wall, warm_index = _cpu_seconds(node.pid), now, k
-            if node.poll() is not None:
-                raise BenchError('the node exited under load: '
-                                 + ''.join(output).strip()[-500:])
-            j = i % 8
-            for sensor in (j, j + 8):
-                stamp = max(time.time_ns(), last_stamp + 1)
-                last_stamp = stamp
-                reading.header.stamp.sec, reading.header.stamp.nanosec = divmod(
-                    stamp, 1_000_000_000)
-                reading.header.frame_id = f'sonar_{sensor}'
-                reading.range = ranges[k % len(ranges)]
-                sonars[sensor].publish(reading)
-                sent[k] = time.perf_counter_ns()
-                stamps[k] = stamp
-                k += 1
-        end_wall = time.perf_counter()
-        end_cpu = _cpu_seconds(node.pid)
-        rss, peak = _memory_mb(node.pid)
-        if start_cpu is None:
-            start_cpu, start_wall = end_cpu, end_wall
+        load = _readings(options, client, node, output, t0)
         # Let the last grid and a diagnostics period after the load come in.
-        settle = time.monotonic()
-        while time.monotonic() - settle < 2.5:
-            send_odometry(time.perf_counter() - t0, time.time_ns())
-            time.sleep(odom_period)
+        client.odometry_for(2.5, t0)
     finally:
-        stop.set()
-        spinner.join(timeout=5)
-        executor.shutdown()
-        bench.destroy_node()
-        rclpy.try_shutdown(context=context)
-
-    if not statuses:
+        client.close()
+    if not client.statuses:
         raise BenchError('no /diagnostics from the node')
-    return _figures(options, stamps[:k], sent[:k], warm_index, grids, statuses,
-                    end_cpu - start_cpu, end_wall - start_wall, rss, peak)
+    return _figures(options, load, client.grids, client.statuses)
+
+
+def _readings(options: argparse.Namespace, client: _Client, node: subprocess.Popen,
+              output: list[str], t0: float) -> _Load:
+    """
+    Send two readings every slot, and odometry at its rate, for the warm-up and the duration.
+
+    From ``t0`` (``time.perf_counter``), where the robot's circle starts.
+    """
+    ranges = _ranges(options.seed)
+    slot = PIONEER_PERIOD / options.speed      # two readings per slot
+    n_slots = int(round((options.warmup + options.duration) / slot))
+    stamps = np.zeros(2 * n_slots, np.int64)
+    sent = np.zeros(2 * n_slots, np.int64)
+    start_cpu = None
+    start_wall = 0.0
+    warm_index = 0
+    next_odom = 0.0
+    k = 0
+    for i in range(n_slots):
+        due = t0 + i * slot
+        while True:
+            now = time.perf_counter()
+            if now - t0 >= next_odom:
+                client.send_odometry(now - t0)
+                next_odom += 1.0 / ODOM_RATE
+            if now >= due:
+                break
+            time.sleep(min(due - now, 0.001))
+        if start_cpu is None and now - t0 >= options.warmup:
+            start_cpu, start_wall, warm_index = _cpu_seconds(node.pid), now, k
+        if node.poll() is not None:
+            raise BenchError('the node exited under load: ' + ''.join(output).strip()[-500:])
+        for sensor in (i % 8, i % 8 + 8):
+            stamps[k] = client.send_reading(sensor, ranges[k % len(ranges)])
+            sent[k] = time.perf_counter_ns()
+            k += 1
+    end_wall = time.perf_counter()
+    end_cpu = _cpu_seconds(node.pid)
+    rss, peak = _memory_mb(node.pid)
+    if start_cpu is None:
+        start_cpu, start_wall = end_cpu, end_wall
+    return _Load(stamps[:k], sent[:k], warm_index, end_cpu - start_cpu, end_wall - start_wall,
+                 rss, peak)
 
 
 def _ranges(seed: int) -> list[float]:
@@ -331,11 +367,13 @@ def _ranges(seed: int) -> list[float]:
     return [float(v) for v in r]
 
 
-def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
-             warm_index: int, grids: list[tuple[int, int]],
-             statuses: list[tuple[float, dict[str, str]]], cpu: float, wall: float,
-             rss: float, peak: float) -> dict[str, Any]:
-    # Latency: the first grid whose stamp is at least the reading's.
+def _latency_ms(stamps: np.ndarray, sent: np.ndarray, grids: list[tuple[int, int]]
+                ) -> np.ndarray:
+    """
+    Give each reading's latency: to the first grid whose stamp is at least its own.
+
+    -1 for a reading that no grid included.
+    """
     order = np.argsort(stamps, kind='stable')
     first_recv = np.full(len(stamps), -1, np.int64)
     best = -1
@@ -351,9 +389,15 @@ def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
         if upto > pointer:
             first_recv[order[pointer:upto]] = received
             pointer = upto
-    measured = np.arange(len(stamps)) >= warm_index
-    included = measured & (first_recv >= 0)
-    latency_ms = (first_recv[included] - sent[included]) * 1e-6
+    return np.where(first_recv >= 0, (first_recv - sent) * 1e-6, -1.0)
+
+
+def _figures(options: argparse.Namespace, load: _Load, grids: list[tuple[int, int]],
+             statuses: list[tuple[float, dict[str, str]]]) -> dict[str, Any]:
+    stamps, wall = load.stamps, load.wall
+    latency_all = _latency_ms(stamps, load.sent, grids)
+    measured = np.arange(len(stamps)) >= load.warm_index
+    latency_ms = latency_all[measured & (latency_all >= 0)]
 
     final = statuses[-1][1]
     dropped = {k.removeprefix('dropped.'): int(v) for k, v in final.items()
@@ -389,7 +433,7 @@ def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
         'readings_dropped_by_node': sum(dropped.values()),
         'dropped_by_reason': dict(Counter(dropped)),
         'readings_lost_in_transport': int(len(stamps) - counted),
-        'readings_never_in_a_grid': int((measured & (first_recv < 0)).sum()),
+        'readings_never_in_a_grid': int((measured & (latency_all < 0)).sum()),
         'readings_applied_after_a_newer_one': int(
             final.get('readings applied after a newer one', 0)),
         'grids_received': len(grids),
@@ -398,9 +442,9 @@ def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
         'latency_ms_p99': _round(p99),
         'latency_ms_max': _round(worst),
         'latency_ms_target_p99': round(period_ms + 1000.0 * LATENCY_SLACK, 3),
-        'node_cpu_percent': _round(100.0 * cpu / wall if wall > 0 else math.nan),
-        'node_rss_mb': _round(rss),
-        'node_rss_peak_mb': _round(peak),
+        'node_cpu_percent': _round(100.0 * load.cpu / wall if wall > 0 else math.nan),
+        'node_rss_mb': _round(load.rss),
+        'node_rss_peak_mb': _round(load.peak),
         'node_update_ms_mean': _round(float(np.mean(update_mean)) if update_mean else math.nan),
         'node_update_ms_max': _round(max(update_max) if update_max else math.nan),
         'node_publish_ms_mean': _round(float(np.mean(publish_mean))
@@ -411,7 +455,7 @@ def _figures(options: argparse.Namespace, stamps: np.ndarray, sent: np.ndarray,
         'no_drop': figures['readings_dropped_by_node'] == 0
         and figures['readings_lost_in_transport'] == 0,
         'latency_p99': bool(p99 <= figures['latency_ms_target_p99']),
-        'rss': bool(peak <= TARGET_RSS_MB),
+        'rss': bool(load.peak <= TARGET_RSS_MB),
     }
     return figures
 
