@@ -240,6 +240,57 @@ def _sensor_poses(truth: Trajectory, t: np.ndarray, ring: Sequence[SensorPose],
     return sx, sy, yaw[:, None] + table[..., 2]
 
 
+def _multipath(first: np.ndarray, dist: np.ndarray, critical: np.ndarray, half: float,
+               ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, nx: np.ndarray,
+               ny: np.ndarray, segments: np.ndarray, discs: np.ndarray,
+               model: SonarModel) -> None:
+    """
+    Give the readings without a direct echo the folded path of their axis ray, in ``first``.
+
+    ``first`` and ``critical`` are (K, S), ``dist`` (K, S, N) the rays'
+    distances, the others (K, S * N) per ray (origin, direction, the normal
+    of the surface met). Sets ``first`` in place.
+    """
+    n = dist.shape[-1]
+    # The axis ray, mirrored by the surface it met, may find a surface that
+    # sends the sound back the same way: the reading is the folded path.
+    axis = n // 2
+    d1 = dist[..., axis]
+    todo = ~np.isfinite(first) & np.isfinite(d1) & (d1 < model.max_range)
+    if not todo.any():
+        return
+    kk, ss = np.nonzero(todo)
+    col = ss * n + axis
+    rdx, rdy = dx[kk, col], dy[kk, col]
+    mnx, mny = nx[kk, col], ny[kk, col]
+    dot = rdx * mnx + rdy * mny
+    bdx, bdy = rdx - 2 * dot * mnx, rdy - 2 * dot * mny
+    px = ox[kk, col] + d1[kk, ss] * rdx + 1e-6 * bdx
+    py = oy[kk, col] + d1[kk, ss] * rdy + 1e-6 * bdy
+    d2, c2, n2x, n2y = cast_rays(px[:, None], py[:, None], bdx[:, None],
+                                 bdy[:, None], segments[kk], discs[kk])
+    d2, n2x, n2y = d2[:, 0], n2x[:, 0], n2y[:, 0]
+    cos_critical = np.cos(np.minimum(critical[kk, ss], math.pi / 2))
+    back = c2[:, 0] >= cos_critical
+    folded = np.where(back, d1[kk, ss] + d2, np.inf)
+    # A corner: mirrored twice, the sound comes back parallel to the axis
+    # (a retroreflector). The transducer hears it when the returning ray
+    # passes within the cone's reach of it (for a square corner: when the
+    # corner's apex is in the cone); the range is half the path.
+    dot2 = bdx * n2x + bdy * n2y
+    cdx, cdy = bdx - 2 * dot2 * n2x, bdy - 2 * dot2 * n2y
+    with np.errstate(invalid='ignore'):
+        qx, qy = px + d2 * bdx, py + d2 * bdy
+        hx, hy = ox[kk, col] - qx, oy[kk, col] - qy
+        home = hx * cdx + hy * cdy
+        offset = np.abs(hx * cdy - hy * cdx)
+        corner_range = 0.5 * (d1[kk, ss] + d2 + home)
+        corner = (~back & np.isfinite(d2) & (-(cdx * rdx + cdy * rdy) >= cos_critical)
+                  & (home > 0) & (offset <= 2 * corner_range * math.sin(half)))
+    folded = np.where(corner, corner_range, folded)
+    first[kk, ss] = folded
+
+
 def fire(world: World, truth: Trajectory, ring: Sequence[SensorPose], t: np.ndarray,
          sensors: np.ndarray, model: SonarModel, rng: np.random.Generator) -> np.ndarray:
     """
@@ -285,42 +336,8 @@ def fire(world: World, truth: Trajectory, ring: Sequence[SensorPose], t: np.ndar
     first = np.where(echoes, dist, np.inf).min(axis=-1)
 
     if model.multipath:
-        # The axis ray, mirrored by the surface it met, may find a surface that
-        # sends the sound back the same way: the reading is the folded path.
-        axis = n // 2
-        d1 = dist[..., axis]
-        todo = ~np.isfinite(first) & np.isfinite(d1) & (d1 < model.max_range)
-        if todo.any():
-            kk, ss = np.nonzero(todo)
-            col = ss * n + axis
-            rdx, rdy = dx[kk, col], dy[kk, col]
-            mnx, mny = nx.reshape(k, s * n)[kk, col], ny.reshape(k, s * n)[kk, col]
-            dot = rdx * mnx + rdy * mny
-            bdx, bdy = rdx - 2 * dot * mnx, rdy - 2 * dot * mny
-            px = ox[kk, col] + d1[kk, ss] * rdx + 1e-6 * bdx
-            py = oy[kk, col] + d1[kk, ss] * rdy + 1e-6 * bdy
-            d2, c2, n2x, n2y = cast_rays(px[:, None], py[:, None], bdx[:, None],
-                                         bdy[:, None], segments[kk], discs[kk])
-            d2, n2x, n2y = d2[:, 0], n2x[:, 0], n2y[:, 0]
-            cos_critical = np.cos(np.minimum(critical[kk, ss], math.pi / 2))
-            back = c2[:, 0] >= cos_critical
-            folded = np.where(back, d1[kk, ss] + d2, np.inf)
-            # A corner: mirrored twice, the sound comes back parallel to the axis
-            # (a retroreflector). The transducer hears it when the returning ray
-            # passes within the cone's reach of it (for a square corner: when the
-            # corner's apex is in the cone); the range is half the path.
-            dot2 = bdx * n2x + bdy * n2y
-            cdx, cdy = bdx - 2 * dot2 * n2x, bdy - 2 * dot2 * n2y
-            with np.errstate(invalid='ignore'):
-                qx, qy = px + d2 * bdx, py + d2 * bdy
-                hx, hy = ox[kk, col] - qx, oy[kk, col] - qy
-                home = hx * cdx + hy * cdy
-                offset = np.abs(hx * cdy - hy * cdx)
-                corner_range = 0.5 * (d1[kk, ss] + d2 + home)
-                corner = (~back & np.isfinite(d2) & (-(cdx * rdx + cdy * rdy) >= cos_critical)
-                          & (home > 0) & (offset <= 2 * corner_range * math.sin(half)))
-            folded = np.where(corner, corner_range, folded)
-            first[kk, ss] = folded
+        _multipath(first, dist, critical, half, ox, oy, dx, dy, nx.reshape(k, s * n),
+                   ny.reshape(k, s * n), segments, discs, model)
 
     r = first + model.sigma(np.where(np.isfinite(first), first, 0.0)) * noise
     r = np.where(lost, np.inf, r)
