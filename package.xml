@@ -28,6 +28,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- ros2 launch, for the launch files (launch/*.launch.xml; the nodes do not need it). -->
+  <exec_depend>ros2launch</exec_depend>
   <!-- The nodes need only the above (test/test_dependencies.py holds them to it). The
        dyngrid tools also need rosbags and matplotlib, and their tests mcap: rosbags and
        mcap have no Ubuntu package, and rosdep's pip keys cannot install beside Ubuntu's

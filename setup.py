@@ -57,6 +57,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.xml')),
     ],
     # What package.xml declares (its exec_depend keys), from Ubuntu 24.04's versions on.
     install_requires=['setuptools', 'numpy>=1.26', 'pyyaml>=6.0.1', 'numba>=0.58'],

@@ -78,6 +78,9 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
     assert os.access(executable, os.X_OK)
     params = Path(prefix) / 'share' / 'dyngrid_ros' / 'config' / 'pioneer16.yaml'
     assert params.is_file()
+    launch = Path(prefix) / 'share' / 'dyngrid_ros' / 'launch'
+    assert {p.name for p in launch.glob('*.launch.xml')} == {
+        p.name for p in (REPO / 'launch').glob('*.launch.xml')}
 
     log = tmp_path / 'mapper.log'
     listener = Listener()
