@@ -261,7 +261,7 @@ def _convert(msg: Any, msgtype: str) -> Any:
 # whole `dyngrid process`: rosbags' deserialize_cdr takes 20x as long for an
 # Odometry message (nested types, two covariance arrays) and 5x for a Range; on
 # the 10-minute corridor bag these save 0.3-0.5 s of CPU of a 2.4-3.0 s run
-# (README, Speed). Held to rosbags' deserialisation by test_bagio.
+# (docs/speed.md, session 4). Held to rosbags' deserialisation by test_bagio.
 
 _STAMP = {b'\x00\x01': struct.Struct('<iiI'), b'\x00\x00': struct.Struct('>iiI')}
 _RANGE_TAIL = {b'\x00\x01': struct.Struct('<ffff'), b'\x00\x00': struct.Struct('>ffff')}

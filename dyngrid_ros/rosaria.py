@@ -43,7 +43,7 @@ transducer's value in the cloud before:
 The default (:data:`DEFAULT_REPEATS`, ``refresh`` after
 :data:`DEFAULT_REPEAT_REFRESH` = 0.15 s: each value applied at most twice, at
 0 and 0.2 s, before the transducer fires again) was chosen by measurement on
-simulated RosAria bags (``dyngrid simulate --rosaria``, the README's figures).
+simulated RosAria bags (``dyngrid simulate --rosaria``; docs/sensor-model.md has the figures).
 
 A cloud whose number of points is not the ring's is dropped whole and counted
 ``wrong_size``: with a point missing, which point belongs to which transducer
