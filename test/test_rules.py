@@ -704,13 +704,8 @@ def _published(belief: np.ndarray, known: np.ndarray) -> np.ndarray:
     return np.where(known, value, -1).astype(np.int8)
 
 
-@pytest.mark.parametrize('rule', list(CELL_RULES))
-@LIGHT
-@given(data=st.data())
-def test_published_values_are_the_belief_of_known_cells(rule, data):
-    # The grid publishes the rule's published values as they are: after any
-    # readings (one observation for all cells or one per cell), forgetting and
-    # resets they must be SPEC §2's of belief(), and -1 exactly where unknown.
+def _history(rule, data):
+    """Yield a rule with drawn parameters after each drawn event, some cells reset at times."""
     values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
     events = data.draw(_events(), label='events')
     cells = make_rule(rule, N_CELLS, values)
@@ -718,6 +713,17 @@ def test_published_values_are_the_belief_of_known_cells(rule, data):
         _apply(cells, [event])
         if data.draw(st.integers(0, 7), label='reset') == 0:
             cells.reset(np.array([data.draw(st.integers(0, N_CELLS - 1), label='cell')]))
+        yield cells
+
+
+@pytest.mark.parametrize('rule', list(CELL_RULES))
+@LIGHT
+@given(data=st.data())
+def test_published_values_are_the_belief_of_known_cells(rule, data):
+    # The grid publishes the rule's published values as they are: after any
+    # readings (one observation for all cells or one per cell), forgetting and
+    # resets they must be SPEC §2's of belief(), and -1 exactly where unknown.
+    for cells in _history(rule, data):
         known = cells.known
         assert np.array_equal(cells.published, _published(cells.belief(), known))
         assert np.array_equal(known, cells.published >= 0)
@@ -728,13 +734,7 @@ def test_published_values_are_the_belief_of_known_cells(rule, data):
 @given(data=st.data())
 def test_a_cell_not_known_is_in_the_initial_state(rule, data):
     # SPEC §3: unknown is the initial state (forgetting skips unknown cells).
-    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
-    events = data.draw(_events(), label='events')
-    cells = make_rule(rule, N_CELLS, values)
-    for event in events:
-        _apply(cells, [event])
-        if data.draw(st.integers(0, 7), label='reset') == 0:
-            cells.reset(np.array([data.draw(st.integers(0, N_CELLS - 1), label='cell')]))
+    for cells in _history(rule, data):
         for array, initial in cells.state_arrays():
             assert np.all(array[..., ~cells.known] == initial)
 
