@@ -452,6 +452,13 @@ class MapperNode(Node):
     def diagnostics(self) -> DiagnosticArray:
         """Build the diagnostics of the last period, as published on ``/diagnostics``."""
         now = time.monotonic()
+        out = DiagnosticArray()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.status = [self._mapper_status(now)] + self._sensor_statuses(now)
+        return out
+
+    def _mapper_status(self, now: float) -> DiagnosticStatus:
+        """Give the mapper's counts, timings and warnings since the last period."""
         period = max(now - self._period_start, 1e-9)
         mapper = self.mapper
         counts = mapper.counts
@@ -509,10 +516,15 @@ class MapperNode(Node):
         else:
             level = DiagnosticStatus.OK
             message = f'{recent_applied / period:.1f} readings/s applied'
-        statuses = [DiagnosticStatus(
+        return DiagnosticStatus(
             level=level, name=f'{fqn}: mapper', message=message, hardware_id='sonar ring',
-            values=[KeyValue(key=k, value=str(v)) for k, v in values])]
+            values=[KeyValue(key=k, value=str(v)) for k, v in values])
 
+    def _sensor_statuses(self, now: float) -> list[DiagnosticStatus]:
+        """Give one status per sonar: receiving, silent, or never heard from."""
+        fqn = self.get_fully_qualified_name()
+        cloud = self._cloud_values['sonar_cloud_topic']
+        statuses = []
         for i, topic in enumerate(self.config.sonar_topics):
             if cloud:
                 topic = f'{cloud}[{i}]'
@@ -530,11 +542,7 @@ class MapperNode(Node):
                         KeyValue(key='readings', value=str(self._per_sensor[i])),
                         KeyValue(key='time since last reading (s)',
                                  value='never' if seen is None else f'{now - seen:.3f}')]))
-
-        out = DiagnosticArray()
-        out.header.stamp = self.get_clock().now().to_msg()
-        out.status = statuses
-        return out
+        return statuses
 
     def _publish_diagnostics(self) -> None:
         self._diag_pub.publish(self.diagnostics())
