@@ -219,15 +219,89 @@ def _closed_loop(out: Path, seeds: int) -> None:
     _say(f'      {path}')
 
 
-def run(args: argparse.Namespace) -> int:
+def _extent(origin_x: float, origin_y: float, resolution: float, width: int,
+            height: int) -> tuple[float, float, float, float]:
+    """Give a grid's (x0, x1, y0, y1) in metres, as the pictures take it."""
+    return (origin_x, origin_x + width * resolution, origin_y, origin_y + height * resolution)
+
+
+def _last_map(bag: Path, config: Any) -> tuple[Any, Any]:
+    """Replay ``bag`` offline with ``config``: give its last map frame and ground-truth grid."""
+    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    last_frame = truth = None
+    for frame in replay(bag, config, plan=TopicPlan.from_config(config)):
+        if isinstance(frame, MapFrame):
+            last_frame = frame
+        else:
+            truth = frame.grid
+    return last_frame, truth
+
+
+def _map_picture(out: Path, bag: Path, live: Any, count: int) -> Any:
+    """
+    Step 3: draw the last live map beside the ground truth; say how it agrees offline.
+
+    :returns: The ground truth as the pictures take it (data, extent), or None.
+    """
     from dyngrid_ros.config import MapperConfig
     from dyngrid_ros.render import Snapshot, render_png
-    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    import numpy as np
+
+    last_frame, truth = _last_map(bag, MapperConfig.from_parameters({'rule': RULE}))
+    info = live.info
+    live_data = np.asarray(live.data, dtype=np.int8).reshape(info.height, info.width)
+    offline = np.asarray(last_frame.grid.data, dtype=np.int8).reshape(info.height, info.width)
+    same = float(np.mean(live_data == offline)) if offline.shape == live_data.shape else 0.0
+    truth_part = None
+    if truth is not None:
+        tdata = np.asarray(truth.data, dtype=np.int8).reshape(truth.height, truth.width)
+        truth_part = (tdata, _extent(truth.origin_x, truth.origin_y, truth.resolution,
+                                     truth.width, truth.height))
+    extent = _extent(info.origin.position.x, info.origin.position.y, info.resolution,
+                     info.width, info.height)
+    picture = render_png(out / 'demo_map.png',
+                         Snapshot(0.0, live_data, extent, last_frame.pose, truth_part),
+                         title=f'live {RULE} map (node, use_sim_time)')
+    _say(f'[3/6] map: {picture} (last of {count} live maps; {same:.1%} of its cells equal '
+         f'to the offline replay)')
+    return truth_part
+
+
+def _comparison(out: Path, bag: Path, truth_part: Any) -> None:
+    """Step 4: every rule offline on the scene, then with the paper's cone."""
+    from dyngrid_ros.config import MapperConfig
+    from dyngrid_ros.render import Snapshot, render_png
     from dyngrid_ros.rules import RULES
     from dyngrid_ros.sonar import SonarParams
     from dyngrid_ros.tools.compare import compare, format_table, plot_comparison, \
         results_json, write_json
     import numpy as np
+
+    _say(f'[4/6] comparison of all rules on {bag} (offline, bag time):')
+    results = compare(bag, list(RULES))
+    print(format_table(results), flush=True)
+    json_path = write_json(out / 'compare.json', results_json(bag, results))
+    plot_path = plot_comparison(out / 'compare.png', results, title=f'{bag.name}')
+    _say(f'      {json_path}, {plot_path}')
+    _say("      the same with the paper's cone (the defaults before the echo test):")
+    paper = {f'sonar.{name}': value for name, value in asdict(SonarParams.paper()).items()}
+    before = compare(bag, list(results), params=[f'{k}={v}' for k, v in paper.items()])
+    print(format_table(before), flush=True)
+    _say(f'      {write_json(out / "compare_paper.json", results_json(bag, before))}')
+    final, _ = _last_map(bag, MapperConfig.from_parameters({'rule': RULE, **paper}))
+    if final is not None:
+        grid = final.grid
+        data = np.asarray(grid.data, dtype=np.int8).reshape(grid.height, grid.width)
+        second = render_png(
+            out / 'demo_map_paper.png',
+            Snapshot(0.0, data, _extent(grid.origin_x, grid.origin_y, grid.resolution,
+                                        grid.width, grid.height), final.pose, truth_part),
+            title=f"offline {RULE} map, the paper's cone")
+        _say(f'      {second}')
+
+
+def run(args: argparse.Namespace) -> int:
+    from dyngrid_ros.tools.dynamics import paper_comparison
 
     check_domain_id()                  # before minutes of simulation, not after
     start = time.monotonic()
@@ -246,69 +320,11 @@ def run(args: argparse.Namespace) -> int:
         print(f'dyngrid demo: error: {error}', file=sys.stderr)
         return 1
 
-    # The last live map beside the ground truth, and the offline run of the same bag.
-    config = MapperConfig.from_parameters({'rule': RULE})
-    last_frame = truth = None
-    for frame in replay(bag, config, plan=TopicPlan.from_config(config)):
-        if isinstance(frame, MapFrame):
-            last_frame = frame
-        else:
-            truth = frame.grid
-    info = live.info
-    live_data = np.asarray(live.data, dtype=np.int8).reshape(info.height, info.width)
-    offline = np.asarray(last_frame.grid.data, dtype=np.int8).reshape(info.height, info.width)
-    same = float(np.mean(live_data == offline)) if offline.shape == live_data.shape else 0.0
-    x0, y0, res = info.origin.position.x, info.origin.position.y, info.resolution
-    extent = (x0, x0 + info.width * res, y0, y0 + info.height * res)
-    truth_part = None
-    if truth is not None:
-        tdata = np.asarray(truth.data, dtype=np.int8).reshape(truth.height, truth.width)
-        truth_part = (tdata, (truth.origin_x, truth.origin_x + truth.width * truth.resolution,
-                              truth.origin_y, truth.origin_y + truth.height * truth.resolution))
-    picture = render_png(out / 'demo_map.png',
-                         Snapshot(0.0, live_data, extent, last_frame.pose, truth_part),
-                         title=f'live {RULE} map (node, use_sim_time)')
-    _say(f'[3/6] map: {picture} (last of {count} live maps; {same:.1%} of its cells equal '
-         f'to the offline replay)')
-
-    _say(f'[4/6] comparison of all rules on {bag} (offline, bag time):')
-    results = compare(bag, list(RULES))
-    print(format_table(results), flush=True)
-    json_path = write_json(out / 'compare.json', results_json(bag, results))
-    plot_path = plot_comparison(out / 'compare.png', results, title=f'{bag.name}')
-    _say(f'      {json_path}, {plot_path}')
-    _say("      the same with the paper's cone (the defaults before the echo test):")
-    paper = {f'sonar.{name}': value for name, value in asdict(SonarParams.paper()).items()}
-    before = compare(bag, list(results), params=[f'{k}={v}' for k, v in paper.items()])
-    print(format_table(before), flush=True)
-    _say(f'      {write_json(out / "compare_paper.json", results_json(bag, before))}')
-    quiet = MapperConfig.from_parameters({'rule': RULE, **paper})
-    final = None
-    for frame in replay(bag, quiet, plan=TopicPlan.from_config(quiet)):
-        if isinstance(frame, MapFrame):
-            final = frame
-    if final is not None:
-        grid = final.grid
-        data = np.asarray(grid.data, dtype=np.int8).reshape(grid.height, grid.width)
-        x0, y0, res = grid.origin_x, grid.origin_y, grid.resolution
-        second = render_png(
-            out / 'demo_map_paper.png',
-            Snapshot(0.0, data, (x0, x0 + grid.width * res, y0, y0 + grid.height * res),
-                     final.pose, truth_part),
-            title=f"offline {RULE} map, the paper's cone")
-        _say(f'      {second}')
-
+    truth_part = _map_picture(out, bag, live, count)
+    _comparison(out, bag, truth_part)
     dynamics_dir = out / 'dynamics'
-    try:
-        from dyngrid_ros.tools.dynamics import paper_comparison
-    except ImportError:
-        paper_comparison = None
-    if paper_comparison is not None:
-        written = paper_comparison(dynamics_dir)
-        count = f' ({len(written)} files)' if isinstance(written, (list, tuple)) else ''
-        _say(f'[5/6] single-cell dynamics of the paper: {dynamics_dir}{count}')
-    else:
-        _say('[5/6] single-cell dynamics: not available (dyngrid_ros.tools.dynamics)')
+    written = paper_comparison(dynamics_dir)
+    _say(f'[5/6] single-cell dynamics of the paper: {dynamics_dir} ({len(written)} files)')
     _closed_loop(out, args.drive_seeds)
     _say(f'done in {time.monotonic() - start:.0f} s; everything is in {out}/: '
          f'demo_map.png, demo_live/, compare.json, compare.png, dynamics/, {bag.name}/, '
