@@ -1,6 +1,7 @@
 # Defaults of the dyngrid_avoider node (VFH+ on local_map, for a Pioneer 3-DX).
 # Use with: ros2 run dyngrid_ros avoider --ros-args --params-file config/avoider.yaml
-dyngrid_avoider:
+# /**/: the node's parameters under any namespace (-r __ns:=/robot1 too), as rcl matches them.
+/**/dyngrid_avoider:
   ros__parameters:
     # rate of the cmd_vel publication (Hz)
     control_rate: 10.0

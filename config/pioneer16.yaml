@@ -1,6 +1,7 @@
 # Defaults of the dyngrid_mapper node: the Pioneer 3-DX ring of SPEC section 6.
 # Use with: ros2 run dyngrid_ros mapper --ros-args --params-file config/pioneer16.yaml
-dyngrid_mapper:
+# /**/: the node's parameters under any namespace (-r __ns:=/robot1 too), as rcl matches them.
+/**/dyngrid_mapper:
   ros__parameters:
     # cell update rule; nav2 = nav2 RangeSensorLayer's model, ported (a baseline)
     rule: 'differential'

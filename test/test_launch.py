@@ -97,8 +97,9 @@ def test_nodes_are_this_packages_executables_with_parameters_they_declare(path):
                 # The default file is installed, and its parameters are for this node.
                 params = _installed(_defaults(param.get('from'), args))
                 content = yaml.safe_load(params.read_text())
-                assert list(content) == [name], f'{params.name} is not for {name}'
-                unknown = _flat(content[name]['ros__parameters']) - declared[name]
+                # One section, for the node under any namespace (rcl's /**/name).
+                assert list(content) == [f'/**/{name}'], f'{params.name} is not for {name}'
+                unknown = _flat(content[f'/**/{name}']['ros__parameters']) - declared[name]
                 assert not unknown, f'{params.name}: {name} does not declare {unknown}'
             else:
                 assert param.get('name') in declared[name], (
