@@ -111,21 +111,25 @@ def test_compare_table_and_plot(capsys, tmp_path, tmp_path_factory):
     assert status == 2 and 'nope' in err and len(err.strip().splitlines()) == 1
 
 
+def _refused_in_one_line(capsys, command, cases):
+    """Run ``dyngrid COMMAND OPTION TARGET`` for each case: exit 1, one line with ``words``."""
+    for option, target, words in cases:
+        status, _, err = _run(capsys, *command, option, str(target))
+        lines = err.strip().splitlines()
+        assert status == 1 and len(lines) == 1, err
+        assert lines[0].startswith(f'dyngrid {command[0]}: error: ')
+        assert all(w in lines[0] for w in words), lines[0]
+
+
 def test_compare_outputs_that_cannot_be_written_are_one_line(capsys, tmp_path,
                                                              tmp_path_factory):
     bag = scene_bag(tmp_path_factory, 'static')
     (tmp_path / 'file').write_text('not a directory')
     long_name = 'c' * 250 + '.json'    # a valid name, too long for its temporary name
-    for option, target, words in (
-            ('--json', tmp_path / 'file' / 'c.json', ['--json', 'file', 'directory']),
-            ('--plot', tmp_path / 'file' / 'c.png', ['--plot', 'file', 'directory']),
-            ('--json', tmp_path / long_name, ['cannot write', long_name])):
-        status, _, err = _run(capsys, 'compare', str(bag), '--rules', 'majority', option,
-                              str(target))
-        lines = err.strip().splitlines()
-        assert status == 1 and len(lines) == 1, err
-        assert lines[0].startswith('dyngrid compare: error: ')
-        assert all(w in lines[0] for w in words), lines[0]
+    _refused_in_one_line(capsys, ['compare', str(bag), '--rules', 'majority'], (
+        ('--json', tmp_path / 'file' / 'c.json', ['--json', 'file', 'directory']),
+        ('--plot', tmp_path / 'file' / 'c.png', ['--plot', 'file', 'directory']),
+        ('--json', tmp_path / long_name, ['cannot write', long_name])))
     assert _leftovers(tmp_path) == []
     status, _, err = _run(capsys, 'compare', str(bag), '--rules', 'majority', '--json',
                           str(tmp_path / 'new' / 'c.json'))
@@ -351,17 +355,11 @@ def test_side_outputs_in_a_new_directory_or_one_that_cannot_be_had(
     assert (tmp_path / 'new' / 'm.json').exists() and (tmp_path / 'pictures' / 'r.png').exists()
     (tmp_path / 'file').write_text('not a directory')
     long_name = 'm' * 250 + '.json'    # a valid name, too long for its temporary name
-    for option, target, words in (
-            ('--metrics', tmp_path / 'file' / 'm.json', ['--metrics', 'file', 'directory']),
-            ('--render', tmp_path / 'file' / 'r.gif', ['--render', 'file', 'directory']),
-            ('--metrics', tmp_path / long_name, ['cannot write', long_name])):
-        status, _, err = _run(capsys, 'process', str(bag), '--out', str(tmp_path / 'b'),
-                              option, str(target))
-        lines = err.strip().splitlines()
-        assert status == 1 and len(lines) == 1, err
-        assert lines[0].startswith('dyngrid process: error: ')
-        assert all(w in lines[0] for w in words), lines[0]
-        assert not (tmp_path / 'b').exists() and _leftovers(tmp_path) == []
+    _refused_in_one_line(capsys, ['process', str(bag), '--out', str(tmp_path / 'b')], (
+        ('--metrics', tmp_path / 'file' / 'm.json', ['--metrics', 'file', 'directory']),
+        ('--render', tmp_path / 'file' / 'r.gif', ['--render', 'file', 'directory']),
+        ('--metrics', tmp_path / long_name, ['cannot write', long_name])))
+    assert not (tmp_path / 'b').exists() and _leftovers(tmp_path) == []
 
 
 @pytest.mark.parametrize('interval', ['-1', '0', 'nan', 'often'])
