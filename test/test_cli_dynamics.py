@@ -97,10 +97,16 @@ def test_plot_writes_a_png(capsys, tmp_path):
     assert 'all.png' in out
 
 
-def test_plot_into_a_missing_directory_is_one_line(capsys, tmp_path):
-    status, out, err = _run(capsys, '--plot', str(tmp_path / 'no' / 'such' / 'x.png'))
-    assert status == 1
-    assert err.count('\n') == 1 and 'cannot write the plot' in err
+def test_plot_into_a_missing_directory_makes_it_and_one_that_cannot_be_is_one_line(
+        capsys, tmp_path):
+    status, out, err = _run(capsys, '--plot', str(tmp_path / 'new' / 'dir' / 'x.png'))
+    assert status == 0, err
+    assert (tmp_path / 'new' / 'dir' / 'x.png').read_bytes().startswith(PNG)
+    (tmp_path / 'file').write_text('not a directory')
+    status, out, err = _run(capsys, '--plot', str(tmp_path / 'file' / 'x.png'))
+    assert status == 1 and out == ''
+    assert err.count('\n') == 1 and err.startswith('dyngrid dynamics: error: --plot ')
+    assert 'cannot create its directory' in err
 
 
 def test_paper_comparison(tmp_path, capsys):

@@ -80,6 +80,20 @@ def test_yaml_is_a_params_file_the_node_takes(capsys, tmp_path):
     assert config.rule == 'markov' and config.rule_params.as_dict() == best['params']
 
 
+def test_outputs_directories_are_made_before_the_search(capsys, tmp_path):
+    yaml = tmp_path / 'new' / 'tuned.yaml'
+    status, out, err = _run(capsys, 'tune', '--rule', 'markov', '--tso', '10', '--tsh', '10',
+                            '--samples', str(SAMPLES), '--yaml', str(yaml),
+                            '--plot', str(tmp_path / 'pictures' / 'front.png'))
+    assert status == 0, err
+    assert yaml.is_file() and (tmp_path / 'pictures' / 'front.png').is_file()
+    (tmp_path / 'file').write_text('not a directory')
+    status, out, err = _run(capsys, 'tune', '--rule', 'markov', '--tso', '10', '--tsh', '10',
+                            '--yaml', str(tmp_path / 'file' / 'tuned.yaml'))
+    assert status == 1 and out == ''            # refused before the search printed anything
+    assert err.count('\n') == 1 and err.startswith('dyngrid tune: error: --yaml ')
+
+
 def test_rule_all_compares_the_rules_at_the_same_targets(capsys):
     status, out, err = _run(capsys, 'tune', '--rule', 'all', '--tso', '8', '--tsh', '8',
                             '--samples', '8', '--json')

@@ -398,6 +398,14 @@ def _error(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """Run ``dyngrid dynamics``; returns the exit status."""
     theta = check_theta(args.theta)
+    if args.plot is not None:
+        # The plot's directory now, as process and compare make theirs.
+        from dyngrid_ros.bagio import BagError
+        from dyngrid_ros.tools.process import make_output_directory
+        try:
+            make_output_directory('--plot', args.plot)
+        except BagError as error:
+            return _error(str(error))
     if args.paper is not None:
         try:
             paths = paper_comparison(args.paper, theta=theta)

@@ -455,6 +455,16 @@ def _error(message: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dyngrid tune``: 0 when the targets are met, 1 when not."""
+    if args.plot is not None or args.yaml is not None:
+        # The outputs' directories before the search, as process and compare make theirs.
+        from dyngrid_ros.bagio import BagError
+        from dyngrid_ros.tools.process import make_output_directory
+        try:
+            for option, path in (('--plot', args.plot), ('--yaml', args.yaml)):
+                if path is not None:
+                    make_output_directory(option, path)
+        except BagError as error:
+            return _error(str(error))
     rules = list(CELL_RULES) if args.rule == 'all' else [args.rule]
     results = [tune(rule, args.tso, args.tsh, p_err=args.p_err, series=args.series,
                     forget_every=args.forget_every, theta=args.theta, samples=args.samples)
