@@ -13,12 +13,11 @@ reads a ``ros__parameters`` YAML file without ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import difflib
 import math
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
-from dyngrid_ros.params import param, ParamError, ParamSet, ParamSpec
+from dyngrid_ros.params import close_name, param, ParamError, ParamSet, ParamSpec
 from dyngrid_ros.ring import PIONEER_16, ring_from_lists, SensorPose
 from dyngrid_ros.rules import rule_class, RULES
 from dyngrid_ros.sonar import SonarParams
@@ -216,8 +215,8 @@ class MapperConfig:
         """
         unknown = [name for name in values if name not in NODE_PARAMETERS]
         if unknown:
-            close = difflib.get_close_matches(unknown[0], NODE_PARAMETERS, n=1)
-            guess = f' (did you mean {close[0]!r}?)' if close else ''
+            close = close_name(unknown[0], list(NODE_PARAMETERS))
+            guess = f' (did you mean {close!r}?)' if close else ''
             raise ParamError(
                 f'unknown parameter {unknown[0]!r}{guess} ({len(unknown)} unknown in all); '
                 'mapper --help and config/pioneer16.yaml list the known names')

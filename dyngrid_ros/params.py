@@ -10,10 +10,20 @@ and declares the ROS parameters of the node.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+import difflib
 import math
 from typing import Any, ClassVar, Mapping, Sequence
 
-__all__ = ['ParamError', 'ParamSet', 'ParamSpec', 'param']
+__all__ = ['ParamError', 'ParamSet', 'ParamSpec', 'RCLPY_PARAMETERS', 'close_name', 'param']
+
+#: Parameters rclpy declares on every node (``ros2 param dump`` writes them too).
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def close_name(name: str, known: Sequence[str]) -> str | None:
+    """Give the known name that ``name`` is close to (a typo), or None."""
+    close = difflib.get_close_matches(name, known, n=1)
+    return close[0] if close else None
 
 
 class ParamError(ValueError):

@@ -11,7 +11,6 @@ packages only.
 from __future__ import annotations
 
 import array
-import difflib
 import math
 import re
 import sys
@@ -21,7 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from dyngrid_ros.domain import check_domain_id, DomainIdError
-from dyngrid_ros.params import ParamError, ParamSpec
+from dyngrid_ros.params import close_name, ParamError, ParamSpec, RCLPY_PARAMETERS
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 import rclpy
@@ -141,10 +140,6 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
     return f'{name}={value!r} is not allowed: {error}'
 
 
-#: Parameters rclpy declares on every node itself.
-RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
-
-
 def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]
                        ) -> list[str]:
     """
@@ -186,8 +181,8 @@ def with_guesses(unknown: Sequence[str], known: Sequence[str]) -> list[str]:
     """Give each unknown name with the known one it is close to, if any (a typo)."""
     out = []
     for name in unknown:
-        close = difflib.get_close_matches(name, known, n=1)
-        out.append(f'{name} (did you mean {close[0]}?)' if close else name)
+        close = close_name(name, known)
+        out.append(f'{name} (did you mean {close}?)' if close else name)
     return out
 
 
@@ -328,7 +323,7 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
               '(-p NAME:=VALUE, --params-file FILE, -r FROM:=TO) go after --ros-args',
               file=sys.stderr)
         return 2
-    problem = missing_params_file(list(sys.argv if args is None else args))
+    problem = missing_params_file(argv)
     if problem is None:
         try:
             check_domain_id()
@@ -350,7 +345,7 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
         return 2
     except ValueError as error:
         # rclpy declaring what was given: an empty list has no type.
-        empty = empty_lists(list(sys.argv if args is None else args))
+        empty = empty_lists(argv)
         if 'PARAMETER_NOT_SET' not in str(error) or not empty:
             raise
         print(f'{name}: error: {empty[0]}=[] cannot be given at start-up (ROS cannot tell '
@@ -358,8 +353,7 @@ def run_node(name: str, make_node: Callable[[], Any], usage: Callable[[], str],
               file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    for problem in params_files_not_applied(list(sys.argv if args is None else args),
-                                            node.get_fully_qualified_name()):
+    for problem in params_files_not_applied(argv, node.get_fully_qualified_name()):
         node.get_logger().warning(problem)
     try:
         rclpy.spin(node)

@@ -30,7 +30,7 @@ from dyngrid_ros.bagio import (Bag, BagError, BagWriter, normalize_topic, normal
                                OCCUPANCY_GRID, occupancy_grid_msg, open_bag)
 from dyngrid_ros.config import load_params_file, MapperConfig
 from dyngrid_ros.echo_metrics import EchoMetrics
-from dyngrid_ros.params import ParamError
+from dyngrid_ros.params import ParamError, RCLPY_PARAMETERS
 from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, CloudOptions,
                                  DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
                                  DEFAULT_REPEATS, REPEAT_POLICIES, SONAR_FORMATS)
@@ -69,8 +69,6 @@ CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --sonar-topic gives it',
                  'sonar_cloud_tolerance': 'the option --axis-tolerance gives it (in degrees)',
                  'sonar_cloud_repeats': 'the option --cloud-repeats gives it',
                  'sonar_cloud_repeat_refresh': 'the option --repeat-refresh gives it'}
-#: Parameters rclpy declares on the node (``ros2 param dump`` writes them): nothing offline.
-RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 def _node_only(values: dict[str, Any], where: str) -> dict[str, Any]:
