@@ -187,6 +187,8 @@ class _Messages:
         self.variance = np.where(
             finite, model.sigma(np.where(finite, self.ranges, 0.0)) ** 2, 0.0)
         self.frames = [f'sonar_{i}' for i in range(len(ring))]
+        self._point32 = TYPESTORE.types['geometry_msgs/msg/Point32']
+        self._cloud_type = TYPESTORE.types[_POINT_CLOUD]
         self.write = (self.odometry, self.ground_truth, self.sonar, self.cloud)
 
     def odometry(self, i: int, stamp: int) -> None:
@@ -211,8 +213,8 @@ class _Messages:
                 variance=float(self.variance[i])))
 
     def cloud(self, i: int, stamp: int) -> None:
-        point32 = TYPESTORE.types['geometry_msgs/msg/Point32']
-        self.bag.write(_CLOUD_TOPIC, stamp, TYPESTORE.types[_POINT_CLOUD](
+        point32 = self._point32
+        self.bag.write(_CLOUD_TOPIC, stamp, self._cloud_type(
             header=_header_msg(stamp, 'base_link'),
             points=[point32(x=float(p[0]), y=float(p[1]), z=float(p[2]))
                     for p in self.clouds[i]],
