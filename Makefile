@@ -5,7 +5,7 @@
 #   make demo    the main job; writes into out/
 #   make bench   print the speed figures
 #   make kernels compile the kernels ahead of time again after a change of their source
-#                (dyngrid_ros/kernels.py; until then they run with numba JIT)
+#                (dyngrid_ros/core/kernels.py; until then they run with numba JIT)
 #   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
 #                (out/drive_table.txt and .json; about 15 min on one core)
 
@@ -25,10 +25,11 @@ STOCK_BIN := $(STOCK_VENV)/bin
 STOCK_STAMP := $(STOCK_VENV)/.installed
 # The node's tests: they need none of the tools' packages. Hypothesis' explorations
 # run in the main profile only; slow tests marked `stock` run in both.
-STOCK_TESTS := test/test_dependencies.py test/test_domain.py test/test_rules.py \
-	test/test_sonar.py test/test_grid.py test/test_mapper.py test/test_config.py \
-	test/test_odometry.py test/test_node.py test/test_node_help.py test/test_vfh.py \
-	test/test_avoider_node.py test/test_kernels.py test/test_node_memory.py
+STOCK_TESTS := test/test_dependencies.py \
+	$(addprefix test/core/test_,rules.py sonar.py grid.py mapper.py config.py odometry.py \
+		vfh.py kernels.py) \
+	$(addprefix test/nodes/test_,domain.py mapper_node.py node_help.py avoider_node.py \
+		node_memory.py)
 STOCK_MARKS := (not slow or stock) and not hypothesis
 
 .PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table lint clean
@@ -41,7 +42,7 @@ setup-stock: $(STOCK_STAMP)
 # numba and numpy (--no-build-isolation): its kernels are compiled ahead of time against
 # them (setup.py; about 30 s). The last line says which kernels the package runs.
 install_package = $(1)/pip install --quiet --no-build-isolation --no-deps -e . && \
-	$(1)/python -m dyngrid_ros.kernels
+	$(1)/python -m dyngrid_ros.core.kernels
 
 $(STAMP): requirements.txt requirements-ros.txt setup.py pyproject.toml package.xml
 	$(PYTHON) -m venv $(VENV)
@@ -94,4 +95,4 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(STOCK_VENV) build install log out .pytest_cache .hypothesis *.egg-info \
-		dyngrid_ros/_kernels_np*.so
+		dyngrid_ros/core/_kernels_np*.so

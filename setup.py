@@ -13,7 +13,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 class BuildKernels(build_ext):
     """
-    Compile the kernels ahead of time (``dyngrid_ros.kernels.build``, numba.pycc and a C compiler).
+    Compile the kernels ahead of time (``dyngrid_ros.core.kernels.build``, numba.pycc).
 
     In a process of its own, the package's kernels as numba compiles them.
     Without numba.pycc or a C compiler, one line says so and the package
@@ -27,7 +27,7 @@ class BuildKernels(build_ext):
             os.remove(path)             # a failed build must not leave an older one
         env = dict(os.environ, DYNGRID_KERNELS='jit',
                    PYTHONPATH=os.pathsep.join([HERE, os.environ.get('PYTHONPATH', '')]))
-        code = 'import sys; from dyngrid_ros.kernels import build; build(sys.argv[1])'
+        code = 'import sys; from dyngrid_ros.core.kernels import build; build(sys.argv[1])'
         result = subprocess.run([sys.executable, '-c', code, path], cwd=HERE, env=env,
                                 capture_output=True, text=True)
         if result.returncode != 0 or not os.path.exists(path):
@@ -46,7 +46,8 @@ def kernel_extensions():
         print('dyngrid_ros: kernels not compiled ahead of time (no numpy to build against); '
               'the package runs them with numba JIT', file=sys.stderr)
         return []
-    return [Extension(f'{package_name}._kernels_np{numpy_major}', sources=[], optional=True)]
+    return [Extension(f'{package_name}.core._kernels_np{numpy_major}', sources=[],
+                      optional=True)]
 
 
 setup(
@@ -67,7 +68,7 @@ setup(
                  'mcap-ros2-support'],
         'tools': ['rosbags>=0.11', 'matplotlib'],
     },
-    # The kernels compiled ahead of time (dyngrid_ros/kernels.py), when numba.pycc can.
+    # The kernels compiled ahead of time (dyngrid_ros/core/kernels.py), when numba.pycc can.
     ext_modules=kernel_extensions(),
     cmdclass={'build_ext': BuildKernels},
     zip_safe=False,
@@ -78,9 +79,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'mapper = dyngrid_ros.node:main',
-            'avoider = dyngrid_ros.avoider_node:main',
-            'dyngrid = dyngrid_ros.cli:main',
+            'mapper = dyngrid_ros.nodes.mapper:main',
+            'avoider = dyngrid_ros.nodes.avoider:main',
+            'dyngrid = dyngrid_ros.tools.cli:main',
         ],
     },
 )

@@ -15,7 +15,7 @@ import pytest
 # setting again: by default the ones compiled ahead of time.
 _USER_KERNELS = os.environ.get('DYNGRID_KERNELS')
 os.environ['DYNGRID_KERNELS'] = 'jit'
-from dyngrid_ros import kernels  # noqa: E402, F401, I100 (decides this process's kernels)
+from dyngrid_ros.core import kernels  # noqa: E402, F401, I100 (decides this process's kernels)
 if _USER_KERNELS is None:
     del os.environ['DYNGRID_KERNELS']
 else:

@@ -19,8 +19,8 @@ def command(name: str) -> list[str]:
     script = BIN / name
     if script.exists():
         return [str(script)]
-    module = {'mapper': 'dyngrid_ros.node', 'avoider': 'dyngrid_ros.avoider_node',
-              'dyngrid': 'dyngrid_ros.cli'}[name]
+    module = {'mapper': 'dyngrid_ros.nodes.mapper', 'avoider': 'dyngrid_ros.nodes.avoider',
+              'dyngrid': 'dyngrid_ros.tools.cli'}[name]
     return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
 
 

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Callable
 
-from dyngrid_ros.ring import PIONEER_16
+from dyngrid_ros.core.ring import PIONEER_16
 import numpy as np
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores

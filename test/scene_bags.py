@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dyngrid_ros.cli import main
+from dyngrid_ros.tools.cli import main
 
 DURATIONS = {'static': 20.0, 'corridor': 60.0, 'arrive_leave': 40.0}
 SEED = 1

@@ -19,8 +19,8 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from processes import stop  # noqa: E402, I100
-from test_node import Listener, wait_node_up  # noqa: E402
+from nodes.test_mapper_node import Listener, wait_node_up  # noqa: E402, I100
+from processes import stop  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
@@ -98,6 +98,6 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
         stop(proc)
         listener.close()
     # The build compiled the kernels ahead of time, and the installed node runs them.
-    assert list((Path(module).parent).glob('_kernels_np*.so'))
+    assert list((Path(module).parent).glob('core/_kernels_np*.so'))
     assert 'rule majority' in log.read_text()
     assert 'rule kernels compiled ahead of time' in log.read_text()

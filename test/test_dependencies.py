@@ -1,5 +1,5 @@
 """
-The nodes need only what ``rosdep install`` brings from package.xml (issue 13).
+The nodes need only what ``rosdep install`` brings from package.xml.
 
 On a ROS 2 Jazzy machine the mapper node (and the avoider) must run with
 rclpy, the message packages, numpy, PyYAML and numba: ``rosbags``, ``mcap``
@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 #: The nodes' modules. A module not written yet is skipped, so a new node is
 #: checked from the moment it exists: add it here.
-NODE_MODULES = ['dyngrid_ros.node', 'dyngrid_ros.avoider_node']
+NODE_MODULES = ['dyngrid_ros.nodes.mapper', 'dyngrid_ros.nodes.avoider']
 
 #: The Python modules of the rosdep keys package.xml may declare (rosdep's
 #: python.yaml), and their names on PyPI for setup.py. A key missing here
@@ -104,9 +104,9 @@ TOOLS_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'matplotlib'}
 
 
 @pytest.mark.parametrize('module, kept_off', [
-    ('dyngrid_ros.node', TOOLS_ONLY),
-    ('dyngrid_ros.avoider_node', TOOLS_ONLY),
-    ('dyngrid_ros.vfh', TOOLS_ONLY | {'rclpy'}),     # the planner imports no ROS at all
+    ('dyngrid_ros.nodes.mapper', TOOLS_ONLY),
+    ('dyngrid_ros.nodes.avoider', TOOLS_ONLY),
+    ('dyngrid_ros.core.vfh', TOOLS_ONLY | {'rclpy'}),     # the planner imports no ROS at all
 ])
 def test_the_tools_dependencies_stay_off_the_node_path(module, kept_off):
     # The same rule, said directly for the packages the issue was about.

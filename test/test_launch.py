@@ -28,10 +28,10 @@ VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
 
 def _node_parameters() -> dict[str, set[str]]:
     """Every parameter each node declares, by node name."""
-    from dyngrid_ros.avoider_node import AVOIDER_PARAMETERS, NODE_NAME as AVOIDER
-    from dyngrid_ros.config import NODE_NAME as MAPPER, NODE_PARAMETERS
-    from dyngrid_ros.ros_params import RCLPY_PARAMETERS
-    from dyngrid_ros.rosaria import CLOUD_NODE_PARAMETERS
+    from dyngrid_ros.nodes.avoider import AVOIDER_PARAMETERS, NODE_NAME as AVOIDER
+    from dyngrid_ros.core.config import NODE_NAME as MAPPER, NODE_PARAMETERS
+    from dyngrid_ros.nodes.ros_params import RCLPY_PARAMETERS
+    from dyngrid_ros.data_io.rosaria import CLOUD_NODE_PARAMETERS
     return {MAPPER: set(NODE_PARAMETERS) | set(CLOUD_NODE_PARAMETERS) | set(RCLPY_PARAMETERS),
             AVOIDER: set(AVOIDER_PARAMETERS) | set(RCLPY_PARAMETERS)}
 

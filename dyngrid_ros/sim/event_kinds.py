@@ -5,7 +5,7 @@ What changed, for each scene event of a simulated bag: the door, a person, a box
 drifts in the bag's metadata (``custom_data`` key ``dyngrid.simulate``);
 :meth:`EventKinds.from_bag_info` rebuilds that scene and so knows its moving
 things (the scene's time 0 is the bag's first message, the odometry at 0).
-Called by :class:`dyngrid_ros.metrics.SceneScorer` with the cells whose true
+Called by :class:`dyngrid_ros.evaluation.scene.SceneScorer` with the cells whose true
 state has just changed, it names for each the kind of the moving thing
 (``door``, ``person``, ``box``: a box that comes or goes) nearest to it, within
 the tolerance, in the truth frame before or at the change; ``other`` if none

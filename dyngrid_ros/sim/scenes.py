@@ -12,7 +12,7 @@ that a wall is exactly one cell thick in the ground truth.
   front of it at a junction each time it approaches, and a side door opens
   and closes once a minute. Its walls, door and furniture are rough (diffuse
   echoes, see :mod:`~dyngrid_ros.sim.sonar_physics`): calibrated against a
-  real Pioneer corridor log (issue 10).
+  real Pioneer corridor log.
 - ``arrive_leave``: the robot stands still in a room. A box that stood in
   front of it from the start leaves at half time (the paper's sequence A: a
   long-occupied cell becomes empty), and two thirds in a second box arrives
@@ -95,7 +95,7 @@ def _crossings(truth: Trajectory, duration: float, junction_x: float, lead: floa
     return tuple(walks)
 
 
-#: The corridor's walls (m): 2.15 m apart, as the real Pioneer corridor of issue 10 (about
+#: The corridor's walls (m): 2.15 m apart, as the real Pioneer corridor log (about
 #: 2.1 m), on odd multiples of 0.025 m; the robot drives ``CORRIDOR_KEEP_RIGHT`` right of the
 #: centre line each way.
 CORRIDOR_LEFT = 1.125

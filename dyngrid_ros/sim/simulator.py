@@ -12,7 +12,7 @@ its events (JSON): scene, duration, seed, sonar model, and e.g. the times the
 person crosses or the boxes leave and arrive.
 
 With ``sonar_format='rosaria'`` the sonar and odometry are written as the ROS 1
-driver RosAria publishes them (:mod:`dyngrid_ros.rosaria` reads them back):
+driver RosAria publishes them (:mod:`dyngrid_ros.data_io.rosaria` reads them back):
 every :data:`ROSARIA_CYCLE_NS` (the robot's 10 Hz server cycle) one
 ``nav_msgs/msg/Odometry`` on ``/RosAria/pose`` and one
 ``sensor_msgs/msg/PointCloud`` on ``/RosAria/sonar`` (frame ``base_link``, the
@@ -35,9 +35,9 @@ import os
 from pathlib import Path
 from typing import Any, Callable, NamedTuple, Sequence
 
-from dyngrid_ros.bagio import (BagWriter, ns_to_stamp, OCCUPANCY_GRID, occupancy_grid_msg,
-                               ODOMETRY, odometry_msg, RANGE, range_msg, TYPESTORE)
-from dyngrid_ros.ring import PIONEER_16, SensorPose
+from dyngrid_ros.core.ring import PIONEER_16, SensorPose
+from dyngrid_ros.data_io.bagio import (BagWriter, ns_to_stamp, OCCUPANCY_GRID, occupancy_grid_msg,
+                                       ODOMETRY, odometry_msg, RANGE, range_msg, TYPESTORE)
 from dyngrid_ros.sim.groundtruth import GroundTruth
 from dyngrid_ros.sim.robot import odometry
 from dyngrid_ros.sim.scenes import build_scene, Scene, SCENES
@@ -241,7 +241,7 @@ def simulate(out: str | os.PathLike[str], scene: str = 'corridor', *,
     :returns: a summary: scene, duration, seed, message counts per topic, bag
         size in bytes, and the fractions of no-echo and too-close readings.
     :raises ValueError: for an unknown scene or a value out of range.
-    :raises dyngrid_ros.bagio.BagError: if the bag cannot be written.
+    :raises dyngrid_ros.data_io.bagio.BagError: if the bag cannot be written.
     """
     duration = _checked_duration(scene, duration, seed=seed, odom_rate=odom_rate,
                                  gt_rate=gt_rate, sonar_format=sonar_format, fov=fov)

@@ -34,7 +34,7 @@ together). Readings follow REP 117: no echo is +inf, an object closer than
 ``min_range`` is -inf.
 
 Which effect gives which share, in the calibrated ``corridor`` scene (walls
-of roughness 1; the real Pioneer corridor of issue 10, 2.15 m wide, 0.45 m/s):
+of roughness 1; the real Pioneer corridor log, 2.15 m wide, 0.45 m/s):
 
 - 90° and -90° (the side walls head on, 0.9-1 m): specular; their few
   no-echo readings are the door's gap, the junction and random losses.
@@ -54,7 +54,7 @@ of roughness 1; the real Pioneer corridor of issue 10, 2.15 m wide, 0.45 m/s):
 Where each constant comes from:
 
 - ``fov`` (30°), ``min_range``, ``max_range``: the Pioneer 3's sonar, as in
-  :mod:`dyngrid_ros.ring`; :data:`FIRING_PERIOD_NS` the Pioneer firmware's
+  :mod:`dyngrid_ros.core.ring`; :data:`FIRING_PERIOD_NS` the Pioneer firmware's
   40 ms slot.
 - ``critical_angle`` (22°, ±20 %), the noise, ``p_lost``, ``p_crosstalk``:
   chosen by hand when the simulator was written, not measured; the specular
@@ -81,7 +81,7 @@ How the fitted constants were fitted: Nelder-Mead on ``beam_width``,
 at Lambert's 2), over a 120 s ``corridor`` run (seed 0) with
 ``sonar_physics.fire`` directly, minimising the largest of |simulated - real
 no-echo share| / 5 points and |simulated / real median - 1| / 25 % over the
-eight front transducers of issue 10's table of the real log, then rounded
+eight front transducers in the real log, then rounded
 (and ``backscatter`` retuned on fresh readings only, as the real table counts
 them: a reading equal to the same transducer's previous one is left out). The
 result is 0.94-0.96 of the allowed error for seeds 0-2; the binding
@@ -107,7 +107,7 @@ from dataclasses import dataclass
 import math
 from typing import Sequence
 
-from dyngrid_ros.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE, SensorPose
+from dyngrid_ros.core.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE, SensorPose
 from dyngrid_ros.sim.robot import Trajectory
 from dyngrid_ros.sim.world import cast_rays, World
 import numpy as np

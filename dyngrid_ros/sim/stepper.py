@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple, Sequence
 
-from dyngrid_ros.params import param, ParamSet
-from dyngrid_ros.ring import PIONEER_16, SensorPose
+from dyngrid_ros.core.params import param, ParamSet
+from dyngrid_ros.core.ring import PIONEER_16, SensorPose
 from dyngrid_ros.sim.drive_scenes import DriveScene
 from dyngrid_ros.sim.robot import Trajectory
 from dyngrid_ros.sim.sonar_physics import fire, firing_schedule, SonarModel

@@ -44,16 +44,16 @@ import sys
 import time
 from typing import Any, Callable
 
-from dyngrid_ros.config import MapperConfig
-from dyngrid_ros.dynamics import cell_rule_class
-from dyngrid_ros.mapper import Mapper
-from dyngrid_ros.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE
-from dyngrid_ros.rules import CELL_RULES, make_rule
+from dyngrid_ros.core.config import MapperConfig
+from dyngrid_ros.core.mapper import Mapper
+from dyngrid_ros.core.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE
+from dyngrid_ros.core.rules import CELL_RULES, make_rule
+from dyngrid_ros.evaluation.dynamics import cell_rule_class
 import numpy as np
 
 __all__ = ['bench_rule', 'missed_targets', 'register', 'run', 'TARGETS']
 
-#: The figures to reach (SPEC/issue 3 and issue 2), checked in the text output.
+#: The figures to reach, checked in the text output.
 TARGETS = {
     'readings_per_s': ('>=', 20000.0),
     'publish_us': ('<=', 500.0),
@@ -82,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--seed', type=int, default=1,
                         help='random seed of the ranges (default 1)')
     parser.add_argument('--live', nargs=argparse.REMAINDER, default=None, metavar='ARGS',
-                        help='measure the live node instead (dyngrid_ros.live_bench); '
+                        help='measure the live node instead (dyngrid_ros.tools.live_bench); '
                              'the remaining arguments go to it')
     parser.set_defaults(func=run)
 
@@ -109,10 +109,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _live(args: argparse.Namespace) -> int:
     try:
-        from dyngrid_ros import live_bench
+        from dyngrid_ros.tools import live_bench
     except ImportError as error:
         print(f'dyngrid bench --live: not available ({error}); the live benchmark lives in '
-              'dyngrid_ros/live_bench.py', file=sys.stderr)
+              'dyngrid_ros/tools/live_bench.py', file=sys.stderr)
         return 2
     return int(live_bench.run(args) or 0)
 
@@ -281,7 +281,7 @@ def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
 
 
 def _rule_figures(name: str, seed: int) -> dict[str, float]:
-    """Issue 2's figures: one 2,600-cell update and forgetting on 200 x 200 cells."""
+    """The kernel figures: one 2,600-cell update and forgetting on 200 x 200 cells."""
     rng = np.random.default_rng(seed)
     rule = make_rule(name, 200 * 200)
     picks = [np.sort(rng.choice(200 * 200, 2600, replace=False)) for _ in range(50)]

@@ -7,10 +7,10 @@ its row is in every comparison unless ``--rules`` leaves it out.
 The bag is read once and replayed through one mapper per rule, offline on bag
 time exactly as ``dyngrid process`` does (Range topics or a RosAria sonar
 cloud, as there). With the ground-truth topic the scene metrics (see
-:mod:`dyngrid_ros.metrics`) are compared; a bag without it (a real log) gets
-the path metrics of :mod:`dyngrid_ros.path_metrics` instead: obstacles shown
+:mod:`dyngrid_ros.evaluation.scene`) are compared; a bag without it (a real log) gets
+the path metrics of :mod:`dyngrid_ros.evaluation.path` instead: obstacles shown
 under the robot and where it has just been, occupied among known cells. Every
-bag gets the echo test of :mod:`dyngrid_ros.echo_metrics` (the last three
+bag gets the echo test of :mod:`dyngrid_ros.evaluation.echo` (the last three
 columns, in per cent of the fresh echoes: the map just before an echo showed
 its arc occupied, showed it free, showed an obstacle on its path).
 A bag of ``dyngrid simulate`` also gets the scene TSO and TSH per kind of
@@ -30,15 +30,15 @@ from pathlib import Path
 import sys
 from typing import Any, Callable, Sequence
 
-from dyngrid_ros.bagio import bag_info, BagError, normalize_topic
-from dyngrid_ros.config import MapperConfig
-from dyngrid_ros.echo_metrics import EchoScorer
-from dyngrid_ros.metrics import LatencyStats, MetricsConfig, SceneMetrics, SceneScorer
-from dyngrid_ros.params import ParamError
-from dyngrid_ros.path_metrics import PathMetrics, PathScorer
-from dyngrid_ros.replay import load_messages, ReadingFrame, replay_messages
-from dyngrid_ros.rosaria import CloudOptions
-from dyngrid_ros.rules import RULES
+from dyngrid_ros.core.config import MapperConfig
+from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.rules import RULES
+from dyngrid_ros.data_io.bagio import bag_info, BagError, normalize_topic
+from dyngrid_ros.data_io.replay import load_messages, ReadingFrame, replay_messages
+from dyngrid_ros.data_io.rosaria import CloudOptions
+from dyngrid_ros.evaluation.echo import EchoScorer
+from dyngrid_ros.evaluation.path import PathMetrics, PathScorer
+from dyngrid_ros.evaluation.scene import LatencyStats, MetricsConfig, SceneMetrics, SceneScorer
 from dyngrid_ros.sim.event_kinds import EventKinds, KINDS, OTHER
 from dyngrid_ros.tools.process import (add_config_arguments, build_config, cloud_options,
                                        make_output_directory, sonar_plan)
@@ -121,7 +121,7 @@ def _sec(value: float | None, events: int) -> str:
 COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'face recall', 'face ff', 'TSO med',
            'TSO p90', 'TSO never', 'TSH med', 'TSH p90', 'TSH never', 'supported', 'contradicted',
            'phantom')
-#: The echo test's columns (:mod:`dyngrid_ros.echo_metrics`), in per cent.
+#: The echo test's columns (:mod:`dyngrid_ros.evaluation.echo`), in per cent.
 ECHO_COLUMNS = COLUMNS[-3:]
 
 
@@ -221,7 +221,7 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
     from matplotlib.patches import Patch
     import numpy as np
 
-    from dyngrid_ros.render import save_png
+    from dyngrid_ros.evaluation.render import save_png
 
     path = Path(path)
     rules = list(results)

@@ -9,7 +9,7 @@ MCAP rosbag2 directory with ``/sonar_0`` ... ``/sonar_15``
 of view from ``--fov``, ``+inf`` for no echo as REP 117 wants) and ``/odom``,
 at the input's log times, so ``dyngrid play`` or ``ros2 bag play`` can feed
 the mapper node from a real log. The readings are exactly those ``dyngrid
-process`` maps from the same log (:mod:`dyngrid_ros.rosaria` makes both).
+process`` maps from the same log (:mod:`dyngrid_ros.data_io.rosaria` makes both).
 
 The output is complete or absent: it is written under a temporary name and
 renamed at the end; an error or Ctrl-C leaves nothing behind.
@@ -24,13 +24,13 @@ import os
 import sys
 from typing import Any, Sequence
 
-from dyngrid_ros.bagio import BagError, BagWriter, normalize_topic, ODOMETRY, RANGE
-from dyngrid_ros.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
-                              SensorPose)
-from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CloudConverter, DEFAULT_CLOUD_TOPIC,
-                                 DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS,
-                                 range_topic_names, SONAR_FORMATS)
-from dyngrid_ros.rosaria_log import read_sonar_log
+from dyngrid_ros.core.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
+                                   SensorPose)
+from dyngrid_ros.data_io.bagio import BagError, BagWriter, normalize_topic, ODOMETRY, RANGE
+from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CloudConverter, DEFAULT_CLOUD_TOPIC,
+                                         DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
+                                         DEFAULT_REPEATS, range_topic_names, SONAR_FORMATS)
+from dyngrid_ros.data_io.rosaria_log import read_sonar_log
 from dyngrid_ros.tools.process import add_repeat_arguments
 
 __all__ = ['ODOM_OUT', 'convert', 'register', 'run']
@@ -51,7 +51,7 @@ def convert(bag: str | os.PathLike[str], out: str | os.PathLike[str], *,
     Convert ``bag`` into ``out`` (see the module docstring).
 
     :param repeats: What becomes of a cloud's repeated value (``apply``, ``drop``,
-        ``refresh``; :mod:`dyngrid_ros.rosaria`), ``repeat_refresh`` its seconds.
+        ``refresh``; :mod:`dyngrid_ros.data_io.rosaria`), ``repeat_refresh`` its seconds.
     :param range_topics: The input's Range topics for ``sonar_format='range'``
         (``/sonar_0`` ... by default), in ring order.
     :returns: ``{'out', 'sonar_format', 'messages': {topic: count},

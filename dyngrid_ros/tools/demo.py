@@ -11,7 +11,7 @@
 4. Compare all six rules and the nav2 baseline offline on the scene (scene
    metrics and the echo test): the table on stdout, ``DIR/compare.json`` and
    ``DIR/compare.png``; then once more with the paper's cone
-   (:meth:`~dyngrid_ros.sonar.SonarParams.paper`: a one-cell arc, +-1 in the
+   (:meth:`~dyngrid_ros.core.sonar.SonarParams.paper`: a one-cell arc, +-1 in the
    whole cone, no echo clearing to the maximum range), what the defaults
    were before the echo test: ``DIR/compare_paper.json`` and
    ``DIR/demo_map_paper.png``.
@@ -39,8 +39,8 @@ import sys
 import time
 from typing import Any
 
-from dyngrid_ros.bagio import bag_info, BagError, BagWriter, OCCUPANCY_GRID, TYPESTORE
-from dyngrid_ros.domain import check_domain_id
+from dyngrid_ros.data_io.bagio import bag_info, BagError, BagWriter, OCCUPANCY_GRID, TYPESTORE
+from dyngrid_ros.nodes.domain import check_domain_id
 from dyngrid_ros.tools import argtypes
 
 __all__ = ['register', 'run']
@@ -97,7 +97,7 @@ def _script(name: str) -> list[str]:
     beside = Path(sys.executable).with_name(name)
     if beside.exists():
         return [str(beside)]
-    module = {'mapper': 'dyngrid_ros.node', 'dyngrid': 'dyngrid_ros.cli'}[name]
+    module = {'mapper': 'dyngrid_ros.nodes.mapper', 'dyngrid': 'dyngrid_ros.tools.cli'}[name]
     return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
 
 
@@ -195,9 +195,9 @@ def _live(bag: Path, out: Path, rate: float, env: dict[str, str]) -> tuple[Any, 
 def _closed_loop(out: Path, seeds: int) -> None:
     """Drive every scene with every rule (dyngrid drive); a GIF of the door scene."""
     import json
-    from dyngrid_ros.config import MapperConfig
-    from dyngrid_ros.drive import run_drive, summarize
-    from dyngrid_ros.render import render_gif
+    from dyngrid_ros.core.config import MapperConfig
+    from dyngrid_ros.evaluation.closed_loop import run_drive, summarize
+    from dyngrid_ros.evaluation.render import render_gif
     from dyngrid_ros.sim.drive_scenes import DRIVE_SCENES
     from dyngrid_ros.tools.drive import rule_names, table
 
@@ -230,7 +230,7 @@ def _extent(origin_x: float, origin_y: float, resolution: float, width: int,
 
 def _last_map(bag: Path, config: Any) -> tuple[Any, Any]:
     """Replay ``bag`` offline with ``config``: give its last map frame and ground-truth grid."""
-    from dyngrid_ros.replay import MapFrame, replay, TopicPlan
+    from dyngrid_ros.data_io.replay import MapFrame, replay, TopicPlan
     last_frame = truth = None
     for frame in replay(bag, config, plan=TopicPlan.from_config(config)):
         if isinstance(frame, MapFrame):
@@ -246,8 +246,8 @@ def _map_picture(out: Path, bag: Path, live: Any, count: int) -> Any:
 
     :returns: The ground truth as the pictures take it (data, extent), or None.
     """
-    from dyngrid_ros.config import MapperConfig
-    from dyngrid_ros.render import Snapshot, render_png
+    from dyngrid_ros.core.config import MapperConfig
+    from dyngrid_ros.evaluation.render import Snapshot, render_png
     import numpy as np
 
     last_frame, truth = _last_map(bag, MapperConfig.from_parameters({'rule': RULE}))
@@ -272,10 +272,10 @@ def _map_picture(out: Path, bag: Path, live: Any, count: int) -> Any:
 
 def _comparison(out: Path, bag: Path, truth_part: Any) -> None:
     """Step 4: every rule offline on the scene, then with the paper's cone."""
-    from dyngrid_ros.config import MapperConfig
-    from dyngrid_ros.render import Snapshot, render_png
-    from dyngrid_ros.rules import RULES
-    from dyngrid_ros.sonar import SonarParams
+    from dyngrid_ros.core.config import MapperConfig
+    from dyngrid_ros.evaluation.render import Snapshot, render_png
+    from dyngrid_ros.core.rules import RULES
+    from dyngrid_ros.core.sonar import SonarParams
     from dyngrid_ros.tools.compare import compare, format_table, plot_comparison, \
         results_json, write_json
     import numpy as np

@@ -2,7 +2,7 @@
 ``dyngrid drive``: closed-loop runs that score each rule by what the robot hits.
 
 The simulator, the mapper and the avoider's VFH+ planner stepped together on
-simulated time (:mod:`dyngrid_ros.drive`). Per run: goal reached or not, time
+simulated time (:mod:`dyngrid_ros.evaluation.closed_loop`). Per run: goal reached or not, time
 to goal, collisions with static structure and with people or doors, minimum
 clearance, time stopped. ``--rule all`` runs every rule of the package (the
 ``nav2`` baseline among them when the package has it) and the reference
@@ -19,9 +19,9 @@ import textwrap
 import time
 from typing import Any, Sequence
 
-from dyngrid_ros.bagio import BagError
-from dyngrid_ros.drive import DriveResult, GROUND_TRUTH, run_drive, summarize
-from dyngrid_ros.rules import RULES
+from dyngrid_ros.core.rules import RULES
+from dyngrid_ros.data_io.bagio import BagError
+from dyngrid_ros.evaluation.closed_loop import DriveResult, GROUND_TRUTH, run_drive, summarize
 from dyngrid_ros.sim.drive_scenes import DRIVE_SCENES
 from dyngrid_ros.sim.stepper import RobotParams
 from dyngrid_ros.tools import argtypes
@@ -103,7 +103,7 @@ def _split_params(texts: Sequence[str]) -> tuple[list[str], dict[str, Any], dict
 
 
 def _planner_factory(vfh: dict[str, Any]) -> Any:
-    from dyngrid_ros.vfh import VFHParams, VFHPlanner
+    from dyngrid_ros.core.vfh import VFHParams, VFHPlanner
     params = VFHParams.from_mapping(vfh)
     return lambda: VFHPlanner(params)
 
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         print(report(summaries, list(seeds), config.rule))
         print(f'{len(results)} runs in {time.monotonic() - started:.1f} s')
     if frames:
-        from dyngrid_ros.render import render_gif
+        from dyngrid_ros.evaluation.render import render_gif
         first = results[0]
         try:
             render_gif(args.render, frames,
@@ -193,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for s in rows.values():
             if s.get('min_clearance') is None:
                 s['min_clearance'] = math.nan
-    from dyngrid_ros.config import MapperConfig
+    from dyngrid_ros.core.config import MapperConfig
     print(report(summaries, seeds, MapperConfig().rule), end='')
     return 0
 
@@ -233,7 +233,7 @@ def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str) -> list[
 
 
 def table(summaries: dict[str, dict[str, Any]]) -> str:
-    """Format one scene's summaries (rule -> :func:`~dyngrid_ros.drive.summarize`)."""
+    """Format one scene's summaries (rule -> :func:`~.closed_loop.summarize`)."""
     head = ('rule', 'reached', 'time s', 'hit static', 'hit people/doors', 'min clear m',
             'stopped s', 'cpu s')
     rows = []

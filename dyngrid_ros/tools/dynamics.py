@@ -17,11 +17,11 @@ import pathlib
 import sys
 from typing import Any, Sequence
 
-from dyngrid_ros.dynamics import (
-    analyse, cell_rule_class, check_theta, DynamicsResult, P_ERRS, parse_series,
-    ROBUSTNESS_READINGS, robustness_table, series_text, THETA)
-from dyngrid_ros.params import ParamError, ParamSet
-from dyngrid_ros.rules import CELL_RULES, RULES
+from dyngrid_ros.core.params import ParamError, ParamSet
+from dyngrid_ros.core.rules import CELL_RULES, RULES
+from dyngrid_ros.evaluation.dynamics import (analyse, cell_rule_class, check_theta, DynamicsResult,
+                                             P_ERRS, parse_series, ROBUSTNESS_READINGS,
+                                             robustness_table, series_text, THETA)
 
 __all__ = ['Line', 'format_table', 'paper_comparison', 'plot_lines', 'register', 'run',
            'sweep_params']
@@ -400,7 +400,7 @@ def run(args: argparse.Namespace) -> int:
     theta = check_theta(args.theta)
     if args.plot is not None:
         # The plot's directory now, as process and compare make theirs.
-        from dyngrid_ros.bagio import BagError
+        from dyngrid_ros.data_io.bagio import BagError
         from dyngrid_ros.tools.process import make_output_directory
         try:
             make_output_directory('--plot', args.plot)

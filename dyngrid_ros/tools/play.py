@@ -35,12 +35,13 @@ import sys
 import time
 from typing import Any, Iterator, Sequence
 
-from dyngrid_ros.bagio import (bag_info, BagError, normalize_topic, normalize_type, ODOMETRY,
-                               RANGE, read_messages, TYPESTORE)
-from dyngrid_ros.domain import check_domain_id
-from dyngrid_ros.rosaria import (CloudConverter, DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
-                                 DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS, range_topic_names)
-from dyngrid_ros.rosaria_log import read_sonar_log
+from dyngrid_ros.data_io.bagio import (bag_info, BagError, normalize_topic, normalize_type,
+                                       ODOMETRY, RANGE, read_messages, TYPESTORE)
+from dyngrid_ros.data_io.rosaria import (CloudConverter, DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
+                                         DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS,
+                                         range_topic_names)
+from dyngrid_ros.data_io.rosaria_log import read_sonar_log
+from dyngrid_ros.nodes.domain import check_domain_id
 from dyngrid_ros.tools.process import add_repeat_arguments
 
 __all__ = ['message_class', 'play', 'register', 'run']
@@ -151,7 +152,7 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
     :param node: The rclpy node to publish from (a new ``dyngrid_play`` when None).
     :param to_range: Publish a RosAria cloud (``cloud_topic``) as Range topics and
         ``odom_topic`` as ``/odom`` (``topics`` is ignored then), its repeated
-        values treated as ``repeats`` says (:mod:`dyngrid_ros.rosaria`).
+        values treated as ``repeats`` says (:mod:`dyngrid_ros.data_io.rosaria`).
     :returns: Messages published per topic (and ``/clock``). Topics whose
         message types are not installed here are left out (and named on
         stderr), unless named in ``topics``.

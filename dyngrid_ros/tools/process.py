@@ -26,15 +26,16 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
-from dyngrid_ros.bagio import (Bag, BagError, BagWriter, normalize_topic, normalize_type,
-                               OCCUPANCY_GRID, occupancy_grid_msg, open_bag)
-from dyngrid_ros.config import load_params_file, MapperConfig
-from dyngrid_ros.echo_metrics import EchoMetrics
-from dyngrid_ros.params import ParamError, RCLPY_PARAMETERS
-from dyngrid_ros.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, CloudOptions,
-                                 DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
-                                 DEFAULT_REPEATS, REPEAT_POLICIES, SONAR_FORMATS)
-from dyngrid_ros.rules import RULES
+from dyngrid_ros.core.config import load_params_file, MapperConfig
+from dyngrid_ros.core.params import ParamError, RCLPY_PARAMETERS
+from dyngrid_ros.core.rules import RULES
+from dyngrid_ros.data_io.bagio import (Bag, BagError, BagWriter, normalize_topic, normalize_type,
+                                       OCCUPANCY_GRID, occupancy_grid_msg, open_bag)
+from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, CloudOptions,
+                                         DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
+                                         DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS, REPEAT_POLICIES,
+                                         SONAR_FORMATS)
+from dyngrid_ros.evaluation.echo import EchoMetrics
 from dyngrid_ros.tools import argtypes
 import yaml
 
@@ -132,7 +133,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
     group = parser.add_argument_group(
         'RosAria sonar clouds (ROS 1 Pioneer logs)',
         'One sensor_msgs/PointCloud (or PointCloud2) per ring cycle, one point per '
-        'transducer in ring order (see dyngrid_ros/rosaria.py); the odometry falls back to '
+        'transducer in ring order (see dyngrid_ros/data_io/rosaria.py); the odometry falls back '
+        'to '
         f'{DEFAULT_ODOM_TOPIC} when the bag lacks --odom-topic.')
     group.add_argument('--sonar-format', choices=SONAR_FORMATS, default='auto',
                        help='range (the sonar topics), pointcloud (--sonar-topic) or auto '
@@ -173,7 +175,7 @@ def _seconds(text: str) -> float:
 
 
 def cloud_options(args: argparse.Namespace) -> CloudOptions:
-    """Give the :class:`~dyngrid_ros.rosaria.CloudOptions` of the parsed arguments."""
+    """Give the :class:`~dyngrid_ros.data_io.rosaria.CloudOptions` of the parsed arguments."""
     # RosAria's odometry topic stands in only when --odom-topic was not given.
     fallback = DEFAULT_ODOM_TOPIC if getattr(args, 'odom_topic', None) is None else ''
     return CloudOptions(sonar_format=args.sonar_format, cloud_topic=args.cloud_topic,
@@ -189,7 +191,7 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
 
     :raises BagError: naming missing topics or wrong types (before anything is read).
     """
-    from dyngrid_ros.replay import TopicPlan
+    from dyngrid_ros.data_io.replay import TopicPlan
     sonar = sonar or CloudOptions()
     types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
     counts = {t: v['count'] for t, v in info['topics'].items()}
@@ -243,7 +245,7 @@ def register(subparsers: Any) -> None:
 def read_time(bag: str | os.PathLike[str], topics: Sequence[str] | None = None) -> float:
     """Seconds to read and deserialise the bag's messages (``topics``, or all) with rosbags."""
     from rosbags.highlevel import AnyReader
-    from dyngrid_ros.bagio import TYPESTORE
+    from dyngrid_ros.data_io.bagio import TYPESTORE
     start = time.perf_counter()
     with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
@@ -269,12 +271,12 @@ def benchmark(bag: str | os.PathLike[str], rules: Sequence[str], *, params: Sequ
     second) at least 200, ``read_ratio`` (``process_s / read_all_topics_s``)
     at most 2; ``read_ratio_replayed`` divides by ``read_s`` instead, the
     stricter figure. With ``stages``, one more run per rule times each stage
-    with a :class:`~dyngrid_ros.replay.StageTimer` (``stages``: label ->
+    with a :class:`~dyngrid_ros.data_io.replay.StageTimer` (``stages``: label ->
     seconds, ``other`` the rest).
     """
     import shutil
     import tempfile
-    from dyngrid_ros.replay import StageTimer, TopicPlan
+    from dyngrid_ros.data_io.replay import StageTimer, TopicPlan
 
     repeat = max(1, int(repeat))
     with open_bag(bag) as source:
@@ -421,12 +423,12 @@ def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
             progress: Callable[[int], None] | None = None,
             sonar: CloudOptions | None = None, timer: Any = None) -> dict[str, Any]:
     """
-    Replay ``bag`` (a path, or a :class:`~dyngrid_ros.bagio.Bag` open already) into ``out``.
+    Replay ``bag`` (a path, or a :class:`~.data_io.bagio.Bag` open already) into ``out``.
 
     See the module docstring.
 
     :param sonar: How the sonar comes (Range topics or a RosAria cloud).
-    :param timer: A :class:`~dyngrid_ros.replay.StageTimer` to time the stages with.
+    :param timer: A :class:`~dyngrid_ros.data_io.replay.StageTimer` to time the stages with.
     :returns: A summary: ``frames`` written, reading ``counts``, the
         ``metrics`` as a dict (or None; for a bag without ground truth the
         path metrics under ``'path'``),
@@ -457,12 +459,12 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
              render_path: Path | None, overwrite: bool, truth_topic: str | None,
              gif_interval: float, progress: Callable[[int], None] | None,
              sonar: CloudOptions | None, timer: Any) -> dict[str, Any]:
-    from dyngrid_ros.echo_metrics import EchoScorer
-    from dyngrid_ros.mapper import Mapper, ODOM_OUTCOMES
-    from dyngrid_ros.metrics import SceneScorer
-    from dyngrid_ros.path_metrics import PathScorer
-    from dyngrid_ros.render import FrameRecorder, render_gif, render_png
-    from dyngrid_ros.replay import MapFrame, ReadingFrame, replay
+    from dyngrid_ros.evaluation.echo import EchoScorer
+    from dyngrid_ros.core.mapper import Mapper, ODOM_OUTCOMES
+    from dyngrid_ros.evaluation.scene import SceneScorer
+    from dyngrid_ros.evaluation.path import PathScorer
+    from dyngrid_ros.evaluation.render import FrameRecorder, render_gif, render_png
+    from dyngrid_ros.data_io.replay import MapFrame, ReadingFrame, replay
     from dyngrid_ros.sim.event_kinds import EventKinds
 
     bag = source.path

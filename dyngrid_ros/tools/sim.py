@@ -1,7 +1,7 @@
 """
 ``dyngrid sim``: the closed-loop simulator as a live ROS node, driven by ``cmd_vel``.
 
-See :mod:`dyngrid_ros.sim_node`. With ``mapper`` and ``avoider`` (both with
+See :mod:`dyngrid_ros.sim.node`. With ``mapper`` and ``avoider`` (both with
 ``use_sim_time:=true``) it closes the loop over DDS::
 
     dyngrid sim --scene cluttered --clock
@@ -29,7 +29,7 @@ EXAMPLE = ('  dyngrid sim --scene cluttered --clock\n'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the simulator's options (``dyngrid sim`` and ``python -m dyngrid_ros.sim_node``)."""
+    """Add the simulator's options (``dyngrid sim``)."""
     parser.add_argument('--scene', required=True, choices=list(DRIVE_SCENES),
                         help='the scene (see dyngrid drive --help)')
     parser.add_argument('--seed', type=argtypes.seed, default=0, metavar='K',
@@ -67,5 +67,5 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dyngrid_ros.sim_node import run as run_node
+    from dyngrid_ros.sim.node import run as run_node
     return run_node(args, list(args.ros_args))

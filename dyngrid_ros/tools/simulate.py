@@ -8,7 +8,7 @@ import sys
 import textwrap
 import time
 
-from dyngrid_ros.bagio import BagError
+from dyngrid_ros.data_io.bagio import BagError
 from dyngrid_ros.sim.scenes import SCENES
 from dyngrid_ros.sim.simulator import MAX_DURATION, simulate
 from dyngrid_ros.tools import argtypes

@@ -1,5 +1,5 @@
 """
-``dyngrid tune``: the parameters of a rule for the TSO and TSH you want (issue 14).
+``dyngrid tune``: the parameters of a rule for the TSO and TSH you want.
 
 Say the latencies you want (readings, SPEC §4) and get the parameters: the
 tuner runs a rule over a search of its main parameters (:data:`SPACES`, every
@@ -37,10 +37,11 @@ import sys
 import time
 from typing import Any, Mapping, Sequence
 
-from dyngrid_ros.config import dump_params_yaml, MapperConfig
-from dyngrid_ros.dynamics import (analyse, check_theta, FORGET, parse_series, THETA, ticks)
-from dyngrid_ros.params import ParamError, ParamSet
-from dyngrid_ros.rules import CELL_RULES, make_rule
+from dyngrid_ros.core.config import dump_params_yaml, MapperConfig
+from dyngrid_ros.core.params import ParamError, ParamSet
+from dyngrid_ros.core.rules import CELL_RULES, make_rule
+from dyngrid_ros.evaluation.dynamics import (analyse, check_theta, FORGET, parse_series, THETA,
+                                             ticks)
 import numpy as np
 
 __all__ = ['Candidate', 'DEFAULT_SAMPLES', 'DEFAULT_SERIES', 'FORGET_EVERY', 'P_ERR', 'SPACES',
@@ -457,7 +458,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``dyngrid tune``: 0 when the targets are met, 1 when not."""
     if args.plot is not None or args.yaml is not None:
         # The outputs' directories before the search, as process and compare make theirs.
-        from dyngrid_ros.bagio import BagError
+        from dyngrid_ros.data_io.bagio import BagError
         from dyngrid_ros.tools.process import make_output_directory
         try:
             for option, path in (('--plot', args.plot), ('--yaml', args.yaml)):

@@ -1,0 +1,495 @@
+"""
+The mapper pipeline: odometry and range readings in, the local grid out (SPEC §5–§7).
+
+The same code path serves the live node and offline bag processing: both call
+:meth:`Mapper.add_odometry_message` and :meth:`Mapper.add_range` with plain
+values in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
+:meth:`Mapper.occupancy` when they publish. Every reading and every odometry
+message ends in exactly one outcome, counted in :attr:`Mapper.counts`; what is
+done with a message before it reaches the grid (a bad quaternion, a stamp far
+ahead of the clock, time going back) is decided here, once, for both.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+import logging
+import math
+from typing import Any, Callable, NamedTuple
+
+from dyngrid_ros.core.config import MapperConfig
+from dyngrid_ros.core.grid import ScrollingGrid
+from dyngrid_ros.core.odometry import odometry_yaw, OdometryHistory, Pose
+from dyngrid_ros.core.rules.base import SonarReading
+from dyngrid_ros.core.sonar import Footprint, SonarModel
+import numpy as np
+
+__all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_FUTURE_LIMIT',
+           'ODOM_NOTES', 'ODOM_OUTCOMES', 'TIME_JUMP_BACK', 'TIME_JUMP_CONFIRM']
+
+#: Outcomes of a reading that changed the grid.
+APPLIED = ('echo', 'no_echo', 'too_close')
+#: Outcomes of a reading that was dropped, with what they mean.
+DROPPED = {
+    'bad_sensor': 'sensor index not in the ring',
+    'nan': 'range is NaN',
+    'bad_fov': 'field of view not in (0, 2 pi)',
+    'bad_limits': 'min_range / max_range not finite, or max_range <= min_range',
+    'below_min': 'finite range below min_range (or -inf, for a rule that drops it)',
+    'clear_off': 'no echo, and sonar.clear_on_max_reading (or the rule, nav2) is false',
+    'no_odometry': 'no odometry received yet',
+    'too_old': 'stamp older than the odometry history',
+    'too_new': 'stamp newer than the last odometry by more than odom_tolerance',
+    'bad_stamp': 'stamp is not finite',
+}
+#: Outcomes of an odometry message, counted in the same Counter. The last two are
+#: only given by :meth:`Mapper.add_odometry_message`: a quaternion that is zero or
+#: not finite, and a stamp more than :data:`ODOM_FUTURE_LIMIT` after the clock.
+ODOM_OUTCOMES = ('odom', 'odom_jump', 'odom_not_finite', 'odom_out_of_order',
+                 'odom_bad_quaternion', 'odom_future')
+#: Counted besides an outcome: an orientation quaternion whose norm was not 1
+#: (it is normalised, and the message used).
+ODOM_NOTES = ('odom_normalised',)
+#: Odometry stamped this much (s) after the clock (the node's; offline, the bag's
+#: log time) is dropped: accepting it would make every later message look out
+#: of order.
+ODOM_FUTURE_LIMIT = 10.0
+#: Odometry this much (s) older than the last one, :data:`TIME_JUMP_CONFIRM`
+#: messages in a row, means time went back (a bag replayed in a loop, a restarted
+#: simulator): the mapper starts afresh. A single such message is dropped.
+TIME_JUMP_BACK = 1.0
+TIME_JUMP_CONFIRM = 3
+
+_LOG = logging.getLogger('dyngrid_ros.core.mapper')
+
+
+def _bad_type(stamp: Any, sensor: Any, range_: Any, fov: Any, min_range: Any,
+              max_range: Any) -> str:
+    def number(value: Any) -> bool:
+        try:
+            float(value)
+        except (TypeError, ValueError):
+            return False
+        return True
+
+    try:
+        if not number(sensor) or int(sensor) != sensor:
+            return 'bad_sensor'
+    except (TypeError, ValueError, OverflowError):
+        return 'bad_sensor'
+    if not number(range_):
+        return 'nan'
+    if not number(fov):
+        return 'bad_fov'
+    if not (number(min_range) and number(max_range)):
+        return 'bad_limits'
+    return 'bad_stamp'
+
+
+class GridMessage(NamedTuple):
+    """
+    The published grid, shaped like ``nav_msgs/OccupancyGrid`` (SPEC §2).
+
+    ``data`` is int8, ``width * height`` long, row-major with row 0 at the
+    lowest y: -1 unknown, else 0..100. ``origin_x``/``origin_y`` is the
+    map-frame corner of cell (0, 0). ``stamp`` is the time the grid is for (or
+    None) and ``frame_id`` the map frame.
+    """
+
+    origin_x: float
+    origin_y: float
+    resolution: float
+    width: int
+    height: int
+    data: np.ndarray
+    stamp: float | None = None
+    frame_id: str = 'odom'
+
+
+class _EchoHold:
+    """
+    ``sonar.echo_hold``: no emptiness evidence from others on a recent echo's arc.
+
+    A cell on the arc of an echo of the last ``hold`` seconds takes no
+    emptiness evidence from the other transducers.
+
+    The transducer that heard the echo may clear it (it hears through it now:
+    the object left); another one that hears through it sees the cell at
+    another angle, where a smooth surface sends its echo away. The stamp and
+    the transducer of each cell's last echo are layers of the grid, so they
+    scroll with the map.
+    """
+
+    def __init__(self, grid: ScrollingGrid, hold: float) -> None:
+        self.hold = hold
+        self.time = grid.add_layer(np.float64, -math.inf)
+        self.sensor = grid.add_layer(np.int16, -1)
+
+    def apply(self, cells: Footprint, stamp: float, sensor: int) -> Footprint:
+        """Give the footprint less the held emptiness; stamp this reading's arc."""
+        empty, arc, empty_obs, arc_obs = cells
+        if empty.size:
+            free = (self.time[empty] < stamp - self.hold) | (self.sensor[empty] == sensor)
+            empty, empty_obs = _keep(empty, empty_obs, free)
+        if arc.size:
+            self.time[arc] = stamp
+            self.sensor[arc] = sensor
+        return Footprint(empty, arc, empty_obs, arc_obs)
+
+
+def _keep(cells: np.ndarray, obs: float | np.ndarray,
+          keep: np.ndarray) -> tuple[np.ndarray, float | np.ndarray]:
+    if keep.all():
+        return cells, obs
+    return cells[keep], obs if isinstance(obs, float) else obs[keep]
+
+
+class Mapper:
+    """
+    Readings and poses in, grid out.
+
+    :param config: The :class:`MapperConfig`.
+    :param on_warning: Called with a one-line message on an odometry jump
+        or when time went back (the grid is reset); logs a warning when None.
+
+    :ivar counts: Counter of reading outcomes (:data:`APPLIED` and the keys of
+        :data:`DROPPED`) and of odometry outcomes (:data:`ODOM_OUTCOMES`,
+        :data:`ODOM_NOTES`).
+    :ivar resets: Number of grid resets caused by odometry jumps.
+    :ivar time_jumps: Number of fresh starts because time went back
+        (:data:`TIME_JUMP_BACK`).
+    :ivar last_stamp: Newest stamp of accepted odometry or an applied reading.
+
+    """
+
+    def __init__(self, config: MapperConfig | None = None, *,
+                 on_warning: Callable[[str], None] | None = None) -> None:
+        self.config = config or MapperConfig()
+        c = self.config
+        self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params)
+        self.sonar = SonarModel(c.sonar, c.resolution, self.grid.side)
+        self.sonar.set_window(*self.grid.window)
+        self.odometry = OdometryHistory(c.odom_tolerance, jump=0.5 * self.grid.size)
+        self.on_warning = on_warning or _LOG.warning
+        self.counts: Counter[str] = Counter()
+        self.resets = 0
+        self.time_jumps = 0
+        self.last_stamp: float | None = None
+        self._back_in_time: list[float] = []
+        self._placed = False
+        self._centre_stamp = -math.inf
+        self._sensors = [(s.x, s.y, s.yaw) for s in c.sensors]
+        # A rule with its own sensor model decides itself what a no-echo reading does.
+        self._clear_max = c.sonar.clear_on_max_reading or self.grid.rule.models_sensor
+        self._fov = c.sonar.field_of_view
+        self._no_echo_range = c.sonar.no_echo_range
+        self._hold = _EchoHold(self.grid, c.sonar.echo_hold) if c.sonar.echo_hold else None
+
+    # -- summaries ----------------------------------------------------------
+
+    @property
+    def rule(self):
+        """Give the grid's rule, whose state is the map."""
+        return self.grid.rule
+
+    @property
+    def applied(self) -> int:
+        """Count the readings that changed the grid."""
+        return sum(self.counts[k] for k in APPLIED)
+
+    @property
+    def dropped(self) -> int:
+        """Count the readings dropped, whatever the reason."""
+        return sum(self.counts[k] for k in DROPPED)
+
+    def dropped_by_reason(self) -> dict[str, int]:
+        """Count dropped readings by reason (only reasons that occurred)."""
+        return {k: self.counts[k] for k in DROPPED if self.counts[k]}
+
+    @property
+    def pose(self) -> Pose | None:
+        """Give the latest robot pose from odometry, or None."""
+        latest = self.odometry.latest
+        return None if latest is None else latest[1]
+
+    def sensor_pose(self, stamp: float, sensor: int) -> tuple[float, float, float] | None:
+        """
+        Give sensor ``sensor``'s pose (x, y, yaw) in the map frame at ``stamp``.
+
+        None when the odometry cannot place the robot then, or for a sensor
+        not in the ring.
+        """
+        try:
+            px, py, pyaw = self._sensors[int(sensor)]
+        except (IndexError, TypeError, ValueError):
+            return None
+        pose = self.odometry.lookup(stamp) if math.isfinite(stamp) else 'bad_stamp'
+        if pose.__class__ is str:
+            return None
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        return (x + c * px - s * py, y + s * px + c * py, yaw + pyaw)
+
+    # -- input ----------------------------------------------------------------
+
+    def add_odometry_message(self, stamp: float, x: float, y: float, qx: float, qy: float,
+                             qz: float, qw: float, *, clock: float | None = None) -> str | None:
+        """
+        Add a ``nav_msgs/Odometry`` pose as it comes: position and orientation quaternion.
+
+        The yaw is that of the normalised quaternion (one whose norm is not 1
+        is counted as ``odom_normalised``); a quaternion that is zero or not
+        finite is dropped (``odom_bad_quaternion``), and so is a stamp more than
+        :data:`ODOM_FUTURE_LIMIT` after ``clock`` (``odom_future``; the node's
+        clock, the bag's log time offline, None for no clock yet). The rest is
+        :meth:`add_odometry`.
+
+        :returns: None when accepted, else the reason it was dropped.
+
+        """
+        try:
+            yaw = odometry_yaw(float(qx), float(qy), float(qz), float(qw))
+        except (TypeError, ValueError):
+            yaw = None
+        if yaw is None:
+            outcome = 'odom_bad_quaternion'
+        elif clock is not None and stamp > clock + ODOM_FUTURE_LIMIT:
+            outcome = 'odom_future'
+        else:
+            if abs(math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw) - 1.0) > 1e-3:
+                self.counts['odom_normalised'] += 1
+            return self.add_odometry(stamp, x, y, yaw)
+        self.counts[outcome] += 1
+        return outcome
+
+    def add_odometry(self, stamp: float, x: float, y: float, yaw: float) -> str | None:
+        """
+        Add one robot pose (map frame) at ``stamp`` seconds.
+
+        A move of more than ``size / 2`` from the previous pose resets the grid
+        (counted in :attr:`resets`, with a warning). :data:`TIME_JUMP_CONFIRM`
+        poses in a row more than :data:`TIME_JUMP_BACK` older than the last
+        one start a fresh grid and odometry from the last of them (counted in
+        :attr:`time_jumps`, with a warning); each of them counts as
+        ``odom_out_of_order``.
+
+        :returns: None when accepted, else the reason it was dropped
+            (``'odom_not_finite'``, ``'odom_out_of_order'``).
+
+        """
+        try:
+            stamp, x, y, yaw = float(stamp), float(x), float(y), float(yaw)
+        except (TypeError, ValueError):
+            stamp = x = y = yaw = math.nan            # not numbers: refused as not finite
+        outcome = self.odometry.add(stamp, x, y, yaw)
+        if outcome == 'jump':
+            self.counts['odom_jump'] += 1
+            self.resets += 1
+            self.on_warning(
+                f'odometry jumped to ({x:.3f}, {y:.3f}) at t={stamp:.3f}: '
+                f'more than size/2 = {0.5 * self.grid.size:g} m in one message; grid reset '
+                f'({self.resets} reset(s) so far)')
+            self._place(x, y, stamp)
+            outcome = None
+        elif outcome is not None:
+            self.counts[outcome] += 1
+            if outcome == 'odom_out_of_order' and self._went_back(stamp):
+                self._start_afresh(stamp)
+                return self.add_odometry(stamp, x, y, yaw)
+            return outcome
+        self._back_in_time.clear()
+        if not self._placed:
+            self._place(x, y, stamp)
+        elif self.grid.centre_on(x, y) != (0, 0):
+            # Odometry comes in stamp order: the newest pose (or a correction of
+            # it at the same stamp) is where the robot is, so the window follows
+            # it even where a reading extrapolated past its stamp.
+            self.sonar.set_window(*self.grid.window)
+        self._centre_stamp = max(self._centre_stamp, stamp)
+        self.counts['odom'] += 1
+        self._seen(stamp)
+        return None
+
+    def _place(self, x: float, y: float, stamp: float) -> None:
+        # A fresh grid centred on (x, y), following the poses from `stamp` on.
+        self.grid.place(x, y)
+        self.sonar.set_window(*self.grid.window)
+        self._placed = True
+        self._centre_stamp = stamp
+
+    def _went_back(self, stamp: float) -> bool:
+        # Whether odometry at `stamp` confirms that time went back (TIME_JUMP_BACK).
+        latest = self.odometry.latest
+        streak = self._back_in_time
+        if latest is None or latest[0] - stamp <= TIME_JUMP_BACK:
+            streak.clear()
+            return False
+        if streak and stamp < streak[-1]:
+            streak.clear()
+        streak.append(stamp)
+        return len(streak) >= TIME_JUMP_CONFIRM
+
+    def _start_afresh(self, stamp: float) -> None:
+        # Time went back: an empty grid and odometry (the counts are kept).
+        back = self.odometry.latest[0] - self._back_in_time[0]
+        self.time_jumps += 1
+        self.on_warning(
+            f'odometry went back in time by {back:.3f} s ({TIME_JUMP_CONFIRM} messages in a '
+            'row: a bag replayed in a loop, or a restarted clock): started a fresh grid')
+        self._back_in_time.clear()
+        self.odometry.clear()
+        self.grid.clear()
+        self._placed = False
+        self._centre_stamp = -math.inf
+        self.last_stamp = None
+
+    def with_config(self, config: MapperConfig) -> Mapper:
+        """
+        Give a new mapper for ``config`` that goes on from this one's odometry.
+
+        The grid is fresh (centred on the last pose); the counts, resets and
+        time jumps and the odometry history carry over, with ``config``'s
+        tolerance.
+        """
+        fresh = Mapper(config, on_warning=self.on_warning)
+        fresh.counts, fresh.resets, fresh.time_jumps = self.counts, self.resets, self.time_jumps
+        latest = self.odometry.latest
+        if latest is not None:
+            history = self.odometry
+            history.tolerance = fresh.odometry.tolerance
+            history.jump = fresh.odometry.jump
+            fresh.odometry = history
+            stamp, (x, y, _) = latest
+            fresh._place(x, y, stamp)
+            fresh._seen(stamp)
+        return fresh
+
+    def add_range(self, stamp: float, sensor: int, range_: float, *, field_of_view: float,
+                  min_range: float, max_range: float) -> str:
+        """
+        Apply one range reading of sensor ``sensor`` (index into the ring).
+
+        :returns: The outcome counted: ``'echo'``, ``'no_echo'`` or
+            ``'too_close'`` for an applied reading, else a key of :data:`DROPPED`.
+
+        """
+        try:
+            outcome = self._apply(stamp, sensor, range_, field_of_view, min_range, max_range)
+        except (TypeError, ValueError):
+            # Not numbers at all: say which, without a traceback.
+            outcome = _bad_type(stamp, sensor, range_, field_of_view, min_range, max_range)
+        self.counts[outcome] += 1
+        return outcome
+
+    def _apply(self, stamp: float, sensor: int, r: float, fov: float, min_range: float,
+               max_range: float) -> str:
+        if not (0 <= sensor < len(self._sensors)) or sensor != int(sensor):
+            return 'bad_sensor'
+        if r != r:
+            return 'nan'
+        fov = self._fov or fov
+        if not (0.0 < fov < 2.0 * math.pi):          # False for NaN too
+            return 'bad_fov'
+        if not (math.isfinite(min_range) and math.isfinite(max_range)
+                and 0.0 <= min_range < max_range):
+            return 'bad_limits'
+        if not math.isfinite(stamp):
+            return 'bad_stamp'
+        r = float(r)
+        if r == -math.inf:
+            kind = 'too_close'
+        elif r >= max_range * (1.0 - 1e-6):
+            kind = 'no_echo'
+            if not self._clear_max:
+                return 'clear_off'
+        elif r < min_range:
+            return 'below_min'
+        else:
+            kind = 'echo'
+        pose = self.odometry.lookup(stamp)
+        if pose.__class__ is str:
+            return pose
+        x, y, yaw = pose
+        self._follow(stamp, x, y)           # the shift this reading's pose requires (SPEC §7)
+        grid = self.grid
+        res = grid.resolution
+        # The sensor's pose in the map frame, relative to the state buffer's corner.
+        px, py, pyaw = self._sensors[int(sensor)]
+        c, s = math.cos(yaw), math.sin(yaw)
+        sx = x + c * px - s * py - (grid.origin_col - grid.off_col) * res
+        sy = y + s * px + c * py - (grid.origin_row - grid.off_row) * res
+        syaw = yaw + pyaw
+        rule = grid.rule
+        if rule.models_sensor:
+            # The rule's own sensor model takes the reading itself (rules/base.py).
+            if rule.update_sonar(SonarReading(
+                    sx, sy, syaw, r, fov, min_range, max_range, kind, res, grid.side,
+                    grid.window)) is None:
+                return 'clear_off' if kind == 'no_echo' else 'below_min'
+            self._seen(stamp)
+            return kind
+        observations = self.sonar.observations
+        if kind == 'echo':
+            cells, obs, n_empty = observations(sx, sy, syaw, r, fov, max_range=max_range,
+                                               shown=rule.published)
+        elif kind == 'no_echo':
+            reach = min(self._no_echo_range or max_range, max_range)
+            cells, obs, n_empty = observations(sx, sy, syaw, reach, fov, max_range=max_range,
+                                               echo=False)
+        else:
+            cells, obs, n_empty = observations(sx, sy, syaw, min_range, fov,
+                                               max_range=max_range, clear=False)
+        if self._hold is None:
+            # The empty cells then the arc, one observation each: update_reading in one call.
+            rule.update(cells, obs)
+        else:
+            held = self._hold.apply(Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty],
+                                              obs[n_empty:]), stamp, int(sensor))
+            rule.update_reading(held.empty, held.empty_obs, held.arc, held.arc_obs)
+        if self.last_stamp is None or stamp > self.last_stamp:
+            self.last_stamp = stamp
+        return kind
+
+    def _follow(self, stamp: float, x: float, y: float) -> None:
+        # Shift the window for the pose at `stamp`, unless the window already
+        # follows a newer pose (a late reading must not drag it back).
+        if stamp >= self._centre_stamp:
+            self._centre_stamp = stamp
+            if self.grid.centre_on(x, y) != (0, 0):
+                self.sonar.set_window(*self.grid.window)
+
+    def _seen(self, stamp: float) -> None:
+        if self.last_stamp is None or stamp > self.last_stamp:
+            self.last_stamp = stamp
+
+    # -- maintenance ------------------------------------------------------------
+
+    def forget(self) -> None:
+        """Run one forgetting step of the rule over every cell."""
+        self.grid.rule.forget()
+
+    def clear(self) -> None:
+        """Every cell back to unknown (odometry and counts are kept)."""
+        self.grid.clear()
+
+    # -- output ---------------------------------------------------------------
+
+    def occupancy(self, stamp: float | None = None) -> GridMessage:
+        """
+        Give the grid as published, after centring the window on the pose at ``stamp``.
+
+        :param stamp: Time the grid is for; None for the latest odometry.
+
+        """
+        latest = self.odometry.latest
+        if latest is not None:
+            t = latest[0] if stamp is None else float(stamp)
+            if self.odometry.check(t) is None:
+                pose = self.odometry.pose(t)
+                self._follow(t, pose.x, pose.y)
+        if stamp is None:
+            stamp = self.last_stamp
+        grid = self.grid
+        ox, oy = grid.origin
+        return GridMessage(ox, oy, grid.resolution, grid.n, grid.n, grid.occupancy_data(),
+                           stamp, self.config.map_frame)

@@ -1,0 +1,1 @@
+"""Data in and out: bags (rosbags), drivers' messages (RosAria clouds), offline replay."""

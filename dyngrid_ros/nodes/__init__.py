@@ -1,0 +1,1 @@
+"""The ROS 2 nodes (rclpy): the mapper, the avoider and their parameters."""

@@ -1,0 +1,596 @@
+"""
+The ``mapper`` node: a thin rclpy adapter over :class:`dyngrid_ros.core.mapper.Mapper` (SPEC §8).
+
+The node turns ``sensor_msgs/Range`` and ``nav_msgs/Odometry`` messages into
+plain numbers for the pipeline, and the pipeline's grid back into a
+``nav_msgs/OccupancyGrid``. Everything else it adds is what a ROS user expects
+of a node: declared parameters with ranges, refusal of bad values with a
+reason, timers on the node's clock (so ``use_sim_time`` works), a ``~/clear``
+service and ``/diagnostics``.
+
+With ``sonar_cloud_topic`` set, the node reads the ring as one RosAria-style
+cloud (``sensor_msgs/PointCloud`` or ``PointCloud2``, one point per transducer
+in ring order) instead of the Range topics; :mod:`dyngrid_ros.data_io.rosaria` turns
+each cloud into the Range readings that ``dyngrid process`` and ``dyngrid
+convert`` make of it (``sonar_max_range``, ``sonar_cloud_tolerance``).
+
+The published grid's ``header.stamp`` is the stamp of the newest reading
+applied to it (the time of the data, or the node's clock before the first
+reading); ``info.map_load_time`` is the node's clock when it was published.
+"""
+
+from __future__ import annotations
+
+import array
+from collections import Counter
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dyngrid_ros.core import kernels
+from dyngrid_ros.core.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
+from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
+                                     ODOM_OUTCOMES)
+from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.rules import warm_up
+from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
+                                         CloudError)
+from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
+                                          run_node, stamp_seconds as _stamp_seconds, StartupError,
+                                          WarningThrottle, with_guesses)
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
+from sensor_msgs.msg import PointCloud, PointCloud2, Range
+from std_srvs.srv import Trigger
+
+__all__ = ['MAP_QOS', 'MapperNode', 'NODE_NAME', 'StartupError', 'main']
+
+#: The map is latched, as nav2's map server and costmap publisher do it.
+MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Seconds between two warnings about the same kind of bad input.
+WARN_PERIOD = 5.0
+#: Seconds without a reading after which a sensor is reported silent.
+SILENT_AFTER = 1.0
+#: Period of ``/diagnostics`` (seconds, steady clock).
+DIAGNOSTICS_PERIOD = 1.0
+#: Why a message was dropped, for the warnings.
+_WHY = dict(DROPPED, **{
+    'odom_not_finite': 'the pose holds NaN or infinity',
+    'odom_out_of_order': 'its stamp is older than the last odometry',
+    'odom_bad_quaternion': 'the orientation quaternion is not finite or is zero',
+    'odom_future': f'its stamp is more than {ODOM_FUTURE_LIMIT:g} s after the clock of the node',
+})
+
+
+class _Stats:
+    """Running count, sum and maximum of a duration, reset every diagnostics period."""
+
+    __slots__ = ('count', 'total', 'peak')
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.total = 0.0
+        self.peak = 0.0
+
+    def add(self, seconds: float) -> None:
+        self.count += 1
+        self.total += seconds
+        if seconds > self.peak:
+            self.peak = seconds
+
+    def mean_ms(self) -> str:
+        return f'{1e3 * self.total / self.count:.3f}' if self.count else 'n/a'
+
+    def peak_ms(self) -> str:
+        return f'{1e3 * self.peak:.3f}' if self.count else 'n/a'
+
+
+class MapperNode(Node):
+    """
+    The ``dyngrid_mapper`` node.
+
+    :raises StartupError: if a parameter given at start-up is not allowed; the
+        message is one line naming the parameter, its value and what is allowed.
+
+    """
+
+    def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        # Every given parameter declared as given, to be read and checked (ros_params).
+        kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
+        super().__init__(node_name, **kwargs)
+        try:
+            unknown = self._declare_parameters()
+            self.config = MapperConfig.from_parameters(self._parameter_values())
+            self._cloud_values = self._cloud_parameter_values()
+            self._converter = cloud_converter_from_parameters(
+                self._cloud_values, self.config.sensors, self.config.sonar.field_of_view)
+        except ParamError as error:
+            self.destroy_node()
+            raise StartupError(str(error)) from None
+        except StartupError:
+            self.destroy_node()
+            raise
+        self._warn_unknown(unknown)
+        self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
+        # The rule's compiled kernels, before the first reading.
+        kernels_s = warm_up(self.config.rule, self.config.rule_params)
+        self._pending: MapperConfig | None = None
+        self._fresh_grids = 0
+
+        # Bookkeeping for diagnostics and throttled warnings.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._node_counts: Counter[str] = Counter()
+        self._warn = WarningThrottle(WARN_PERIOD)
+        self._newest: Time | None = None
+        self._published = 0
+        self._update_stats = _Stats()
+        self._publish_stats = _Stats()
+        self._forget_stats = _Stats()
+        self._period_counts: Counter[str] = Counter()
+        self._period_start = time.monotonic()
+        self._reset_sensor_bookkeeping()
+
+        self._map_pub = self.create_publisher(OccupancyGrid, 'local_map', MAP_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._sonar_subs: list[Any] = []
+        self._odom_sub: Any = None
+        self._subscribe()
+        self._publish_timer: Any = None
+        self._forget_timer: Any = None
+        self._start_timers()
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics,
+                                             clock=self._steady)
+        self._clear_srv = self.create_service(Trigger, '~/clear', self._on_clear)
+
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.get_logger().info(
+            f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
+            f'publishing local_map at {self.config.publish_rate:g} Hz '
+            f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+
+    # -- parameters -------------------------------------------------------
+
+    def _declare_parameters(self) -> list[str]:
+        declared = {name: (info.kind, info.default, info.spec)
+                    for name, info in NODE_PARAMETERS.items()}
+        declared.update(CLOUD_NODE_PARAMETERS)
+        return declare_parameters(self, declared)
+
+    def _parameter_values(self) -> dict[str, Any]:
+        return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
+
+    def _cloud_parameter_values(self) -> dict[str, Any]:
+        return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
+
+    def _warn_unknown(self, unknown: list[str]) -> None:
+        if unknown:
+            known = [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS]
+            self.get_logger().warning(
+                'ignoring unknown parameter(s): ' + ', '.join(with_guesses(unknown, known))
+                + ' (see config/pioneer16.yaml for the known ones)')
+
+    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a change as a whole: open ranges and constraints between parameters."""
+        changes = {p.name: _plain(p.value) for p in parameters if p.name in NODE_PARAMETERS}
+        cloud = {p.name: _plain(p.value) for p in parameters if p.name in CLOUD_NODE_PARAMETERS}
+        self._pending_cloud = None
+        if cloud:
+            values = dict(self._cloud_values, **cloud)
+            try:
+                cloud_converter_from_parameters(values, self.config.sensors)
+            except ParamError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            self._pending_cloud = values
+        if not changes:
+            return SetParametersResult(successful=True)
+        values = self._parameter_values()
+        values.update(changes)
+        try:
+            config = MapperConfig.from_parameters(values)
+        except ParamError as error:
+            self._pending_cloud = None
+            return SetParametersResult(successful=False, reason=str(error))
+        self._pending = config
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Put an accepted change into effect (the side effects of a parameter change)."""
+        cloud, self._pending_cloud = getattr(self, '_pending_cloud', None), None
+        if cloud is not None and any(p.name in CLOUD_NODE_PARAMETERS for p in parameters):
+            old, self._cloud_values = self._cloud_values, cloud
+            self._rebuild_converter()
+            self.get_logger().info('sonar cloud: ' + ', '.join(
+                f'{n}={v!r}' for n, v in cloud.items() if old.get(n) != v))
+            if (old['sonar_cloud_topic'], old['sonar_cloud_type']) != (
+                    cloud['sonar_cloud_topic'], cloud['sonar_cloud_type']):
+                self._subscribe()
+        config, self._pending = self._pending, None
+        names = sorted(p.name for p in parameters if p.name in NODE_PARAMETERS)
+        if config is None or not names:
+            return
+        self.reconfigure(config, names)
+
+    def _rebuild_converter(self) -> None:
+        """Build the cloud converter for the ring and parameters now (keeping its counts)."""
+        stats = self._converter.stats
+        self._converter = cloud_converter_from_parameters(
+            self._cloud_values, self.config.sensors, self.config.sonar.field_of_view)
+        self._converter.stats = stats
+
+    def reconfigure(self, config: MapperConfig, names: Sequence[str] = ()) -> None:
+        """
+        Switch to ``config`` (``names``: the parameters that changed, for the log).
+
+        Changing ``rule``, ``resolution`` or ``size`` (or a rule parameter)
+        starts a fresh grid, as does any other parameter the pipeline uses
+        (sonar model, ring, ``odom_tolerance``): the pipeline is rebuilt. Rates,
+        topics and the map frame keep the grid.
+        """
+        old, self.config = self.config, config
+        changed = ', '.join(f'{n}={_plain(v)!r}' for n, v in config.to_parameters().items()
+                            if n in names) or 'new configuration'
+        pipeline = [old.rule, old.rule_params, old.resolution, old.size, old.odom_tolerance,
+                    old.sonar, old.sensors]
+        if pipeline != [config.rule, config.rule_params, config.resolution, config.size,
+                        config.odom_tolerance, config.sonar, config.sensors]:
+            why = ('new rule or grid geometry' if old.needs_fresh_grid(config)
+                   else 'pipeline rebuilt for the new sonar, ring or odometry parameters')
+            self._fresh_mapper()
+            self._rebuild_converter()
+            self._fresh_grids += 1
+            self.get_logger().info(
+                f'{changed}: started a fresh grid ({why}; rule {config.rule}, '
+                f'{self._grid_words()})')
+        else:
+            self.get_logger().info(f'{changed}: applied, grid kept')
+        if (old.sonar_topics != config.sonar_topics or old.odom_topic != config.odom_topic):
+            self._subscribe()
+        if (old.publish_rate != config.publish_rate
+                or old.forgetting_period != config.forgetting_period):
+            self._start_timers()
+
+    def _fresh_mapper(self) -> None:
+        """Replace the pipeline by a new one for :attr:`config`, going on from its odometry."""
+        self.mapper = self.mapper.with_config(self.config)
+        warm_up(self.config.rule, self.config.rule_params)
+
+    def _pipeline_warning(self, text: str) -> None:
+        self.get_logger().warning(text)
+
+    def _grid_words(self) -> str:
+        c = self.config
+        n = c.cells_per_side
+        return f'{n}x{n} cells of {c.resolution:g} m in {c.map_frame!r}'
+
+    # -- plumbing ---------------------------------------------------------
+
+    def _subscribe(self) -> None:
+        for sub in self._sonar_subs:
+            self.destroy_subscription(sub)
+        if self._odom_sub is not None:
+            self.destroy_subscription(self._odom_sub)
+        # Odometry first: the executor serves ready subscriptions in the order they
+        # were created, so a reading that arrives with the odometry of its stamp
+        # (RosAria publishes both at once) is applied after that odometry.
+        self._odom_sub = self.create_subscription(Odometry, self.config.odom_topic,
+                                                  self.on_odometry, qos_profile_sensor_data)
+        cloud = self._cloud_values['sonar_cloud_topic']
+        if cloud:
+            kind = PointCloud2 if self._cloud_values['sonar_cloud_type'] == 'PointCloud2' \
+                else PointCloud
+            self._sonar_subs = [self.create_subscription(kind, cloud, self.on_cloud,
+                                                         qos_profile_sensor_data)]
+        else:
+            self._sonar_subs = [
+                self.create_subscription(Range, topic, self._range_callback(i),
+                                         qos_profile_sensor_data)
+                for i, topic in enumerate(self.config.sonar_topics)]
+        self._reset_sensor_bookkeeping()
+
+    def _reset_sensor_bookkeeping(self) -> None:
+        n = len(self.config.sonar_topics)
+        self._last_seen: list[float | None] = [None] * n
+        self._per_sensor = [0] * n
+        self._started = time.monotonic()
+
+    def _start_timers(self) -> None:
+        for timer in (self._publish_timer, self._forget_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._publish_timer = self.create_timer(1.0 / self.config.publish_rate, self._publish)
+        self._forget_timer = self.create_timer(self.config.forgetting_period, self._forget)
+
+    # -- input: what the subscriptions call (the tests call them directly) --
+
+    def _range_callback(self, sensor: int) -> Any:
+        def callback(msg: Range) -> None:
+            self.on_range(sensor, msg)
+        return callback
+
+    def on_range(self, sensor: int, msg: Range) -> None:
+        """Apply a ``Range`` reading of sensor ``sensor`` (what its subscription calls)."""
+        self._last_seen[sensor] = time.monotonic()
+        self._per_sensor[sensor] += 1
+        stamp = msg.header.stamp
+        start = time.perf_counter()
+        try:
+            outcome = self.mapper.add_range(
+                _stamp_seconds(stamp), sensor, msg.range, field_of_view=msg.field_of_view,
+                min_range=msg.min_range, max_range=msg.max_range)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            outcome = 'error'
+            self._node_counts['reading_error'] += 1
+            self._throttled('error', f'a reading from {self.config.sonar_topics[sensor]} '
+                            f'raised {type(error).__name__}: {error}')
+        self._update_stats.add(time.perf_counter() - start)
+        self._period_counts[outcome] += 1
+        if outcome in APPLIED:
+            newest = self._newest
+            if newest is None or (stamp.sec, stamp.nanosec) > (newest.sec, newest.nanosec):
+                self._newest = stamp
+            elif (stamp.sec, stamp.nanosec) < (newest.sec, newest.nanosec):
+                # Applied after a newer reading: the grid's stamp understates what it holds.
+                self._node_counts['applied_late'] += 1
+        elif outcome != 'error':
+            self._throttled(
+                outcome,
+                f'dropped a reading from {self.config.sonar_topics[sensor]}: '
+                f'{_WHY.get(outcome, outcome)} (range={msg.range:.6g}, limits '
+                f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
+                f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
+
+    def on_cloud(self, msg: Any) -> None:
+        """Apply a sonar cloud as the Range readings of its transducers (data_io.rosaria)."""
+        stats = self._converter.stats
+        before = stats.dropped()
+        try:
+            readings = self._converter.range_readings(msg)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            self._node_counts['cloud_unreadable'] += 1
+            why = error if isinstance(error, CloudError) else f'{type(error).__name__}: {error}'
+            self._throttled('cloud_unreadable', f'dropped a sonar cloud: {why}')
+            return
+        after = stats.dropped()
+        for reason in ('cloud_wrong_size', 'off_axis', 'not_finite'):
+            if after.get(reason, 0) > before.get(reason, 0):
+                size = len(getattr(msg, 'points', ())) or msg.width * msg.height
+                self._throttled(reason, f'sonar cloud: dropped {reason.replace("_", " ")} '
+                                f'({after[reason]} so far; this cloud has {size} points, the '
+                                f'ring {len(self.config.sensors)} transducers)')
+        for r in readings:
+            reading = Range()
+            reading.header = msg.header
+            reading.radiation_type = Range.ULTRASOUND
+            reading.field_of_view = r.field_of_view
+            reading.min_range = r.min_range
+            reading.max_range = r.max_range
+            reading.range = r.range_
+            self.on_range(r.sensor, reading)
+
+    def on_odometry(self, msg: Odometry) -> None:
+        """Add an ``Odometry`` message's pose (what the odometry subscription calls)."""
+        pose = msg.pose.pose
+        p, q = pose.position, pose.orientation
+        now = self.get_clock().now().nanoseconds * 1e-9
+        mapper = self.mapper
+        counts = mapper.counts
+        normalised, time_jumps = counts['odom_normalised'], mapper.time_jumps
+        try:
+            reason = mapper.add_odometry_message(
+                _stamp_seconds(msg.header.stamp), p.x, p.y, q.x, q.y, q.z, q.w,
+                clock=now if now > 0.0 else None)
+        except Exception as error:  # noqa: B902 - bad input must never stop the node
+            self._node_counts['odom_error'] += 1
+            self._throttled('odom_error', f'odometry raised {type(error).__name__}: {error}')
+            return
+        if mapper.time_jumps != time_jumps:
+            self._newest = None             # a fresh grid: no reading applied to it yet
+        if counts['odom_normalised'] != normalised:
+            norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+            self._throttled('odom_normalised',
+                            f'normalised an odometry quaternion of norm {norm:.6g}')
+        if reason is not None:
+            self._drop_odometry(reason, msg)
+
+    def _drop_odometry(self, reason: str, msg: Odometry) -> None:
+        p = msg.pose.pose
+        self._throttled(
+            reason,
+            f'dropped odometry: {_WHY.get(reason, reason)} (position=({p.position.x:.6g}, '
+            f'{p.position.y:.6g}), orientation=({p.orientation.x:.6g}, '
+            f'{p.orientation.y:.6g}, {p.orientation.z:.6g}, {p.orientation.w:.6g}), '
+            f'stamp={_stamp_seconds(msg.header.stamp):.3f})')
+
+    def _throttled(self, key: str, text: str) -> None:
+        """Warn about ``key`` at most once every :data:`WARN_PERIOD` seconds."""
+        self._warn(self.get_logger(), key, text)
+
+    # -- output -----------------------------------------------------------
+
+    def _forget(self) -> None:
+        start = time.perf_counter()
+        self.mapper.forget()
+        self._forget_stats.add(time.perf_counter() - start)
+
+    def _publish(self) -> None:
+        start = time.perf_counter()
+        grid = self.mapper.occupancy()
+        msg = OccupancyGrid()
+        now = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.config.map_frame
+        msg.header.stamp = self._newest if self._newest is not None else now
+        info = msg.info
+        info.map_load_time = now
+        info.resolution = float(grid.resolution)
+        info.width = int(grid.width)
+        info.height = int(grid.height)
+        info.origin.position.x = float(grid.origin_x)
+        info.origin.position.y = float(grid.origin_y)
+        info.origin.orientation.w = 1.0
+        msg.data = array.array('b', grid.data.tobytes())
+        self._map_pub.publish(msg)
+        self._published += 1
+        self._publish_stats.add(time.perf_counter() - start)
+
+    def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        self.mapper.clear()
+        self.get_logger().info('grid cleared on request (~/clear)')
+        response.success = True
+        response.message = 'grid cleared'
+        return response
+
+    def diagnostics(self) -> DiagnosticArray:
+        """Build the diagnostics of the last period, as published on ``/diagnostics``."""
+        now = time.monotonic()
+        out = DiagnosticArray()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.status = [self._mapper_status(now)] + self._sensor_statuses(now)
+        return out
+
+    def _mapper_status(self, now: float) -> DiagnosticStatus:
+        """Give the mapper's counts, timings and warnings since the last period."""
+        period = max(now - self._period_start, 1e-9)
+        mapper = self.mapper
+        counts = mapper.counts
+        dropped = mapper.dropped_by_reason()
+        recent_drops = {k: n for k, n in sorted(self._period_counts.items())
+                        if k not in APPLIED and n}
+        recent_applied = sum(n for k, n in self._period_counts.items() if k in APPLIED)
+        fqn = self.get_fully_qualified_name()
+
+        values: list[tuple[str, Any]] = [
+            ('rule', self.config.rule),
+            ('grid', self._grid_words()),
+            ('readings applied', mapper.applied),
+            ('readings dropped', mapper.dropped),
+        ]
+        values += [(f'applied.{k}', counts.get(k, 0)) for k in APPLIED]
+        values += [(f'dropped.{k}', n) for k, n in dropped.items()]
+        if self._node_counts.get('reading_error'):
+            values.append(('dropped.error', self._node_counts['reading_error']))
+        values.append(('readings per second', f'{recent_applied / period:.1f}'))
+        cloud = self._cloud_values['sonar_cloud_topic']
+        if cloud:
+            stats = self._converter.stats
+            values.append(('sonar cloud', f'{cloud} ({self._cloud_values["sonar_cloud_type"]})'))
+            values.append(('cloud.clouds', stats.clouds))
+            values += [(f'cloud.{k}', n) for k, n in stats.dropped().items()]
+            if self._node_counts.get('cloud_unreadable'):
+                values.append(('cloud.unreadable', self._node_counts['cloud_unreadable']))
+        odometry = {k: counts[k] for k in ODOM_OUTCOMES + ODOM_NOTES if counts.get(k)}
+        odometry.update((k, n) for k, n in self._node_counts.items()
+                        if k.startswith('odom') and n)
+        values.append(('odometry accepted', odometry.pop('odom', 0)))
+        values += [(f'odometry.{k.removeprefix("odom_")}', n)
+                   for k, n in sorted(odometry.items())]
+        newest = self._newest
+        values += [
+            ('grid resets by odometry jumps', mapper.resets),
+            ('fresh grids by parameter changes', self._fresh_grids),
+            ('fresh grids by time going back', mapper.time_jumps),
+            ('update time per reading mean (ms)', self._update_stats.mean_ms()),
+            ('update time per reading max (ms)', self._update_stats.peak_ms()),
+            ('publish time mean (ms)', self._publish_stats.mean_ms()),
+            ('publish time max (ms)', self._publish_stats.peak_ms()),
+            ('forgetting time mean (ms)', self._forget_stats.mean_ms()),
+            ('grids published', self._published),
+            ('readings applied after a newer one', self._node_counts.get('applied_late', 0)),
+            ('last applied reading stamp',
+             'none' if newest is None else f'{newest.sec}.{newest.nanosec:09d}'),
+        ]
+        if recent_drops:
+            level = DiagnosticStatus.WARN
+            message = (f'{sum(recent_drops.values())} reading(s) dropped in the last '
+                       f'{period:.1f} s: '
+                       + ', '.join(f'{k} {n}' for k, n in recent_drops.items()))
+        else:
+            level = DiagnosticStatus.OK
+            message = f'{recent_applied / period:.1f} readings/s applied'
+        return DiagnosticStatus(
+            level=level, name=f'{fqn}: mapper', message=message, hardware_id='sonar ring',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values])
+
+    def _sensor_statuses(self, now: float) -> list[DiagnosticStatus]:
+        """Give one status per sonar: receiving, silent, or never heard from."""
+        fqn = self.get_fully_qualified_name()
+        cloud = self._cloud_values['sonar_cloud_topic']
+        statuses = []
+        for i, topic in enumerate(self.config.sonar_topics):
+            if cloud:
+                topic = f'{cloud}[{i}]'
+            seen = self._last_seen[i]
+            silent = now - (self._started if seen is None else seen)
+            if seen is None:
+                level, message = DiagnosticStatus.WARN, 'no reading received yet'
+            elif silent > SILENT_AFTER:
+                level, message = DiagnosticStatus.WARN, f'silent for {silent:.1f} s'
+            else:
+                level, message = DiagnosticStatus.OK, 'receiving'
+            statuses.append(DiagnosticStatus(
+                level=level, name=f'{fqn}: {topic}', message=message, hardware_id=f'sonar {i}',
+                values=[KeyValue(key='sensor', value=str(i)),
+                        KeyValue(key='readings', value=str(self._per_sensor[i])),
+                        KeyValue(key='time since last reading (s)',
+                                 value='never' if seen is None else f'{now - seen:.3f}')]))
+        return statuses
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_pub.publish(self.diagnostics())
+        self._period_counts.clear()
+        self._update_stats = _Stats()
+        self._publish_stats = _Stats()
+        self._forget_stats = _Stats()
+        self._period_start = time.monotonic()
+
+
+def usage() -> str:
+    """Say what the node does, its interface and every parameter with its default."""
+    lines = [
+        'usage: mapper [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
+        '',
+        'The dyngrid_ros mapper node: a robot-centred local occupancy grid from a sonar ring.',
+        '',
+        'subscribes  sonar_0 ... sonar_15 (sonar_topics)  sensor_msgs/Range, sensor data QoS',
+        '            odom (odom_topic)                   nav_msgs/Odometry, sensor data QoS',
+        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle)',
+        'publishes   local_map                           nav_msgs/OccupancyGrid, reliable, '
+        'transient local',
+        '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
+        'service     ~/clear                             std_srvs/Trigger: a fresh grid',
+        '',
+        'parameters (name, default: description; config/pioneer16.yaml lists all but the '
+        'sonar cloud ones):',
+    ]
+    declared = {name: (info.kind, info.default, info.spec) for name, info in
+                NODE_PARAMETERS.items()}
+    declared.update(CLOUD_NODE_PARAMETERS)
+    lines += parameter_lines(declared)
+    lines += ['', 'environment:',
+              '  DYNGRID_KERNELS  auto (default): the kernels compiled ahead of time with the '
+              'package if current, else numba JIT; aot: only those; jit: numba JIT',
+              f'                   (this installation: {kernels.describe()})',
+              '  NUMBA_CACHE_DIR  where numba JIT keeps what it compiles (default '
+              '~/.cache/dyngrid_ros/numba)']
+    lines += ['', 'example: mapper --ros-args -p rule:=majority -p majority.memory:=12']
+    return '\n'.join(lines)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node; a bad parameter ends it with one line on stderr and status 2."""
+    return run_node(NODE_NAME, MapperNode, usage, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
