@@ -2,8 +2,8 @@
 The mapper pipeline: odometry and range readings in, the local grid out (SPEC §5–§7).
 
 The same code path serves the live node and offline bag processing: both call
-:meth:`Mapper.add_odometry_message` and :meth:`Mapper.add_range` with plain
-values in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
+:meth:`Mapper.add_odometry_message` with plain values and :meth:`Mapper.add_reading`
+with a :class:`~dyngrid_ros.core.reading.Reading` in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
 :meth:`Mapper.occupancy` when they publish. Every reading and every odometry
 message ends in exactly one outcome, counted in :attr:`Mapper.counts`; what is
 done with a message before it reaches the grid (a bad quaternion, a stamp far
@@ -20,6 +20,7 @@ from typing import Any, Callable, NamedTuple
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.grid import ScrollingGrid
 from dyngrid_ros.core.odometry import odometry_yaw, OdometryHistory, Pose
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.rules.base import SonarReading
 from dyngrid_ros.core.sonar import Footprint, SonarModel
 import numpy as np
@@ -364,14 +365,30 @@ class Mapper:
             fresh._seen(stamp)
         return fresh
 
-    def add_range(self, stamp: float, sensor: int, range_: float, *, field_of_view: float,
-                  min_range: float, max_range: float) -> str:
+    def add_reading(self, reading: Reading) -> str:
         """
-        Apply one range reading of sensor ``sensor`` (index into the ring).
+        Apply one :class:`~dyngrid_ros.core.reading.Reading` (what every source gives).
 
         :returns: The outcome counted: ``'echo'``, ``'no_echo'`` or
             ``'too_close'`` for an applied reading, else a key of :data:`DROPPED`.
 
+        """
+        sensor, stamp_ns, range_, fov, min_range, max_range = reading
+        try:
+            stamp = stamp_ns * 1e-9
+            outcome = self._apply(stamp, sensor, range_, fov, min_range, max_range)
+        except (TypeError, ValueError):
+            # Not numbers at all: say which, without a traceback.
+            outcome = _bad_type(stamp_ns, sensor, range_, fov, min_range, max_range)
+        self.counts[outcome] += 1
+        return outcome
+
+    def add_range(self, stamp: float, sensor: int, range_: float, *, field_of_view: float,
+                  min_range: float, max_range: float) -> str:
+        """
+        Apply one range reading of sensor ``sensor`` given as loose values (``stamp`` in s).
+
+        The same as :meth:`add_reading`, for callers that hold no :class:`Reading`.
         """
         try:
             outcome = self._apply(stamp, sensor, range_, field_of_view, min_range, max_range)

@@ -6,17 +6,17 @@ Messages are taken in the bag's order (log time, the order in which
 ``dyngrid play`` and ``ros2 bag play`` deliver them) and handed to a
 :class:`~dyngrid_ros.core.mapper.Mapper` exactly as the node does:
 
-- ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_range(header stamp,
-  i, range, field_of_view=, min_range=, max_range=)``;
+- ``sensor_msgs/msg/Range`` on the i-th sonar topic: ``add_reading(Reading(i,
+  header stamp, range, field_of_view, min_range, max_range))``;
 - ``nav_msgs/msg/Odometry``: ``add_odometry_message(header stamp, x, y, qx, qy,
   qz, qw, clock=log time)``, as the node calls it with its clock (a bad
   quaternion, a stamp far ahead of the clock, time going back: the mapper's
   policy, one copy for both);
 - a RosAria sonar cloud (``sensor_msgs/msg/PointCloud`` or ``PointCloud2``
-  on :attr:`TopicPlan.cloud`, as ROS 1 Pioneer logs hold it): first turned
-  into one Range message per transducer by
+  on :attr:`TopicPlan.cloud`, as ROS 1 Pioneer logs hold it): turned into
+  one :class:`~dyngrid_ros.core.reading.Reading` per transducer by
   :func:`dyngrid_ros.data_io.rosaria_log.expand_clouds` (the same function
-  ``dyngrid convert`` writes its bag with), then applied as above.
+  ``dyngrid convert`` writes its Range messages with), then applied as above.
 
 Timers, mirroring the node (``dyngrid_ros/nodes/mapper.py``) with ``use_sim_time:=true``:
 the node creates its two timers, publishing every ``1 / publish_rate`` first
@@ -51,10 +51,12 @@ from dataclasses import dataclass
 import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
+from dyngrid_ros.core.clock import ClockOffset
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.mapper import APPLIED, Mapper
 from dyngrid_ros.core.odometry import yaw_from_quaternion
-from dyngrid_ros.data_io.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
+from dyngrid_ros.core.reading import Reading
+from dyngrid_ros.data_io.bagio import bag_info, BagError, normalize_type, read_messages
 from dyngrid_ros.data_io.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format
 from dyngrid_ros.data_io.rosaria_log import expand_clouds
 import numpy as np
@@ -354,18 +356,16 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
         optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
-    # Ranges and odometry come as the few fields the mapper takes (see replay_messages).
-    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional, fields=FIELDS)
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
 
 
-def _range_fields(msg: Any) -> tuple[int, float, float, float, float]:
-    # As bagio.range_fields reads them from the bytes.
-    return (_stamp_ns(msg.header), float(msg.range), float(msg.field_of_view),
-            float(msg.min_range), float(msg.max_range))
+def range_reading(sensor: int, msg: Any) -> Reading:
+    """Give a ``sensor_msgs/msg/Range`` of sensor ``sensor`` as the mapper's :class:`Reading`."""
+    return Reading(sensor, _stamp_ns(msg.header), float(msg.range), float(msg.field_of_view),
+                   float(msg.min_range), float(msg.max_range))
 
 
 def _odometry_fields(msg: Any) -> tuple[int, float, float, float, float, float, float]:
-    # As bagio.odometry_fields reads them from the bytes.
     p = msg.pose.pose
     q = p.orientation
     return (_stamp_ns(msg.header), float(p.position.x), float(p.position.y), float(q.x),
@@ -396,6 +396,7 @@ def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
            progress: Callable[[int], None] | None = None,
            mapper: Mapper | None = None, info: dict[str, Any] | None = None,
            readings: bool = False, timer: StageTimer | None = None,
+           clock: ClockOffset | None = None,
            ) -> Iterator[MapFrame | TruthFrame | ReadingFrame]:
     """
     Replay the bag at ``path`` (or an open :class:`~.data_io.bagio.Bag`) through a mapper.
@@ -412,7 +413,30 @@ def replay(path: Any, config: MapperConfig, *, plan: TopicPlan | None = None,
     plan = plan or TopicPlan.from_config(config)
     with _open(path, plan, info) as messages:
         yield from replay_messages(messages, config, plan=plan, progress=progress,
-                                   mapper=mapper, readings=readings, timer=timer)
+                                   mapper=mapper, readings=readings, timer=timer, clock=clock)
+
+
+#: The most odometry messages looked at ahead to settle a clock offset.
+SETTLE_LOOKAHEAD = 50
+
+
+def _settle_clock(messages: Iterable[tuple[str, int, Any]], odom_topic: str,
+                  clock: ClockOffset) -> Iterator[tuple[str, int, Any]]:
+    """Settle ``clock`` on the first odometry messages, then give the stream whole."""
+    messages = iter(messages)
+    ahead: list[tuple[str, int, Any]] = []
+    seen = 0
+    for item in messages:
+        ahead.append(item)
+        topic, log_ns, msg = item
+        if topic != odom_topic or not hasattr(msg, 'header'):
+            continue
+        seen += 1
+        clock.observe(_stamp_ns(msg.header) * 1e-9, log_ns * 1e-9)
+        if clock.settled or seen >= SETTLE_LOOKAHEAD:
+            break
+    yield from ahead
+    yield from messages
 
 
 class _Timers:
@@ -445,14 +469,14 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
                     plan: TopicPlan | None = None,
                     progress: Callable[[int], None] | None = None,
                     mapper: Mapper | None = None, readings: bool = False,
-                    timer: StageTimer | None = None,
+                    timer: StageTimer | None = None, clock: ClockOffset | None = None,
                     ) -> Iterator[MapFrame | TruthFrame | ReadingFrame]:
     """
     Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
 
-    ``msg`` is a message, or for a range or odometry what
-    :func:`~dyngrid_ros.data_io.bagio.range_fields` or
-    :func:`~dyngrid_ros.data_io.bagio.odometry_fields` read from its bytes.
+    ``msg`` is a message, or on the cloud topic a
+    :class:`~dyngrid_ros.core.reading.Reading` (a cloud read already, as
+    :func:`load_messages` gives them).
 
     :param progress: Called with the log time of every 1000th message.
     :param mapper: The mapper to feed (a new one from ``config`` by default);
@@ -460,6 +484,10 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     :param readings: Also yield a :class:`ReadingFrame` after every sonar
         reading (for the echo test).
     :param timer: Time the stages with this :class:`StageTimer`.
+    :param clock: How the odometry's stamps are checked against the log time
+        (a :class:`~dyngrid_ros.core.clock.ClockOffset`, ``auto`` by default);
+        one not settled yet is settled on the first odometry messages before
+        any is applied, so a steady offset holds from the first message on.
     :raises ReplayError: if a topic carries the wrong message type, or when
         the log has no odometry or no sonar message at all
         (:class:`~dyngrid_ros.data_io.rosaria.CloudError` for a cloud that cannot be
@@ -467,11 +495,15 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     """
     plan = plan or TopicPlan.from_config(config)
     mapper = mapper if mapper is not None else Mapper(config)
-    add_range, add_odometry = mapper.add_range, mapper.add_odometry_message
+    clock = clock if clock is not None else ClockOffset(source=plan.odom,
+                                                        receiver="the bag's time")
+    if not clock.settled:
+        messages = _settle_clock(messages, plan.odom, clock)
+    add_reading, add_odometry = mapper.add_reading, mapper.add_odometry_message
     occupancy, forget = mapper.occupancy, mapper.forget
     if timer is not None:
         messages = timer.timed_items('read bag', messages)
-        add_range = timer.timed('readings', add_range)
+        add_reading = timer.timed('readings', add_reading)
         add_odometry = timer.timed('odometry + scroll', add_odometry)
         occupancy = timer.timed('publish', occupancy)
         forget = timer.timed('forgetting', forget)
@@ -509,24 +541,29 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
                     yield _publish(occupancy, deadline, newest, pose)
         last_ns = log_ns
         sensor = sonars.get(topic)
-        if sensor is not None:
-            if msg.__class__ is not tuple:
-                msg = _range_fields(msg)
-            stamp, range_, fov, min_range, max_range = msg
-            outcome = add_range(stamp * 1e-9, sensor, range_, field_of_view=fov,
-                                min_range=min_range, max_range=max_range)
+        if sensor is not None or msg.__class__ is Reading:
+            if msg.__class__ is tuple:
+                reading = Reading(sensor, *msg)
+            elif msg.__class__ is Reading:
+                reading = msg
+            else:
+                reading = range_reading(sensor, msg)
+            outcome = add_reading(reading)
+            stamp = reading.stamp_ns
             if outcome in applied and (newest is None or stamp > newest):
                 newest = stamp
             if readings:
-                yield ReadingFrame(stamp, sensor, float(range_), float(min_range),
-                                   float(max_range), mapper.sensor_pose(stamp * 1e-9, sensor),
-                                   outcome)
+                sensor = reading.sensor
+                yield ReadingFrame(stamp, sensor, float(reading.range_),
+                                   float(reading.min_range), float(reading.max_range),
+                                   mapper.sensor_pose(stamp * 1e-9, sensor), outcome)
             n_range += 1
         elif topic == odom_topic:
             if msg.__class__ is not tuple:
                 msg = _odometry_fields(msg)
             stamp, x, y, qx, qy, qz, qw = msg
-            if add_odometry(stamp * 1e-9, x, y, qx, qy, qz, qw, clock=log_ns * 1e-9) is None:
+            if add_odometry(stamp * 1e-9, x, y, qx, qy, qz, qw,
+                            clock=clock.clock(log_ns * 1e-9)) is None:
                 pose = mapper.pose
             n_odom += 1
         elif topic == truth_topic:

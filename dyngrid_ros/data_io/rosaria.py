@@ -75,6 +75,7 @@ import math
 from typing import Any, Mapping, NamedTuple, Sequence
 
 from dyngrid_ros.core.params import ParamError, ParamSpec
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
                                    SensorPose)
 from dyngrid_ros.data_io.bagbase import BagError, normalize_topic, normalize_type
@@ -85,7 +86,7 @@ __all__ = [
     'CloudConverter', 'CloudError', 'CloudOptions', 'CloudReadings', 'CloudStats',
     'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC', 'DEFAULT_REPEATS', 'DEFAULT_REPEAT_REFRESH',
     'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'REPEAT_POLICIES',
-    'RangeReading', 'SONAR_FORMATS', 'cloud_converter_from_parameters', 'cloud_points',
+    'SONAR_FORMATS', 'cloud_converter_from_parameters', 'cloud_points',
     'detect_sonar_format', 'range_topic_names',
 ]
 
@@ -195,17 +196,6 @@ def _cloud2_points(msg: Any) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- conversion
-
-
-class RangeReading(NamedTuple):
-    """One transducer's reading from a cloud, as a ``sensor_msgs/Range`` would carry it."""
-
-    sensor: int
-    stamp_ns: int
-    range_: float
-    field_of_view: float
-    min_range: float
-    max_range: float
 
 
 class CloudReadings(NamedTuple):
@@ -427,9 +417,9 @@ class CloudConverter:
         return self.readings(cloud_points(msg),
                              int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
 
-    def range_readings(self, msg: Any) -> list[RangeReading]:
+    def range_readings(self, msg: Any) -> list[Reading]:
         """
-        Convert a cloud message into the Range readings of its usable transducers.
+        Convert a cloud message into the :class:`Reading` of each usable transducer.
 
         The values are what a ``sensor_msgs/Range`` carries (float32), so the
         live node, the offline replay and a converted bag all apply the same
@@ -442,7 +432,7 @@ class CloudConverter:
         stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
         fov, rmin, rmax = self._limits
         ranges = result.ranges.astype(np.float32)
-        return [RangeReading(int(i), stamp_ns, float(ranges[i]), fov, rmin, rmax)
+        return [Reading(int(i), stamp_ns, float(ranges[i]), fov, rmin, rmax)
                 for i in result.usable()]
 
 
@@ -460,6 +450,11 @@ class CloudOptions:
     :ivar repeats: What becomes of a repeated value (``apply``, ``drop``,
         ``refresh``).
     :ivar repeat_refresh: ``refresh``: seconds after which a repeat is applied.
+    :ivar namespace: The robot's namespace (``--namespace``; empty: the root):
+        every topic read is looked up under it.
+    :ivar clock: How odometry stamps are checked against the bag's time
+        (``--clock``: ``auto``, ``header`` or ``receive``; see
+        :mod:`dyngrid_ros.core.clock`).
 
     """
 
@@ -470,6 +465,8 @@ class CloudOptions:
     tolerance: float = AXIS_TOLERANCE
     repeats: str = DEFAULT_REPEATS
     repeat_refresh: float = DEFAULT_REPEAT_REFRESH
+    namespace: str = ''
+    clock: str = 'auto'
 
     def converter(self, ring: Sequence[SensorPose], field_of_view: float = 0.0
                   ) -> CloudConverter:

@@ -16,6 +16,7 @@ from contextlib import contextmanager
 import os
 from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Sequence
 
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.data_io.bagio import (bag_info, BagError, normalize_topic, normalize_type,
                                        ODOMETRY, RANGE, range_msg, read_messages)
 from dyngrid_ros.data_io.rosaria import (CloudConverter, CloudError, DEFAULT_CLOUD_TOPIC,
@@ -52,10 +53,9 @@ def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
     yields nothing (wrong size, no usable point) leaves no trace.
 
     :param check: Call :meth:`CloudStats.check` at the end.
-    :param as_fields: Give each reading as the tuple ``(stamp_ns, range,
-        field_of_view, min_range, max_range)`` that
-        :func:`dyngrid_ros.data_io.bagio.range_fields` reads from a Range message's
-        bytes (the replay's fast path), not as a message.
+    :param as_fields: Give each reading as the
+        :class:`~dyngrid_ros.core.reading.Reading` the mapper takes, on
+        ``cloud_topic`` (the replay's path), not as a message on the range topics.
     :raises CloudError: for an unreadable cloud, or (``check``) a log that does
         not fit the ring.
     """
@@ -65,14 +65,13 @@ def expand_clouds(messages: Iterable[tuple[str, int, Any]], cloud_topic: str,
                          f'{len(converter.ring)} transducers')
     topics = [normalize_topic(t) for t in range_topics]
     for topic, log_ns, msg in messages:
-        if topic != cloud_topic:
+        if topic != cloud_topic or msg.__class__ is Reading:      # read already
             yield topic, log_ns, msg
             continue
         try:
             if as_fields:
-                for r in converter.range_readings(msg):
-                    yield topics[r.sensor], log_ns, (r.stamp_ns, r.range_, r.field_of_view,
-                                                     r.min_range, r.max_range)
+                for reading in converter.range_readings(msg):
+                    yield cloud_topic, log_ns, reading
                 continue
             pairs = range_messages(converter, msg)
         except CloudError as error:

@@ -30,6 +30,7 @@ from pathlib import Path
 import sys
 from typing import Any, Callable, Sequence
 
+from dyngrid_ros.core.clock import ClockOffset
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import RULES
@@ -98,7 +99,9 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
     for rule, config in configs.items():
         scorer = SceneScorer(metrics, kinds=kinds) if truth is not None else PathScorer()
         echoes = EchoScorer()
-        for frame in replay_messages(messages, config, plan=plan, readings=True):
+        clock = ClockOffset((sonar or CloudOptions()).clock, source=plan.odom,
+                            receiver="the bag's time")
+        for frame in replay_messages(messages, config, plan=plan, readings=True, clock=clock):
             echoes.add(frame)
             if not isinstance(frame, ReadingFrame):
                 scorer.add(frame)

@@ -26,7 +26,9 @@ import sys
 import time
 from typing import Any, Callable, Sequence
 
+from dyngrid_ros.core.clock import CLOCK_MODES, ClockOffset
 from dyngrid_ros.core.config import load_params_file, MapperConfig
+from dyngrid_ros.core.mapper import ODOM_FUTURE_LIMIT
 from dyngrid_ros.core.params import ParamError, RCLPY_PARAMETERS
 from dyngrid_ros.core.rules import RULES
 from dyngrid_ros.data_io.bagio import (Bag, BagError, BagWriter, normalize_topic, normalize_type,
@@ -35,6 +37,7 @@ from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, 
                                          DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
                                          DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS, REPEAT_POLICIES,
                                          SONAR_FORMATS)
+from dyngrid_ros.data_io.robots import check_one_robot, in_namespace, robot_namespaces
 from dyngrid_ros.evaluation.echo import EchoMetrics
 from dyngrid_ros.tools import argtypes
 import yaml
@@ -44,6 +47,8 @@ __all__ = ['MAP_TOPIC', 'build_config', 'make_output_directory', 'parse_param', 
 
 #: The output topic, as the node publishes it (in the root namespace).
 MAP_TOPIC = '/local_map'
+#: RosAria's other sonar topic (the same ring as a PointCloud2).
+CLOUD2_TOPIC = '/RosAria/sonar_pointcloud2'
 #: The most frames a GIF of a whole run gets.
 MAX_GIF_FRAMES = 300
 
@@ -130,6 +135,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
     parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
     parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
                         help='the ground-truth grid topic for metrics (default /ground_truth)')
+    add_robot_arguments(parser)
     group = parser.add_argument_group(
         'RosAria sonar clouds (ROS 1 Pioneer logs)',
         'One sensor_msgs/PointCloud (or PointCloud2) per ring cycle, one point per '
@@ -148,6 +154,22 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
                        metavar='DEG', help="largest angle of a point off its transducer's "
                                            'axis (default 10)')
     add_repeat_arguments(group)
+
+
+def add_robot_arguments(parser: Any) -> None:
+    """Add ``--namespace`` and ``--clock`` (which robot of a log, and how its clock is read)."""
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='the robot to map in a log of several: every topic read (sonar, '
+                             'cloud, odometry, RosAria\'s pose) is looked up under NS, e.g. '
+                             '--namespace /PIONIER1 reads /PIONIER1/RosAria/sonar (default: '
+                             'the root; a log of several robots is refused without it)')
+    parser.add_argument('--clock', choices=CLOCK_MODES, default=CLOCK_MODES[0],
+                        help='how odometry header stamps are checked against the bag\'s time: '
+                             'auto (a steady offset, a robot whose clock is set apart, is '
+                             'said once and mapped on the stamps; a jump is refused), header '
+                             '(no check), receive (stamps more than '
+                             f'{ODOM_FUTURE_LIMIT:g} s after the bag\'s time are refused) '
+                             '(default auto)')
 
 
 def add_repeat_arguments(parser: Any) -> None:
@@ -181,7 +203,9 @@ def cloud_options(args: argparse.Namespace) -> CloudOptions:
     return CloudOptions(sonar_format=args.sonar_format, cloud_topic=args.cloud_topic,
                         odom_fallback=fallback, max_range=args.max_range,
                         tolerance=math.radians(args.axis_tolerance),
-                        repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh)
+                        repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh,
+                        namespace=getattr(args, 'namespace', ''),
+                        clock=getattr(args, 'clock', CLOCK_MODES[0]))
 
 
 def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None = None,
@@ -191,17 +215,34 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
 
     :raises BagError: naming missing topics or wrong types (before anything is read).
     """
-    from dyngrid_ros.data_io.replay import TopicPlan
+    from dyngrid_ros.data_io.replay import ReplayError, TopicPlan
     sonar = sonar or CloudOptions()
     types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
     counts = {t: v['count'] for t, v in info['topics'].items()}
+    ns = sonar.namespace.strip('/')
+    names = [*config.sonar_topics, config.odom_topic, sonar.cloud_topic, DEFAULT_CLOUD_TOPIC,
+             CLOUD2_TOPIC, DEFAULT_ODOM_TOPIC]
+    check_one_robot(info['path'], types, names, ns)
     plan = TopicPlan.from_config(config, truth=truth)
-    if sonar.sonar_format != 'range':
-        plan = plan.for_bag(types, sonar_format=sonar.sonar_format, cloud=sonar.cloud_topic,
-                            config=config, odom_fallback=sonar.odom_fallback,
-                            converter=sonar.converter(config.sensors,
-                                                      config.sonar.field_of_view))
-    plan.check(types, counts)
+    cloud, fallback = sonar.cloud_topic, sonar.odom_fallback
+    if ns:
+        plan = replace(plan, sonars={in_namespace(t, ns): i for t, i in plan.sonars.items()},
+                       odom=in_namespace(plan.odom, ns))
+        cloud = in_namespace(cloud, ns)
+        fallback = fallback and in_namespace(fallback, ns)
+    try:
+        if sonar.sonar_format != 'range':
+            plan = plan.for_bag(types, sonar_format=sonar.sonar_format, cloud=cloud,
+                                config=config, odom_fallback=fallback,
+                                converter=sonar.converter(config.sensors,
+                                                          config.sonar.field_of_view))
+        plan.check(types, counts)
+    except ReplayError as error:
+        found = [] if ns else robot_namespaces(types, names)
+        if found:
+            raise ReplayError(f'{error}; the bag has a robot under {found[0]}: use '
+                              f'--namespace {found[0]}') from None
+        raise
     return plan
 
 
@@ -502,8 +543,11 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
                     g.height, g.data, map_load_ns=frame.stamp_ns))
             if timer is not None:
                 write = timer.timed('write bag', write)
+            clock = ClockOffset((sonar or CloudOptions()).clock, source=plan.odom,
+                                receiver="the bag's time")
             for frame in replay(source, config, plan=plan, progress=progress, mapper=mapper,
-                                info=info, readings=echoes is not None, timer=timer):
+                                info=info, readings=echoes is not None, timer=timer,
+                                clock=clock):
                 if echoes is not None:
                     echoes.add(frame)
                     if isinstance(frame, ReadingFrame):
@@ -561,6 +605,7 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
             'odometry': {k: mapper.counts[k] for k in ODOM_OUTCOMES if mapper.counts[k]},
             'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
             'metrics': result, 'clouds': clouds,
+            'clock_summary': clock.describe(),
             'cloud_summary': None if plan.converter is None else
             f'RosAria clouds on {plan.cloud}: {plan.converter.stats.summary()}',
             'metrics_file': None if metrics_path is None else str(metrics_path),
@@ -618,6 +663,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'odometry: {odometry.get("odom", 0)} messages used (of which '
               f'{odometry.get("odom_jump", 0)} jumps that reset the grid), dropped '
               f'{sum(bad.values())} ({words})')
+    if summary['clock_summary']:
+        print(summary['clock_summary'] + ' (--clock receive refuses them)')
     if summary['cloud_summary']:
         print(summary['cloud_summary'])
     if summary['metrics'] is not None:

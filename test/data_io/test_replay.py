@@ -24,8 +24,8 @@ class RecordingMapper:
     def __init__(self) -> None:
         self.calls: list[tuple] = []
 
-    def add_range(self, stamp, sensor, range_, *, field_of_view, min_range, max_range):
-        self.calls.append(('range', stamp, sensor, range_, field_of_view, min_range, max_range))
+    def add_reading(self, reading):
+        self.calls.append(('range', reading.stamp, *reading[:1], *reading[2:]))
         return 'echo'
 
     def add_odometry_message(self, stamp, x, y, qx, qy, qz, qw, *, clock=None):

@@ -1,0 +1,122 @@
+"""Logs as real robots and drivers make them: clocks set apart, several robots in one log."""
+
+from __future__ import annotations
+
+import random
+
+from driver_bags import local_maps, rewrite_bag, shift_header
+from dyngrid_ros.core.clock import ClockOffset, OFFSET_MIN, SETTLE_COUNT
+from dyngrid_ros.core.config import MapperConfig
+from dyngrid_ros.data_io.bagio import BagError
+from dyngrid_ros.data_io.rosaria import CloudOptions
+from dyngrid_ros.tools.cli import main
+from dyngrid_ros.tools.process import process
+import pytest
+from scene_bags import scene_bag
+
+SEC = 1_000_000_000
+
+
+@pytest.fixture(scope='module')
+def static(tmp_path_factory):
+    return scene_bag(tmp_path_factory, 'static')
+
+
+@pytest.fixture(scope='module')
+def original(static, tmp_path_factory):
+    out = tmp_path_factory.mktemp('original') / 'maps'
+    summary = process(static, MapperConfig(), out)
+    return summary, local_maps(out)
+
+
+def _shifted(msg, offset_ns):
+    return shift_header(msg, offset_ns) if hasattr(msg, 'header') else msg
+
+
+def test_a_steady_offset_of_every_header_gives_the_same_maps(static, original, tmp_path):
+    ahead = rewrite_bag(static, tmp_path / 'ahead',
+                        lambda t, ns, m: [(t, ns, _shifted(m, 600 * SEC))])
+    summary = process(ahead, MapperConfig(), tmp_path / 'maps')
+    assert local_maps(tmp_path / 'maps') == original[1]
+    assert summary['applied'] == original[0]['applied'] > 0
+    assert 'odom_future' not in summary['counts']
+    assert summary['clock_summary'].startswith(
+        "clock: the header stamps of /odom are 600.000 s ahead of the bag's time")
+    # On the receive time, as before: every odometry message is refused.
+    refused = process(ahead, MapperConfig(), tmp_path / 'receive',
+                      sonar=CloudOptions(clock='receive'))
+    assert refused['applied'] == 0 and refused['counts']['odom_future'] > 0
+    assert refused['clock_summary'] == ''
+
+
+def test_the_offset_is_said_once_in_one_line(static, tmp_path, capsys):
+    behind = rewrite_bag(static, tmp_path / 'behind',
+                         lambda t, ns, m: [(t, ns, _shifted(m, -1335 * SEC))])
+    capsys.readouterr()
+    assert main(['process', str(behind), '--out', str(tmp_path / 'maps')]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith('clock:')]
+    assert len(lines) == 1
+    assert '1335.000 s behind the bag' in lines[0] and '--clock receive' in lines[0]
+
+
+def test_random_jumps_are_refused_as_before(static, tmp_path):
+    rng = random.Random(3)
+
+    def jumps(topic, log_ns, msg):
+        if topic == '/odom' and rng.random() < 0.2:
+            msg = shift_header(msg, rng.choice((1, -1)) * rng.randint(20, 2000) * SEC)
+        return [(topic, log_ns, msg)]
+    jumpy = rewrite_bag(static, tmp_path / 'jumpy', jumps)
+    auto = process(jumpy, MapperConfig(), tmp_path / 'auto')
+    receive = process(jumpy, MapperConfig(), tmp_path / 'receive',
+                      sonar=CloudOptions(clock='receive'))
+    assert auto['counts']['odom_future'] == receive['counts']['odom_future'] > 0
+    assert auto['counts'] == receive['counts']
+    assert local_maps(tmp_path / 'auto') == local_maps(tmp_path / 'receive')
+    assert auto['clock_summary'] == ''
+
+
+def test_clock_offset_settles_only_on_agreeing_stamps():
+    clock = ClockOffset()
+    for k in range(SETTLE_COUNT - 1):
+        assert not clock.observe(100.0 + k, 40.0 + k)
+        assert clock.clock(40.0 + k) == 40.0 + k            # not settled: the receive time
+    assert clock.observe(100.0 + SETTLE_COUNT, 40.0 + SETTLE_COUNT)
+    assert clock.offset == 60.0 and clock.clock(50.0) == 110.0
+    jumpy = ClockOffset()
+    for k in range(4 * SETTLE_COUNT):
+        jumpy.observe(k + (500.0 if k % 3 == 0 else 0.0), k)
+    assert not jumpy.settled and jumpy.offset == 0.0
+    small = ClockOffset()
+    for k in range(SETTLE_COUNT):
+        small.observe(k + 0.5 * OFFSET_MIN, k)
+    assert small.settled and small.offset == 0.0 and small.describe() == ''
+    assert ClockOffset('header').clock(5.0) is None
+    assert ClockOffset('receive').clock(5.0) == 5.0
+
+
+def _two_robots(static, path):
+    return rewrite_bag(static, path, lambda t, ns, m: [
+        (f'/PIONIER1{t}', ns, m), (f'/PIONIER4{t}', ns, _shifted(m, 0))])
+
+
+def test_a_log_of_two_robots_maps_each_by_its_namespace(static, original, tmp_path, capsys):
+    both = _two_robots(static, tmp_path / 'both')
+    with pytest.raises(BagError, match=r'holds 2 robots \(namespaces /PIONIER1, /PIONIER4\): '
+                                       r'choose one with --namespace'):
+        process(both, MapperConfig(), tmp_path / 'none')
+    for ns in ('/PIONIER1', 'PIONIER4'):
+        process(both, MapperConfig(), tmp_path / ns.strip('/'),
+                sonar=CloudOptions(namespace=ns))
+        assert local_maps(tmp_path / ns.strip('/')) == original[1]
+    capsys.readouterr()
+    assert main(['process', str(both), '--out', str(tmp_path / 'cli')]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and '--namespace /PIONIER1' in err
+
+
+def test_one_namespaced_robot_names_the_option(static, tmp_path):
+    one = rewrite_bag(static, tmp_path / 'one', lambda t, ns, m: [(f'/robot{t}', ns, m)])
+    with pytest.raises(BagError, match='the bag has a robot under /robot: use --namespace '
+                                       '/robot'):
+        process(one, MapperConfig(), tmp_path / 'none')
