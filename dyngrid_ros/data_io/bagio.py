@@ -256,9 +256,9 @@ def _convert(msg: Any, msgtype: str) -> Any:
 # Reading goes through rosbags' own deserialisers only. A decoder of our own for
 # the two types the mapper reads (Range, Odometry: the few fields straight from
 # the CDR bytes) was measured on the whole `dyngrid process` of the 10-minute
-# corridor (differential, best of 3 in one process): 4.15 s with it, 4.01 s
-# without, 0.97x; far from the 2x that would pay for a second CDR reader
-# (docs/drivers.md).
+# corridor (differential; farm-bench, 5 runs each in turn, medians): 2.88 s of
+# CPU with it, 3.22 s without, 1.19x; far from the 2x that would pay for a
+# second CDR reader to keep in step with rosbags (docs/drivers.md).
 
 
 class _Decoder:

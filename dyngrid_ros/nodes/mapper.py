@@ -31,10 +31,12 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
+from dyngrid_ros.core.clock import ClockOffset
 from dyngrid_ros.core.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
 from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
@@ -145,6 +147,8 @@ class MapperNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._sonar_subs: list[Any] = []
         self._odom_sub: Any = None
+        self._clock_offset = ClockOffset(source=self.config.odom_topic,
+                                         receiver="the node's clock")
         self._subscribe()
         self._publish_timer: Any = None
         self._forget_timer: Any = None
@@ -321,14 +325,18 @@ class MapperNode(Node):
 
     def on_range(self, sensor: int, msg: Range) -> None:
         """Apply a ``Range`` reading of sensor ``sensor`` (what its subscription calls)."""
+        stamp = msg.header.stamp
+        self._apply_reading(Reading(sensor, stamp.sec * 1_000_000_000 + stamp.nanosec, msg.range,
+                                    msg.field_of_view, msg.min_range, msg.max_range), stamp)
+
+    def _apply_reading(self, reading: Reading, stamp: Time) -> None:
+        """Apply one reading (``stamp``: its header stamp) and keep the books of it."""
+        sensor = reading.sensor
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
-        stamp = msg.header.stamp
         start = time.perf_counter()
         try:
-            outcome = self.mapper.add_range(
-                _stamp_seconds(stamp), sensor, msg.range, field_of_view=msg.field_of_view,
-                min_range=msg.min_range, max_range=msg.max_range)
+            outcome = self.mapper.add_reading(reading)
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             outcome = 'error'
             self._node_counts['reading_error'] += 1
@@ -347,9 +355,10 @@ class MapperNode(Node):
             self._throttled(
                 outcome,
                 f'dropped a reading from {self.config.sonar_topics[sensor]}: '
-                f'{_WHY.get(outcome, outcome)} (range={msg.range:.6g}, limits '
-                f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
-                f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
+                f'{_WHY.get(outcome, outcome)} (range={reading.range_:.6g}, limits '
+                f'[{reading.min_range:.6g}, {reading.max_range:.6g}], '
+                f'field_of_view={reading.field_of_view:.6g}, '
+                f'stamp={_stamp_seconds(stamp):.3f})')
 
     def on_cloud(self, msg: Any) -> None:
         """Apply a sonar cloud as the Range readings of its transducers (data_io.rosaria)."""
@@ -369,15 +378,8 @@ class MapperNode(Node):
                 self._throttled(reason, f'sonar cloud: dropped {reason.replace("_", " ")} '
                                 f'({after[reason]} so far; this cloud has {size} points, the '
                                 f'ring {len(self.config.sensors)} transducers)')
-        for r in readings:
-            reading = Range()
-            reading.header = msg.header
-            reading.radiation_type = Range.ULTRASOUND
-            reading.field_of_view = r.field_of_view
-            reading.min_range = r.min_range
-            reading.max_range = r.max_range
-            reading.range = r.range_
-            self.on_range(r.sensor, reading)
+        for reading in readings:
+            self._apply_reading(reading, msg.header.stamp)
 
     def on_odometry(self, msg: Odometry) -> None:
         """Add an ``Odometry`` message's pose (what the odometry subscription calls)."""
@@ -387,10 +389,10 @@ class MapperNode(Node):
         mapper = self.mapper
         counts = mapper.counts
         normalised, time_jumps = counts['odom_normalised'], mapper.time_jumps
+        stamp = _stamp_seconds(msg.header.stamp)
         try:
             reason = mapper.add_odometry_message(
-                _stamp_seconds(msg.header.stamp), p.x, p.y, q.x, q.y, q.z, q.w,
-                clock=now if now > 0.0 else None)
+                stamp, p.x, p.y, q.x, q.y, q.z, q.w, clock=self._odometry_clock(stamp, now))
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             self._node_counts['odom_error'] += 1
             self._throttled('odom_error', f'odometry raised {type(error).__name__}: {error}')
@@ -403,6 +405,30 @@ class MapperNode(Node):
                             f'normalised an odometry quaternion of norm {norm:.6g}')
         if reason is not None:
             self._drop_odometry(reason, msg)
+
+    def _odometry_clock(self, stamp: float, now: float) -> float | None:
+        """Give the clock an odometry stamp is checked against: the node's, plus a steady offset."""
+        if not now > 0.0:
+            return None                     # use_sim_time before the first /clock
+        offsets = self._clock_offset
+        if offsets.observe(stamp, now):
+            self.get_logger().warning(offsets.describe())
+        return offsets.clock(now)
+
+    def _clock_status(self) -> DiagnosticStatus:
+        """Give the odometry's clock offset: a warning with the figure where there is one."""
+        offsets = self._clock_offset
+        if offsets.offset:
+            level, message = DiagnosticStatus.WARN, offsets.describe()
+        elif offsets.settled:
+            level, message = DiagnosticStatus.OK, "header stamps agree with the node's clock"
+        else:
+            level, message = DiagnosticStatus.OK, 'no odometry received yet'
+        return DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}: clock', message=message,
+            hardware_id='odometry', values=[
+                KeyValue(key='odometry stamp offset (s)', value=f'{offsets.offset:.3f}'),
+                KeyValue(key='settled', value=str(offsets.settled).lower())])
 
     def _drop_odometry(self, reason: str, msg: Odometry) -> None:
         p = msg.pose.pose
@@ -456,7 +482,8 @@ class MapperNode(Node):
         now = time.monotonic()
         out = DiagnosticArray()
         out.header.stamp = self.get_clock().now().to_msg()
-        out.status = [self._mapper_status(now)] + self._sensor_statuses(now)
+        out.status = ([self._mapper_status(now)] + self._sensor_statuses(now)
+                      + [self._clock_status()])
         return out
 
     def _mapper_status(self, now: float) -> DiagnosticStatus:

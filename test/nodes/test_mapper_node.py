@@ -795,8 +795,44 @@ def test_malformed_messages_in_process(context):
             node.on_odometry(odom((0.0, 0.0, 0.0, 1.0), x=0.25))
         assert node.mapper.pose.x == 0.25 and time_jumps() == '1'
         assert node.mapper.counts['odom_out_of_order'] == 3   # the third confirmed it
-        sensors = node.diagnostics().status[1:]
+        sensors = node.diagnostics().status[1:-1]           # the last: the clock
         assert len(sensors) == 16
         assert sensors[3].level == sensors[3].OK and sensors[0].level == sensors[0].WARN
+    finally:
+        node.destroy_node()
+
+
+def test_a_robot_clock_set_apart_is_mapped_and_reported(context, capfd):
+    from dyngrid_ros.core.clock import SETTLE_COUNT
+    from dyngrid_ros.nodes.mapper import MapperNode
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Range
+
+    ahead = 1335 * 10**9                    # the robot's clock, 22 minutes ahead of the node's
+    node = MapperNode(context=context)
+    try:
+        def stamped(msg):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns() + ahead,
+                                                                    10**9)
+            return msg
+
+        for _ in range(SETTLE_COUNT + 3):
+            odom = stamped(Odometry())
+            odom.pose.pose.orientation.w = 1.0
+            node.on_odometry(odom)
+        node.on_range(3, stamped(Range(range=1.0, field_of_view=0.5, min_range=0.1,
+                                       max_range=5.0)))
+        counts = node.mapper.counts
+        # Refused while the offset settles, as before; then mapped on the stamps.
+        assert counts['odom_future'] == SETTLE_COUNT - 1 and counts['odom'] == 4
+        assert counts['echo'] == 1
+        clock = node.diagnostics().status[-1]
+        assert clock.name.endswith(': clock') and clock.level == clock.WARN
+        assert clock.message.startswith('clock: the header stamps of odom are 1335.0')
+        assert "s ahead of the node's clock" in clock.message
+        values = {kv.key: kv.value for kv in clock.values}
+        assert float(values['odometry stamp offset (s)']) == pytest.approx(1335.0, abs=0.1)
+        said = [ln for ln in capfd.readouterr().err.splitlines() if 'clock: the header' in ln]
+        assert len(said) == 1
     finally:
         node.destroy_node()
