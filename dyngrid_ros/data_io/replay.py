@@ -69,6 +69,9 @@ RANGE_TYPE = 'sensor_msgs/msg/Range'
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 GRID_TYPE = 'nav_msgs/msg/OccupancyGrid'
 
+#: The sensor index of a Range topic whose readings are told apart by frame id.
+BY_FRAME = -1
+
 #: Topic of the simulator's true occupancy (SPEC §9).
 GROUND_TRUTH_TOPIC = '/ground_truth'
 
@@ -235,6 +238,8 @@ class TopicPlan:
         readings go to the mapper as if they came on the sonar topics.
     :ivar converter: The :class:`~dyngrid_ros.data_io.rosaria.CloudConverter` of the
         cloud (its ``stats`` count what became of the points).
+    :ivar frames: Frame id -> sensor index, for one Range topic of the whole
+        ring (its sensor in :attr:`sonars` is :data:`BY_FRAME`), or None.
 
     """
 
@@ -243,6 +248,7 @@ class TopicPlan:
     truth: str | None
     cloud: str | None = None
     converter: CloudConverter | None = None
+    frames: dict[str, int] | None = None
 
     @classmethod
     def from_config(cls, config: MapperConfig, *, namespace: str = '/',
@@ -289,7 +295,7 @@ class TopicPlan:
         if odom not in topic_types and odom_fallback and odom_fallback in topic_types:
             odom = odom_fallback
         plan = TopicPlan.from_config(config, truth=self.truth, cloud=cloud, converter=converter)
-        return TopicPlan(self.sonars, odom, self.truth, plan.cloud, plan.converter)
+        return TopicPlan(self.sonars, odom, self.truth, plan.cloud, plan.converter, self.frames)
 
     @property
     def topics(self) -> list[str]:
@@ -439,6 +445,15 @@ def _settle_clock(messages: Iterable[tuple[str, int, Any]], odom_topic: str,
     yield from messages
 
 
+def _unknown_frame(mapper: Mapper, topic: str, frame: str, frames: dict[str, int]) -> None:
+    # Counted as unknown_frame (not a reading of the ring); said the first time.
+    mapper.counts['unknown_frame'] += 1
+    if mapper.counts['unknown_frame'] == 1:
+        mapper.on_warning(f'{topic}: a reading of frame {frame!r}, not one of the ring\'s '
+                          f'{len(frames)} --sonar-frames ({", ".join(list(frames)[:3])}, ...): '
+                          'counted as unknown_frame and left out (said once)')
+
+
 class _Timers:
     """
     The node's publish and forgetting timers on bag time.
@@ -509,6 +524,7 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         forget = timer.timed('forgetting', forget)
     messages = _expanded(messages, plan)
     sonars = plan.sonars
+    frames = plan.frames or {}
     odom_topic = plan.odom
     truth_topic = plan.truth
     forget_ns = int(round(config.forgetting_period * 1e9))
@@ -542,11 +558,14 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         last_ns = log_ns
         sensor = sonars.get(topic)
         if sensor is not None or msg.__class__ is Reading:
-            if msg.__class__ is tuple:
-                reading = Reading(sensor, *msg)
-            elif msg.__class__ is Reading:
+            if msg.__class__ is Reading:
                 reading = msg
             else:
+                if sensor == BY_FRAME:
+                    sensor = frames.get(msg.header.frame_id)
+                    if sensor is None:
+                        _unknown_frame(mapper, topic, msg.header.frame_id, frames)
+                        continue
                 reading = range_reading(sensor, msg)
             outcome = add_reading(reading)
             stamp = reading.stamp_ns

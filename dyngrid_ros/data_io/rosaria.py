@@ -455,6 +455,8 @@ class CloudOptions:
     :ivar clock: How odometry stamps are checked against the bag's time
         (``--clock``: ``auto``, ``header`` or ``receive``; see
         :mod:`dyngrid_ros.core.clock`).
+    :ivar sonar_frames: With ``frame_topic``: the ring's frame ids in ring
+        order, on the one Range topic ``frame_topic`` (``--sonar-frames``).
 
     """
 
@@ -467,6 +469,8 @@ class CloudOptions:
     repeat_refresh: float = DEFAULT_REPEAT_REFRESH
     namespace: str = ''
     clock: str = 'auto'
+    sonar_frames: tuple[str, ...] = ()
+    frame_topic: str = ''
 
     def converter(self, ring: Sequence[SensorPose], field_of_view: float = 0.0
                   ) -> CloudConverter:

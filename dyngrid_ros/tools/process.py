@@ -132,6 +132,10 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
                         help='a ros__parameters YAML file, as for the node')
     parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
                         help='the sonar topics in sensor order (default sonar_0 ... sonar_15)')
+    parser.add_argument('--sonar-frames', nargs='+', metavar='FRAME',
+                        help='one Range topic for the whole ring (--sonar-topics TOPIC), each '
+                             "reading told by its header.frame_id: the ring's frame ids in "
+                             'ring order (a reading of another frame is counted and said once)')
     parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
     parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
                         help='the ground-truth grid topic for metrics (default /ground_truth)')
@@ -172,6 +176,11 @@ def add_robot_arguments(parser: Any) -> None:
                              '(default auto)')
 
 
+def ring_topics(args: argparse.Namespace) -> list[str] | None:
+    """Give ``--sonar-topics`` as the ring's topics (None with ``--sonar-frames``: one topic)."""
+    return None if getattr(args, 'sonar_frames', None) else args.sonar_topics
+
+
 def add_repeat_arguments(parser: Any) -> None:
     """Add ``--cloud-repeats`` and ``--repeat-refresh`` (what becomes of a repeated value)."""
     parser.add_argument('--cloud-repeats', choices=REPEAT_POLICIES, default=DEFAULT_REPEATS,
@@ -200,12 +209,22 @@ def cloud_options(args: argparse.Namespace) -> CloudOptions:
     """Give the :class:`~dyngrid_ros.data_io.rosaria.CloudOptions` of the parsed arguments."""
     # RosAria's odometry topic stands in only when --odom-topic was not given.
     fallback = DEFAULT_ODOM_TOPIC if getattr(args, 'odom_topic', None) is None else ''
+    frames = getattr(args, 'sonar_frames', None) or ()
+    frame_topic = ''
+    if frames:
+        topics = args.sonar_topics or []
+        if len(topics) != 1:
+            raise ParamError(f'--sonar-frames takes the one Range topic of the ring: '
+                             f'--sonar-topics gave {len(topics)} ({" ".join(topics) or "none"})'
+                             '; give --sonar-topics TOPIC')
+        frame_topic = topics[0]
     return CloudOptions(sonar_format=args.sonar_format, cloud_topic=args.cloud_topic,
                         odom_fallback=fallback, max_range=args.max_range,
                         tolerance=math.radians(args.axis_tolerance),
                         repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh,
                         namespace=getattr(args, 'namespace', ''),
-                        clock=getattr(args, 'clock', CLOCK_MODES[0]))
+                        clock=getattr(args, 'clock', CLOCK_MODES[0]),
+                        sonar_frames=tuple(frames), frame_topic=frame_topic)
 
 
 def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None = None,
@@ -215,7 +234,7 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
 
     :raises BagError: naming missing topics or wrong types (before anything is read).
     """
-    from dyngrid_ros.data_io.replay import ReplayError, TopicPlan
+    from dyngrid_ros.data_io.replay import BY_FRAME, ReplayError, resolve_topic, TopicPlan
     sonar = sonar or CloudOptions()
     types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
     counts = {t: v['count'] for t, v in info['topics'].items()}
@@ -224,6 +243,13 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
              CLOUD2_TOPIC, DEFAULT_ODOM_TOPIC]
     check_one_robot(info['path'], types, names, ns)
     plan = TopicPlan.from_config(config, truth=truth)
+    if sonar.sonar_frames:
+        if len(sonar.sonar_frames) != len(config.sensors):
+            raise ParamError(f'--sonar-frames gave {len(sonar.sonar_frames)} frame ids for a '
+                             f'ring of {len(config.sensors)} transducers: one per transducer '
+                             'in ring order (the ring: --params-file)')
+        plan = replace(plan, sonars={resolve_topic(sonar.frame_topic): BY_FRAME},
+                       frames={f: i for i, f in enumerate(sonar.sonar_frames)})
     cloud, fallback = sonar.cloud_topic, sonar.odom_fallback
     if ns:
         plan = replace(plan, sonars={in_namespace(t, ns): i for t, i in plan.sonars.items()},
@@ -620,7 +646,7 @@ def run(args: argparse.Namespace) -> int:
         rules = [args.rule] if args.rule else list(RULES)
         try:
             results = benchmark(args.bag, rules, params=args.param,
-                                params_file=args.params_file, sonar_topics=args.sonar_topics,
+                                params_file=args.params_file, sonar_topics=ring_topics(args),
                                 odom_topic=args.odom_topic, repeat=args.repeat,
                                 stages=args.stages)
         except BagError as error:
@@ -635,7 +661,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.out:
         raise ParamError('--out OUTBAG is required (unless --bench)')
     config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
-                          sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
+                          sonar_topics=ring_topics(args), odom_topic=args.odom_topic)
     progress = None
     try:
         with open_bag(args.bag) as source:
@@ -663,6 +689,9 @@ def run(args: argparse.Namespace) -> int:
         print(f'odometry: {odometry.get("odom", 0)} messages used (of which '
               f'{odometry.get("odom_jump", 0)} jumps that reset the grid), dropped '
               f'{sum(bad.values())} ({words})')
+    if summary['counts'].get('unknown_frame'):
+        print(f'{summary["counts"]["unknown_frame"]} readings of a frame not in --sonar-frames '
+              'left out')
     if summary['clock_summary']:
         print(summary['clock_summary'] + ' (--clock receive refuses them)')
     if summary['cloud_summary']:

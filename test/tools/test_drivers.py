@@ -120,3 +120,32 @@ def test_one_namespaced_robot_names_the_option(static, tmp_path):
     with pytest.raises(BagError, match='the bag has a robot under /robot: use --namespace '
                                        '/robot'):
         process(one, MapperConfig(), tmp_path / 'none')
+
+
+def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, original, tmp_path,
+                                                                     capsys, caplog):
+    frames = [f'sonar_{i}_link' for i in range(16)]
+
+    def one_topic(topic, log_ns, msg):
+        if not topic.startswith('/sonar_'):
+            return [(topic, log_ns, msg)]
+        msg.header.frame_id = frames[int(topic.rsplit('_', 1)[1])]
+        out = [('/sonars', log_ns, msg)]
+        if topic == '/sonar_3':                 # another sensor on the same topic
+            other = type(msg)(**{**msg.__dict__, 'header': type(msg.header)(
+                stamp=msg.header.stamp, frame_id='bumper_link')})
+            out.append(('/sonars', log_ns, other))
+        return out
+    merged = rewrite_bag(static, tmp_path / 'merged', one_topic,
+                         types={'/sonars': 'sensor_msgs/msg/Range'})
+    capsys.readouterr()
+    assert main(['process', str(merged), '--sonar-topics', '/sonars', '--sonar-frames', *frames,
+                 '--out', str(tmp_path / 'maps')]) == 0
+    out = capsys.readouterr().out
+    assert local_maps(tmp_path / 'maps') == original[1]
+    unknown = [ln for ln in out.splitlines() if 'not in --sonar-frames' in ln]
+    assert len(unknown) == 1 and int(unknown[0].split()[0]) > 0
+    assert sum("frame 'bumper_link'" in r.getMessage() for r in caplog.records) == 1
+    assert main(['process', str(merged), '--sonar-topics', '/sonars', '--sonar-frames',
+                 *frames[:3], '--out', str(tmp_path / 'few')]) == 2
+    assert '--sonar-frames gave 3 frame ids for a ring of 16' in capsys.readouterr().err
