@@ -44,3 +44,23 @@ def local_maps(bag: Path) -> list[bytes]:
     """Give the data of every ``/local_map`` of a ``dyngrid process`` output, in order."""
     with read_messages(bag) as messages:
         return [bytes(memoryview(msg.data).cast('B')) for _, _, msg in messages]
+
+
+def merge_bags(sources: Iterable[tuple[Path, Change]], out: Path) -> Path:
+    """Write the messages of several bags, each through its own change, into one, in time order."""
+    items: list[tuple[int, int, int, str, Any]] = []
+    types: dict[str, str] = {}
+    for n, (source, change) in enumerate(sources):
+        known = {t: normalize_type(v['type']) for t, v in bag_info(source)['topics'].items()}
+        with read_messages(source) as messages:
+            for k, (topic, log_ns, msg) in enumerate(messages):
+                for new_topic, new_ns, new_msg in change(topic, log_ns, msg):
+                    types.setdefault(new_topic, known[topic])
+                    items.append((new_ns, n, k, new_topic, new_msg))
+    items.sort(key=lambda item: item[:3])
+    with BagWriter(out) as writer:
+        for topic, kind in types.items():
+            writer.add_topic(topic, kind)
+        for log_ns, _, _, topic, msg in items:
+            writer.write(topic, log_ns, msg)
+    return out

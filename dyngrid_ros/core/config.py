@@ -93,6 +93,10 @@ _LIST_PARAMETERS: dict[str, ParamInfo] = {
         'yaw (rad) of each sonar in the base frame, one per sonar topic')),
     'sonar_topics': ParamInfo(STRING_LIST, list(_DEFAULT_TOPICS), ParamSpec(
         'sensor_msgs/Range topics, in the order of sensor_x/_y/_yaw')),
+    'sonar_frames': ParamInfo(STRING_LIST, [], ParamSpec(
+        'for a driver that publishes every sonar on one Range topic (sonar_topics: that one '
+        'topic): the header.frame_id of each sonar, in the order of sensor_x/_y/_yaw; empty: '
+        'one topic per sonar')),
 }
 
 
@@ -131,6 +135,7 @@ class MapperConfig:
     sensors: tuple[SensorPose, ...] = PIONEER_16
     sonar_topics: tuple[str, ...] = _DEFAULT_TOPICS
     odom_topic: str = 'odom'
+    sonar_frames: tuple[str, ...] = ()
     inactive_rule_params: tuple[ParamSet, ...] = ()
 
     def __post_init__(self) -> None:
@@ -153,7 +158,20 @@ class MapperConfig:
             raise ParamError(f'sensor_x, sensor_y, sensor_yaw: {error}') from None
         object.__setattr__(self, 'sensors', sensors)
         topics = tuple(self.sonar_topics)
-        if len(topics) != len(sensors) or not all(isinstance(t, str) and t for t in topics):
+        frames = tuple(self.sonar_frames)
+        if frames:
+            if (len(frames) != len(sensors) or len(set(frames)) != len(frames)
+                    or not all(isinstance(f, str) and f for f in frames)):
+                raise ParamError(
+                    f'sonar_frames has {len(frames)} frame ids ({len(set(frames))} distinct): '
+                    f'expected {len(sensors)} distinct non-empty ids, one per sensor of '
+                    'sensor_x/_y/_yaw')
+            if len(topics) != 1 or not (isinstance(topics[0], str) and topics[0]):
+                raise ParamError(
+                    f'sonar_topics has {len(topics)} names: with sonar_frames, expected the '
+                    'one Range topic that carries every sonar')
+            object.__setattr__(self, 'sonar_frames', frames)
+        elif len(topics) != len(sensors) or not all(isinstance(t, str) and t for t in topics):
             raise ParamError(
                 f'sonar_topics has {len(topics)} names: expected {len(sensors)} non-empty '
                 'names, one per sensor of sensor_x/_y/_yaw')
@@ -199,6 +217,7 @@ class MapperConfig:
         out['sensor_y'] = [s.y for s in self.sensors]
         out['sensor_yaw'] = [s.yaw for s in self.sensors]
         out['sonar_topics'] = list(self.sonar_topics)
+        out['sonar_frames'] = list(self.sonar_frames)
         return {name: out[name] for name in NODE_PARAMETERS}
 
     @classmethod
@@ -254,7 +273,7 @@ class MapperConfig:
                    forgetting_period=scalars.forgetting_period,
                    odom_tolerance=scalars.odom_tolerance, map_frame=scalars.map_frame,
                    sonar=sonar, sensors=sensors, sonar_topics=tuple(lists['sonar_topics']),
-                   odom_topic=scalars.odom_topic,
+                   odom_topic=scalars.odom_topic, sonar_frames=tuple(lists['sonar_frames']),
                    inactive_rule_params=tuple(
                        p for name, p in rule_sets.items() if name != scalars.rule))
 

@@ -2,8 +2,9 @@
 The mapper pipeline: odometry and range readings in, the local grid out (SPEC §5–§7).
 
 The same code path serves the live node and offline bag processing: both call
-:meth:`Mapper.add_odometry_message` with plain values and :meth:`Mapper.add_reading`
-with a :class:`~dyngrid_ros.core.reading.Reading` in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
+:meth:`Mapper.add_odometry_message` with plain values and
+:meth:`Mapper.add_reading` with a :class:`~dyngrid_ros.core.reading.Reading`,
+in stamp order, :meth:`Mapper.forget` every ``forgetting_period`` and
 :meth:`Mapper.occupancy` when they publish. Every reading and every odometry
 message ends in exactly one outcome, counted in :attr:`Mapper.counts`; what is
 done with a message before it reaches the grid (a bad quaternion, a stamp far

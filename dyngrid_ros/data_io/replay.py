@@ -261,6 +261,10 @@ class TopicPlan:
         5 m maximum range and the config's field of view (else 30°).
         """
         sonars = {resolve_topic(t, namespace): i for i, t in enumerate(config.sonar_topics)}
+        frames = None
+        if config.sonar_frames:
+            sonars = {resolve_topic(config.sonar_topics[0], namespace): BY_FRAME}
+            frames = {f: i for i, f in enumerate(config.sonar_frames)}
         if cloud is not None:
             cloud = resolve_topic(cloud, namespace)
             if converter is None:
@@ -268,7 +272,7 @@ class TopicPlan:
                 converter = (CloudConverter(config.sensors, field_of_view=fov) if fov
                              else CloudConverter(config.sensors))
         return cls(sonars, resolve_topic(config.odom_topic, namespace), truth, cloud,
-                   converter if cloud is not None else None)
+                   converter if cloud is not None else None, frames)
 
     def for_bag(self, topic_types: dict[str, str], *, sonar_format: str = 'auto',
                 cloud: str, config: MapperConfig, converter: CloudConverter | None = None,
@@ -449,7 +453,7 @@ def _unknown_frame(mapper: Mapper, topic: str, frame: str, frames: dict[str, int
     # Counted as unknown_frame (not a reading of the ring); said the first time.
     mapper.counts['unknown_frame'] += 1
     if mapper.counts['unknown_frame'] == 1:
-        mapper.on_warning(f'{topic}: a reading of frame {frame!r}, not one of the ring\'s '
+        mapper.on_warning(f"{topic}: a reading of frame {frame!r}, not one of the ring's "
                           f'{len(frames)} --sonar-frames ({", ".join(list(frames)[:3])}, ...): '
                           'counted as unknown_frame and left out (said once)')
 

@@ -86,14 +86,18 @@ __all__ = [
     'CloudConverter', 'CloudError', 'CloudOptions', 'CloudReadings', 'CloudStats',
     'DEFAULT_CLOUD_TOPIC', 'DEFAULT_ODOM_TOPIC', 'DEFAULT_REPEATS', 'DEFAULT_REPEAT_REFRESH',
     'MAX_RANGE_SLACK', 'ORIGIN_TOLERANCE', 'POINT_CLOUD', 'POINT_CLOUD2', 'REPEAT_POLICIES',
+    'SONAR_ARRAY',
     'SONAR_FORMATS', 'cloud_converter_from_parameters', 'cloud_points',
     'detect_sonar_format', 'range_topic_names',
 ]
 
 POINT_CLOUD = 'sensor_msgs/msg/PointCloud'
 POINT_CLOUD2 = 'sensor_msgs/msg/PointCloud2'
-#: The message types a sonar cloud may come as.
-CLOUD_TYPES = (POINT_CLOUD, POINT_CLOUD2)
+#: p2os's ring: ``Header header``, ``int32 ranges_count``, ``float64[] ranges`` (m, ring
+#: order). ROS 1 bags carry its definition, so it reads without the package.
+SONAR_ARRAY = 'p2os_msgs/msg/SonarArray'
+#: The message types a whole ring may come as (a RosAria cloud, or p2os's array).
+CLOUD_TYPES = (POINT_CLOUD, POINT_CLOUD2, SONAR_ARRAY)
 #: ``--sonar-format`` choices.
 SONAR_FORMATS = ('auto', 'range', 'pointcloud')
 
@@ -226,11 +230,13 @@ class CloudStats:
 
     ``echo``, ``no_echo`` are the readings made; ``no_reading``, ``off_axis``,
     ``not_finite`` and ``repeat`` the points skipped; ``wrong_size`` the clouds
-    dropped whole (their points are not counted in ``points``).
+    dropped whole (their points are not counted in ``points``); ``empty`` the
+    p2os arrays without a range (the sonars switched off), not clouds.
     """
 
     clouds: int = 0
     wrong_size: int = 0
+    empty: int = 0
     points: int = 0
     echo: int = 0
     no_echo: int = 0
@@ -258,13 +264,15 @@ class CloudStats:
                 'echo': self.echo, 'no_echo': self.no_echo, 'no_reading': self.no_reading,
                 'off_axis': self.off_axis, 'not_finite': self.not_finite, 'repeat': self.repeat,
                 'sizes': {str(k): v for k, v in sorted(self.sizes.items())},
-                'worst_off_axis_deg': math.degrees(self.worst_off_axis)}
+                'worst_off_axis_deg': math.degrees(self.worst_off_axis), 'empty': self.empty}
 
     def summary(self) -> str:
         """One line: clouds, readings and drops."""
         drops = ', '.join(f'{k} {v}' for k, v in self.dropped().items()) or 'none'
+        empty = (f'; {self.empty} empty arrays (the sonars switched off) left out'
+                 if self.empty else '')
         return (f'{self.clouds} clouds -> {self.readings} readings ({self.echo} echo, '
-                f'{self.no_echo} no echo); dropped {drops}')
+                f'{self.no_echo} no echo); dropped {drops}{empty}')
 
     def check(self, topic: str = 'the sonar topic', ring_size: int | None = None) -> None:
         """
@@ -276,7 +284,8 @@ class CloudStats:
             when no reading was made at all.
         """
         if self.clouds == 0:
-            raise CloudError(f'no sonar clouds on {topic}')
+            off = f' ({self.empty} empty arrays: the sonars switched off)' if self.empty else ''
+            raise CloudError(f'no sonar clouds on {topic}{off}')
         ring = f'the ring has {ring_size} transducers' if ring_size else 'the ring'
         if self.wrong_size > DROP_LIMIT * self.clouds:
             sizes = ', '.join(f'{v} with {k} points' for k, v in sorted(self.sizes.items()))
@@ -412,10 +421,28 @@ class CloudConverter:
         return CloudReadings(ranges, status, angle)
 
     def convert(self, msg: Any) -> CloudReadings | None:
-        """Convert a PointCloud or PointCloud2 message (see :meth:`readings`)."""
+        """
+        Convert a PointCloud, PointCloud2 or p2os SonarArray message (see :meth:`readings`).
+
+        A SonarArray's ranges are taken as the points they stand for (each
+        transducer's position plus the range along its axis), so that they go
+        through the same steps as a cloud's; one without a range is counted
+        ``empty`` and gives None.
+        """
         stamp = msg.header.stamp
-        return self.readings(cloud_points(msg),
-                             int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+        if hasattr(msg, 'ranges') and not hasattr(msg, 'points'):
+            ranges = np.asarray(msg.ranges, dtype=np.float64).reshape(-1)
+            if ranges.size == 0:
+                self.stats.empty += 1
+                return None
+            if ranges.size == len(self.ring):
+                points = np.zeros((ranges.size, 3))
+                points[:, :2] = self._pos + ranges[:, None] * self._axis
+            else:
+                points = np.zeros((ranges.size, 3))   # the wrong size: dropped whole
+        else:
+            points = cloud_points(msg)
+        return self.readings(points, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
 
     def range_readings(self, msg: Any) -> list[Reading]:
         """
@@ -455,8 +482,6 @@ class CloudOptions:
     :ivar clock: How odometry stamps are checked against the bag's time
         (``--clock``: ``auto``, ``header`` or ``receive``; see
         :mod:`dyngrid_ros.core.clock`).
-    :ivar sonar_frames: With ``frame_topic``: the ring's frame ids in ring
-        order, on the one Range topic ``frame_topic`` (``--sonar-frames``).
 
     """
 
@@ -469,8 +494,6 @@ class CloudOptions:
     repeat_refresh: float = DEFAULT_REPEAT_REFRESH
     namespace: str = ''
     clock: str = 'auto'
-    sonar_frames: tuple[str, ...] = ()
-    frame_topic: str = ''
 
     def converter(self, ring: Sequence[SensorPose], field_of_view: float = 0.0
                   ) -> CloudConverter:

@@ -46,6 +46,7 @@ from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, p
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -173,7 +174,13 @@ class MapperNode(Node):
         return declare_parameters(self, declared)
 
     def _parameter_values(self) -> dict[str, Any]:
-        return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
+        values = {}
+        for name in NODE_PARAMETERS:
+            try:
+                values[name] = _plain(self.get_parameter(name).value)
+            except ParameterUninitializedException:       # an empty list, not given
+                values[name] = []
+        return values
 
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
@@ -259,7 +266,8 @@ class MapperNode(Node):
                 f'{self._grid_words()})')
         else:
             self.get_logger().info(f'{changed}: applied, grid kept')
-        if (old.sonar_topics != config.sonar_topics or old.odom_topic != config.odom_topic):
+        if (old.sonar_topics, old.sonar_frames, old.odom_topic) != (
+                config.sonar_topics, config.sonar_frames, config.odom_topic):
             self._subscribe()
         if (old.publish_rate != config.publish_rate
                 or old.forgetting_period != config.forgetting_period):
@@ -296,6 +304,10 @@ class MapperNode(Node):
                 else PointCloud
             self._sonar_subs = [self.create_subscription(kind, cloud, self.on_cloud,
                                                          qos_profile_sensor_data)]
+        elif self.config.sonar_frames:
+            # One topic for the whole ring, each reading told by its frame id.
+            self._sonar_subs = [self.create_subscription(
+                Range, self.config.sonar_topics[0], self.on_ring_range, qos_profile_sensor_data)]
         else:
             self._sonar_subs = [
                 self.create_subscription(Range, topic, self._range_callback(i),
@@ -304,7 +316,8 @@ class MapperNode(Node):
         self._reset_sensor_bookkeeping()
 
     def _reset_sensor_bookkeeping(self) -> None:
-        n = len(self.config.sonar_topics)
+        n = len(self.config.sensors)
+        self._frame_index = {f: i for i, f in enumerate(self.config.sonar_frames)}
         self._last_seen: list[float | None] = [None] * n
         self._per_sensor = [0] * n
         self._started = time.monotonic()
@@ -329,6 +342,29 @@ class MapperNode(Node):
         self._apply_reading(Reading(sensor, stamp.sec * 1_000_000_000 + stamp.nanosec, msg.range,
                                     msg.field_of_view, msg.min_range, msg.max_range), stamp)
 
+    def on_ring_range(self, msg: Range) -> None:
+        """Apply a ``Range`` of the ring's one topic: its sensor is its ``header.frame_id``."""
+        sensor = self._frame_index.get(msg.header.frame_id)
+        if sensor is None:
+            self._node_counts['unknown_frame'] += 1
+            if self._node_counts['unknown_frame'] == 1:
+                self.get_logger().warning(
+                    f'{self.config.sonar_topics[0]}: a reading of frame '
+                    f'{msg.header.frame_id!r}, not one of sonar_frames '
+                    f'({", ".join(self.config.sonar_frames[:3])}, ...): left out and counted '
+                    "(diagnostics' dropped.unknown_frame); said once")
+            return
+        self.on_range(sensor, msg)
+
+    def _sensor_name(self, sensor: int) -> str:
+        """Name sensor ``sensor`` as its input does: its topic, or the ring topic and frame."""
+        c = self.config
+        if self._cloud_values['sonar_cloud_topic']:
+            return f'{self._cloud_values["sonar_cloud_topic"]}[{sensor}]'
+        if c.sonar_frames:
+            return f'{c.sonar_topics[0]}[{c.sonar_frames[sensor]}]'
+        return c.sonar_topics[sensor]
+
     def _apply_reading(self, reading: Reading, stamp: Time) -> None:
         """Apply one reading (``stamp``: its header stamp) and keep the books of it."""
         sensor = reading.sensor
@@ -340,7 +376,7 @@ class MapperNode(Node):
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             outcome = 'error'
             self._node_counts['reading_error'] += 1
-            self._throttled('error', f'a reading from {self.config.sonar_topics[sensor]} '
+            self._throttled('error', f'a reading from {self._sensor_name(sensor)} '
                             f'raised {type(error).__name__}: {error}')
         self._update_stats.add(time.perf_counter() - start)
         self._period_counts[outcome] += 1
@@ -354,7 +390,7 @@ class MapperNode(Node):
         elif outcome != 'error':
             self._throttled(
                 outcome,
-                f'dropped a reading from {self.config.sonar_topics[sensor]}: '
+                f'dropped a reading from {self._sensor_name(sensor)}: '
                 f'{_WHY.get(outcome, outcome)} (range={reading.range_:.6g}, limits '
                 f'[{reading.min_range:.6g}, {reading.max_range:.6g}], '
                 f'field_of_view={reading.field_of_view:.6g}, '
@@ -407,7 +443,7 @@ class MapperNode(Node):
             self._drop_odometry(reason, msg)
 
     def _odometry_clock(self, stamp: float, now: float) -> float | None:
-        """Give the clock an odometry stamp is checked against: the node's, plus a steady offset."""
+        """Give the clock to check an odometry stamp against: the node's plus a steady offset."""
         if not now > 0.0:
             return None                     # use_sim_time before the first /clock
         offsets = self._clock_offset
@@ -507,6 +543,8 @@ class MapperNode(Node):
         values += [(f'dropped.{k}', n) for k, n in dropped.items()]
         if self._node_counts.get('reading_error'):
             values.append(('dropped.error', self._node_counts['reading_error']))
+        if self._node_counts.get('unknown_frame'):
+            values.append(('dropped.unknown_frame', self._node_counts['unknown_frame']))
         values.append(('readings per second', f'{recent_applied / period:.1f}'))
         cloud = self._cloud_values['sonar_cloud_topic']
         if cloud:
@@ -552,11 +590,9 @@ class MapperNode(Node):
     def _sensor_statuses(self, now: float) -> list[DiagnosticStatus]:
         """Give one status per sonar: receiving, silent, or never heard from."""
         fqn = self.get_fully_qualified_name()
-        cloud = self._cloud_values['sonar_cloud_topic']
         statuses = []
-        for i, topic in enumerate(self.config.sonar_topics):
-            if cloud:
-                topic = f'{cloud}[{i}]'
+        for i in range(len(self.config.sensors)):
+            topic = self._sensor_name(i)
             seen = self._last_seen[i]
             silent = now - (self._started if seen is None else seen)
             if seen is None:

@@ -63,6 +63,7 @@ def parse_rules(text: str) -> list[str]:
 def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
             params: Sequence[str] = (), params_file: str | None = None,
             sonar_topics: Sequence[str] | None = None, odom_topic: str | None = None,
+            sonar_frames: Sequence[str] | None = None,
             truth_topic: str = '/ground_truth', metrics: MetricsConfig | None = None,
             on_rule: Callable[[str, SceneMetrics], None] | None = None,
             sonar: CloudOptions | None = None, require_truth: bool = True,
@@ -82,7 +83,8 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
     :raises ParamError: for a bad parameter.
     """
     configs = {rule: build_config(rule=rule, params=params, params_file=params_file,
-                                  sonar_topics=sonar_topics, odom_topic=odom_topic)
+                                  sonar_topics=sonar_topics, odom_topic=odom_topic,
+                                  sonar_frames=sonar_frames)
                for rule in rules}
     truth: str | None = normalize_topic(truth_topic)
     info = bag_info(bag)
@@ -320,6 +322,7 @@ def run(args: argparse.Namespace) -> int:
                 make_output_directory(option, path)
         results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
+                          sonar_frames=args.sonar_frames,
                           truth_topic=args.truth_topic, sonar=cloud_options(args),
                           require_truth=bool(args.plot))
         _report(args, results)

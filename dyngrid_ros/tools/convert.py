@@ -26,7 +26,9 @@ from typing import Any, Sequence
 
 from dyngrid_ros.core.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
                                    SensorPose)
-from dyngrid_ros.data_io.bagio import BagError, BagWriter, normalize_topic, ODOMETRY, RANGE
+from dyngrid_ros.data_io.bagio import (bag_info, BagError, BagWriter, normalize_topic,
+                                       normalize_type, ODOMETRY, RANGE)
+from dyngrid_ros.data_io.robots import check_one_robot, in_namespace
 from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CloudConverter, DEFAULT_CLOUD_TOPIC,
                                          DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
                                          DEFAULT_REPEATS, range_topic_names, SONAR_FORMATS)
@@ -45,7 +47,7 @@ def convert(bag: str | os.PathLike[str], out: str | os.PathLike[str], *,
             field_of_view: float = PIONEER_FOV, max_range: float = PIONEER_MAX_RANGE,
             min_range: float = PIONEER_MIN_RANGE, tolerance: float = AXIS_TOLERANCE,
             repeats: str = DEFAULT_REPEATS, repeat_refresh: float = DEFAULT_REPEAT_REFRESH,
-            range_topics: Sequence[str] | None = None,
+            range_topics: Sequence[str] | None = None, namespace: str = '',
             overwrite: bool = False) -> dict[str, Any]:
     """
     Convert ``bag`` into ``out`` (see the module docstring).
@@ -65,10 +67,15 @@ def convert(bag: str | os.PathLike[str], out: str | os.PathLike[str], *,
                                repeats=repeats, repeat_refresh=repeat_refresh)
     n = len(converter.ring)
     outputs = range_topic_names(n)
-    inputs = [normalize_topic(t) for t in (range_topics or outputs)]
+    inputs = [in_namespace(t, namespace) for t in (range_topics or outputs)]
     if len(inputs) != n:
         raise ValueError(f'{len(inputs)} range topics given for a ring of {n} transducers')
-    odom = normalize_topic(odom_topic)
+    odom = in_namespace(odom_topic, namespace)
+    sonar_topic = in_namespace(sonar_topic, namespace)
+    if not namespace.strip('/'):
+        types = {t: normalize_type(v['type']) for t, v in bag_info(bag)['topics'].items()}
+        check_one_robot(str(bag), types, [*outputs, *inputs, odom, sonar_topic,
+                                          DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC], namespace)
     settings = {'source': str(bag), 'sonar_topic': normalize_topic(sonar_topic),
                 'odom_topic': odom, 'sonar_format': sonar_format,
                 'field_of_view': converter.field_of_view, 'min_range': converter.min_range,
@@ -143,6 +150,11 @@ def register(subparsers: Any) -> None:
                              f'(default {math.degrees(AXIS_TOLERANCE):g} deg: half the 20 deg '
                              'between neighbouring transducers)')
     add_repeat_arguments(parser)
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='the robot to convert in a log of several: its topics (cloud, '
+                             "odometry, Range topics) are looked up under NS, e.g. --namespace "
+                             '/PIONIER1 reads /PIONIER1/RosAria/sonar (default: the root; a log '
+                             'of several robots is refused without it)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML whose sensor_x/sensor_y/sensor_yaw give '
                              'the ring (default the Pioneer 3-DX ring)')
@@ -161,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
                           ring=_ring(args), field_of_view=args.fov, max_range=args.max_range,
                           min_range=args.min_range, tolerance=math.radians(args.tolerance),
                           repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh,
-                          range_topics=args.range_topics, overwrite=args.overwrite)
+                          range_topics=args.range_topics, namespace=args.namespace,
+                          overwrite=args.overwrite)
     except (BagError, ValueError) as error:
         print(f'dyngrid convert: error: {error}', file=sys.stderr)
         return 1 if isinstance(error, BagError) else 2

@@ -33,11 +33,11 @@ from dyngrid_ros.core.params import ParamError, RCLPY_PARAMETERS
 from dyngrid_ros.core.rules import RULES
 from dyngrid_ros.data_io.bagio import (Bag, BagError, BagWriter, normalize_topic, normalize_type,
                                        OCCUPANCY_GRID, occupancy_grid_msg, open_bag)
+from dyngrid_ros.data_io.robots import check_one_robot, in_namespace, robot_namespaces
 from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CLOUD_NODE_PARAMETERS, CloudOptions,
                                          DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
                                          DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS, REPEAT_POLICIES,
                                          SONAR_FORMATS)
-from dyngrid_ros.data_io.robots import check_one_robot, in_namespace, robot_namespaces
 from dyngrid_ros.evaluation.echo import EchoMetrics
 from dyngrid_ros.tools import argtypes
 import yaml
@@ -94,7 +94,8 @@ def _node_only(values: dict[str, Any], where: str) -> dict[str, Any]:
 
 def build_config(*, rule: str | None = None, params: Sequence[str] = (),
                  params_file: str | None = None, sonar_topics: Sequence[str] | None = None,
-                 odom_topic: str | None = None) -> MapperConfig:
+                 odom_topic: str | None = None,
+                 sonar_frames: Sequence[str] | None = None) -> MapperConfig:
     """
     Build the mapper's configuration the way the node does.
 
@@ -115,6 +116,8 @@ def build_config(*, rule: str | None = None, params: Sequence[str] = (),
         values['sonar_topics'] = list(sonar_topics)
     if odom_topic:
         values['odom_topic'] = odom_topic
+    if sonar_frames:
+        values['sonar_frames'] = list(sonar_frames)
     return MapperConfig.from_parameters(values)
 
 
@@ -164,21 +167,16 @@ def add_robot_arguments(parser: Any) -> None:
     """Add ``--namespace`` and ``--clock`` (which robot of a log, and how its clock is read)."""
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='the robot to map in a log of several: every topic read (sonar, '
-                             'cloud, odometry, RosAria\'s pose) is looked up under NS, e.g. '
+                             "cloud, odometry, RosAria's pose) is looked up under NS, e.g. "
                              '--namespace /PIONIER1 reads /PIONIER1/RosAria/sonar (default: '
                              'the root; a log of several robots is refused without it)')
     parser.add_argument('--clock', choices=CLOCK_MODES, default=CLOCK_MODES[0],
-                        help='how odometry header stamps are checked against the bag\'s time: '
+                        help="how odometry header stamps are checked against the bag's time: "
                              'auto (a steady offset, a robot whose clock is set apart, is '
                              'said once and mapped on the stamps; a jump is refused), header '
                              '(no check), receive (stamps more than '
-                             f'{ODOM_FUTURE_LIMIT:g} s after the bag\'s time are refused) '
+                             f"{ODOM_FUTURE_LIMIT:g} s after the bag's time are refused) "
                              '(default auto)')
-
-
-def ring_topics(args: argparse.Namespace) -> list[str] | None:
-    """Give ``--sonar-topics`` as the ring's topics (None with ``--sonar-frames``: one topic)."""
-    return None if getattr(args, 'sonar_frames', None) else args.sonar_topics
 
 
 def add_repeat_arguments(parser: Any) -> None:
@@ -209,22 +207,12 @@ def cloud_options(args: argparse.Namespace) -> CloudOptions:
     """Give the :class:`~dyngrid_ros.data_io.rosaria.CloudOptions` of the parsed arguments."""
     # RosAria's odometry topic stands in only when --odom-topic was not given.
     fallback = DEFAULT_ODOM_TOPIC if getattr(args, 'odom_topic', None) is None else ''
-    frames = getattr(args, 'sonar_frames', None) or ()
-    frame_topic = ''
-    if frames:
-        topics = args.sonar_topics or []
-        if len(topics) != 1:
-            raise ParamError(f'--sonar-frames takes the one Range topic of the ring: '
-                             f'--sonar-topics gave {len(topics)} ({" ".join(topics) or "none"})'
-                             '; give --sonar-topics TOPIC')
-        frame_topic = topics[0]
     return CloudOptions(sonar_format=args.sonar_format, cloud_topic=args.cloud_topic,
                         odom_fallback=fallback, max_range=args.max_range,
                         tolerance=math.radians(args.axis_tolerance),
                         repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh,
                         namespace=getattr(args, 'namespace', ''),
-                        clock=getattr(args, 'clock', CLOCK_MODES[0]),
-                        sonar_frames=tuple(frames), frame_topic=frame_topic)
+                        clock=getattr(args, 'clock', CLOCK_MODES[0]))
 
 
 def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None = None,
@@ -234,7 +222,7 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
 
     :raises BagError: naming missing topics or wrong types (before anything is read).
     """
-    from dyngrid_ros.data_io.replay import BY_FRAME, ReplayError, resolve_topic, TopicPlan
+    from dyngrid_ros.data_io.replay import ReplayError, TopicPlan
     sonar = sonar or CloudOptions()
     types = {t: normalize_type(v['type']) for t, v in info['topics'].items()}
     counts = {t: v['count'] for t, v in info['topics'].items()}
@@ -243,13 +231,6 @@ def sonar_plan(config: MapperConfig, info: dict[str, Any], *, truth: str | None 
              CLOUD2_TOPIC, DEFAULT_ODOM_TOPIC]
     check_one_robot(info['path'], types, names, ns)
     plan = TopicPlan.from_config(config, truth=truth)
-    if sonar.sonar_frames:
-        if len(sonar.sonar_frames) != len(config.sensors):
-            raise ParamError(f'--sonar-frames gave {len(sonar.sonar_frames)} frame ids for a '
-                             f'ring of {len(config.sensors)} transducers: one per transducer '
-                             'in ring order (the ring: --params-file)')
-        plan = replace(plan, sonars={resolve_topic(sonar.frame_topic): BY_FRAME},
-                       frames={f: i for i, f in enumerate(sonar.sonar_frames)})
     cloud, fallback = sonar.cloud_topic, sonar.odom_fallback
     if ns:
         plan = replace(plan, sonars={in_namespace(t, ns): i for t, i in plan.sonars.items()},
@@ -646,7 +627,7 @@ def run(args: argparse.Namespace) -> int:
         rules = [args.rule] if args.rule else list(RULES)
         try:
             results = benchmark(args.bag, rules, params=args.param,
-                                params_file=args.params_file, sonar_topics=ring_topics(args),
+                                params_file=args.params_file, sonar_topics=args.sonar_topics,
                                 odom_topic=args.odom_topic, repeat=args.repeat,
                                 stages=args.stages)
         except BagError as error:
@@ -661,7 +642,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.out:
         raise ParamError('--out OUTBAG is required (unless --bench)')
     config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
-                          sonar_topics=ring_topics(args), odom_topic=args.odom_topic)
+                          sonar_topics=args.sonar_topics,
+                          sonar_frames=args.sonar_frames, odom_topic=args.odom_topic)
     progress = None
     try:
         with open_bag(args.bag) as source:

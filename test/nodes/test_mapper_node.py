@@ -836,3 +836,37 @@ def test_a_robot_clock_set_apart_is_mapped_and_reported(context, capfd):
         assert len(said) == 1
     finally:
         node.destroy_node()
+
+
+def test_one_range_topic_for_the_ring_told_apart_by_frame_id(context, capfd):
+    from dyngrid_ros.nodes.mapper import MapperNode
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Range
+
+    frames = [f'sonar_{i}_link' for i in range(16)]
+    node = MapperNode(context=context, parameter_overrides=[
+        Parameter('sonar_topics', value=['sonars']), Parameter('sonar_frames', value=frames)])
+    try:
+        assert [s.topic_name for s in node._sonar_subs] == ['/sonars']
+        now = time.time_ns()
+        odom = Odometry()
+        odom.header.stamp.sec, odom.header.stamp.nanosec = divmod(now, 10**9)
+        odom.pose.pose.orientation.w = 1.0
+        node.on_odometry(odom)
+        for frame in ('sonar_5_link', 'bumper', 'bumper'):
+            msg = Range(range=1.0, field_of_view=0.5, min_range=0.1, max_range=5.0)
+            msg.header.stamp = odom.header.stamp
+            msg.header.frame_id = frame
+            node.on_ring_range(msg)
+        assert node.mapper.counts['echo'] == 1 and node._per_sensor[5] == 1
+        status = node.diagnostics().status
+        values = {kv.key: kv.value for kv in status[0].values}
+        assert values['dropped.unknown_frame'] == '2'
+        assert status[6].name.endswith(': sonars[sonar_5_link]') and status[6].message == 'receiving'
+        said = [ln for ln in capfd.readouterr().err.splitlines() if "frame 'bumper'" in ln]
+        assert len(said) == 1
+    finally:
+        node.destroy_node()
+    with pytest.raises(Exception, match='with sonar_frames, expected the one Range topic'):
+        MapperNode(context=context, parameter_overrides=[Parameter('sonar_frames', value=frames)])

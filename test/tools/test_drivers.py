@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import random
 
-from driver_bags import local_maps, rewrite_bag, shift_header
+from driver_bags import local_maps, merge_bags, rewrite_bag, shift_header
 from dyngrid_ros.core.clock import ClockOffset, OFFSET_MIN, SETTLE_COUNT
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.data_io.bagio import BagError
@@ -122,8 +122,8 @@ def test_one_namespaced_robot_names_the_option(static, tmp_path):
         process(one, MapperConfig(), tmp_path / 'none')
 
 
-def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, original, tmp_path,
-                                                                     capsys, caplog):
+def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, original,
+                                                                     tmp_path, capsys, caplog):
     frames = [f'sonar_{i}_link' for i in range(16)]
 
     def one_topic(topic, log_ns, msg):
@@ -148,4 +148,135 @@ def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, orig
     assert sum("frame 'bumper_link'" in r.getMessage() for r in caplog.records) == 1
     assert main(['process', str(merged), '--sonar-topics', '/sonars', '--sonar-frames',
                  *frames[:3], '--out', str(tmp_path / 'few')]) == 2
-    assert '--sonar-frames gave 3 frame ids for a ring of 16' in capsys.readouterr().err
+    assert "sonar_frames has 3 frame ids (3 distinct): expected 16" in capsys.readouterr().err
+
+
+def test_a_log_of_two_pioneers_one_clock_set_apart_maps_both(tmp_path, capsys):
+    from rosaria_bags import write_rosaria_bag
+
+    one = write_rosaria_bag(tmp_path / 'one.bag', duration=6.0)
+    four = write_rosaria_bag(tmp_path / 'four.bag', duration=6.0, start=(3.0, 0.0, 1.0),
+                             t0_ns=1_700_000_000_000_000_000 + 250_000_000)
+    lab = merge_bags([
+        (one.path, lambda t, ns, m: [(f'/PIONIER1{t}', ns, _shifted(m, 1335 * SEC))]),
+        (four.path, lambda t, ns, m: [(f'/PIONIER4{t}', ns, m)])], tmp_path / 'lab1')
+    capsys.readouterr()
+    assert main(['process', str(lab), '--out', str(tmp_path / 'none')]) == 1
+    assert 'choose one with --namespace' in capsys.readouterr().err
+    for robot, ahead in (('/PIONIER1', True), ('/PIONIER4', False)):
+        summary = process(lab, MapperConfig(), tmp_path / robot.strip('/'),
+                          sonar=CloudOptions(namespace=robot))
+        fresh = summary['applied'] + sum(summary['dropped'].values())
+        assert summary['applied'] >= 0.95 * fresh > 0
+        assert ('1335.000 s ahead' in summary['clock_summary']) == ahead
+        assert summary['cloud_summary'].startswith(f'RosAria clouds on {robot}/RosAria/sonar')
+
+
+def test_convert_takes_one_robot_of_a_log_by_its_namespace(tmp_path, capsys):
+    from rosaria_bags import write_rosaria_bag
+
+    one = write_rosaria_bag(tmp_path / 'one.bag', duration=2.0)
+    lab = merge_bags([(one.path, lambda t, ns, m: [(f'/PIONIER1{t}', ns, m),
+                                                   (f'/PIONIER4{t}', ns, m)])], tmp_path / 'lab')
+    capsys.readouterr()
+    assert main(['convert', str(lab), '--out', str(tmp_path / 'none')]) == 1
+    err = capsys.readouterr().err
+    assert 'holds 2 robots (namespaces /PIONIER1, /PIONIER4)' in err and len(err.splitlines()) == 1
+    assert main(['convert', str(lab), '--namespace', 'PIONIER4', '--out', str(tmp_path / 'p4')]) == 0
+    assert main(['convert', str(one.path), '--out', str(tmp_path / 'plain')]) == 0
+    with_ns = local_ranges(tmp_path / 'p4')
+    assert with_ns == local_ranges(tmp_path / 'plain') and with_ns
+
+
+def local_ranges(bag):
+    from dyngrid_ros.data_io.bagio import read_messages
+    with read_messages(bag) as messages:
+        return [(t, ns, getattr(m, 'range', None)) for t, ns, m in messages]
+
+
+P2OS = 'p2os_msgs/msg/SonarArray'
+
+
+def _write_p2os_bag(cloud_log, path, *, empty_every: int = 0):
+    """The RosAria log's ring as p2os publishes it: a SonarArray on /sonar, odometry on /pose."""
+    import numpy as np
+    from dyngrid_ros.core.ring import PIONEER_16
+    from dyngrid_ros.data_io.bagio import read_messages
+    from rosaria_bags import ODOM, ROS1
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import get_typestore, get_types_from_msg, Stores
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg('Header header\nint32 ranges_count\nfloat64[] ranges\n',
+                                      P2OS))
+    pos = np.array([(s.x, s.y) for s in PIONEER_16])
+    with read_messages(cloud_log) as messages, Writer(path) as writer:
+        sonar = writer.add_connection('/sonar', P2OS, typestore=store)
+        odom = writer.add_connection('/pose', ODOM, typestore=ROS1)
+        k = 0
+        for topic, log_ns, msg in messages:
+            if topic == '/RosAria/pose':
+                stamp = msg.header.stamp
+                header = ROS1.types['std_msgs/msg/Header'](seq=k, stamp=ROS1.types[
+                    'builtin_interfaces/msg/Time'](sec=stamp.sec, nanosec=stamp.nanosec),
+                    frame_id='odom')
+                p = msg.pose.pose
+                back = ROS1.types[ODOM](header=header, child_frame_id='base_link',
+                                        pose=ROS1.types['geometry_msgs/msg/PoseWithCovariance'](
+                                            pose=ROS1.types['geometry_msgs/msg/Pose'](
+                                                position=ROS1.types['geometry_msgs/msg/Point'](
+                                                    x=p.position.x, y=p.position.y, z=0.0),
+                                                orientation=ROS1.types[
+                                                    'geometry_msgs/msg/Quaternion'](
+                                                    x=0.0, y=0.0, z=p.orientation.z,
+                                                    w=p.orientation.w)),
+                                            covariance=np.zeros(36)),
+                                        twist=ROS1.types['geometry_msgs/msg/TwistWithCovariance'](
+                                            twist=ROS1.types['geometry_msgs/msg/Twist'](
+                                                linear=ROS1.types['geometry_msgs/msg/Vector3'](
+                                                    x=0.0, y=0.0, z=0.0),
+                                                angular=ROS1.types['geometry_msgs/msg/Vector3'](
+                                                    x=0.0, y=0.0, z=0.0)),
+                                            covariance=np.zeros(36)))
+                writer.write(odom, log_ns, ROS1.serialize_ros1(back, ODOM))
+            elif topic == '/RosAria/sonar':
+                xy = np.array([(p.x, p.y) for p in msg.points])
+                ranges = np.hypot(*(xy - pos).T)
+                if empty_every and k % empty_every == 0:
+                    ranges = np.zeros(0)
+                stamp = msg.header.stamp
+                header = store.types['std_msgs/msg/Header'](seq=k, stamp=store.types[
+                    'builtin_interfaces/msg/Time'](sec=stamp.sec, nanosec=stamp.nanosec),
+                    frame_id='base_link')
+                array = store.types[P2OS](header=header, ranges_count=len(ranges),
+                                          ranges=ranges)
+                writer.write(sonar, log_ns, store.serialize_ros1(array, P2OS))
+                k += 1
+    return path
+
+
+def test_p2os_sonar_array_gives_the_same_maps_as_the_cloud(tmp_path):
+    from rosaria_bags import write_rosaria_bag
+
+    log = write_rosaria_bag(tmp_path / 'rosaria.bag', duration=5.0, rear=True)
+    p2os = _write_p2os_bag(log.path, tmp_path / 'p2os.bag')
+    cloud = process(log.path, MapperConfig(), tmp_path / 'cloud',
+                    sonar=CloudOptions(cloud_topic='/RosAria/sonar',
+                                       odom_fallback='/RosAria/pose'))
+    array = process(p2os, MapperConfig(), tmp_path / 'array',
+                    sonar=CloudOptions(cloud_topic='/sonar', odom_fallback='/pose'))
+    assert array['applied'] == cloud['applied'] > 0
+    assert local_maps(tmp_path / 'array') == local_maps(tmp_path / 'cloud')
+
+
+def test_an_empty_p2os_array_is_counted_and_said_once(tmp_path, capsys):
+    from rosaria_bags import write_rosaria_bag
+
+    log = write_rosaria_bag(tmp_path / 'rosaria.bag', duration=5.0, rear=True)
+    p2os = _write_p2os_bag(log.path, tmp_path / 'p2os.bag', empty_every=5)
+    capsys.readouterr()
+    assert main(['process', str(p2os), '--sonar-topic', '/sonar', '--odom-topic', '/pose',
+                 '--out', str(tmp_path / 'maps')]) == 0
+    out = capsys.readouterr().out
+    said = [ln for ln in out.splitlines() if 'empty arrays' in ln]
+    assert len(said) == 1 and '10 empty arrays (the sonars switched off) left out' in said[0]
