@@ -27,6 +27,9 @@
     sensor_yaw: [1.5707963267948966, 0.8726646259971648, 0.5235987755982988, 0.17453292519943295, -0.17453292519943295, -0.5235987755982988, -0.8726646259971648, -1.5707963267948966, -1.5707963267948966, -2.2689280275926285, -2.6179938779914944, -2.9670597283903604, 2.9670597283903604, 2.6179938779914944, 2.2689280275926285, 1.5707963267948966]
     # sensor_msgs/Range topics, in the order of sensor_x/_y/_yaw
     sonar_topics: ['sonar_0', 'sonar_1', 'sonar_2', 'sonar_3', 'sonar_4', 'sonar_5', 'sonar_6', 'sonar_7', 'sonar_8', 'sonar_9', 'sonar_10', 'sonar_11', 'sonar_12', 'sonar_13', 'sonar_14', 'sonar_15']
+    # one Range topic for the whole ring (a driver that tells the sonars apart by header.frame_id):
+    # sonar_topics: ['sonar'] and the frame ids in ring order (empty by default, so left out here)
+    # sonar_frames: ['sonar_0_link', 'sonar_1_link', ...]
     sonar:
       # width w (m) of the band of surface evidence around the range; 0 = one cell, max(resolution, 0.05) (the paper)
       arc_width: 0.15

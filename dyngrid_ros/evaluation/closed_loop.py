@@ -29,6 +29,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.mapper import Mapper
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.evaluation.render import Snapshot, snapshot_of
 from dyngrid_ros.sim.drive_scenes import build_drive_scene, DriveScene
 from dyngrid_ros.sim.groundtruth import GroundTruth, GroundTruthFrame
@@ -199,8 +200,8 @@ class _MapSide:
                 mapper.add_odometry(event.stamp_ns * 1e-9, x, y, yaw)
             else:
                 sensor, r = event.data
-                mapper.add_range(event.stamp_ns * 1e-9, sensor, r, field_of_view=model.fov,
-                                 min_range=model.min_range, max_range=model.max_range)
+                mapper.add_reading(Reading(sensor, event.stamp_ns, r, model.fov,
+                                           model.min_range, model.max_range))
 
     def publish(self, sim: Simulation) -> Any:
         """Give the grid published at ``sim.now_ns`` (a publish deadline)."""

@@ -627,14 +627,15 @@ def usage() -> str:
         '',
         'subscribes  sonar_0 ... sonar_15 (sonar_topics)  sensor_msgs/Range, sensor data QoS',
         '            odom (odom_topic)                   nav_msgs/Odometry, sensor data QoS',
-        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle)',
+        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle;',
+        '            or sonar_frames: one Range topic for the ring, told by header.frame_id)',
         'publishes   local_map                           nav_msgs/OccupancyGrid, reliable, '
         'transient local',
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
         '',
         'parameters (name, default: description; config/pioneer16.yaml lists all but the '
-        'sonar cloud ones):',
+        'sonar cloud ones and sonar_frames (empty)):',
     ]
     declared = {name: (info.kind, info.default, info.spec) for name, info in
                 NODE_PARAMETERS.items()}

@@ -152,7 +152,7 @@ def register(subparsers: Any) -> None:
     add_repeat_arguments(parser)
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='the robot to convert in a log of several: its topics (cloud, '
-                             "odometry, Range topics) are looked up under NS, e.g. --namespace "
+                             'odometry, Range topics) are looked up under NS, e.g. --namespace '
                              '/PIONIER1 reads /PIONIER1/RosAria/sonar (default: the root; a log '
                              'of several robots is refused without it)')
     parser.add_argument('--params-file', metavar='FILE',

@@ -21,9 +21,12 @@ PIONEER_YAML = Path(__file__).resolve().parents[2] / 'config' / 'pioneer16.yaml'
 
 def test_pioneer16_yaml_holds_every_default():
     values = load_params_file(PIONEER_YAML)
-    assert set(values) == set(NODE_PARAMETERS)
+    # An empty list has no type in a ROS parameter file: such a default is left out.
+    unset = {n for n, info in NODE_PARAMETERS.items() if info.default == []}
+    assert unset == {'sonar_frames'}
+    assert set(values) == set(NODE_PARAMETERS) - unset
     assert MapperConfig.from_parameters(values) == MapperConfig()
-    assert values == MapperConfig().to_parameters()
+    assert values == {n: v for n, v in MapperConfig().to_parameters().items() if n not in unset}
     config = MapperConfig.from_parameters(values)
     assert config.sensors == PIONEER_16 and len(config.sonar_topics) == 16
     assert config.rule == 'differential' and config.size == 10.0 and config.resolution == 0.05
@@ -33,6 +36,8 @@ def test_pioneer16_yaml_writes_doubles_as_doubles():
     # ROS refuses an integer for a double parameter: 5.0, not 5.
     values = load_params_file(PIONEER_YAML)
     for name, info in NODE_PARAMETERS.items():
+        if info.default == []:
+            continue                    # left out: see test_pioneer16_yaml_holds_every_default
         value = values[name]
         if info.kind is float:
             assert type(value) is float, name

@@ -863,7 +863,8 @@ def test_one_range_topic_for_the_ring_told_apart_by_frame_id(context, capfd):
         status = node.diagnostics().status
         values = {kv.key: kv.value for kv in status[0].values}
         assert values['dropped.unknown_frame'] == '2'
-        assert status[6].name.endswith(': sonars[sonar_5_link]') and status[6].message == 'receiving'
+        assert status[6].name.endswith(': sonars[sonar_5_link]')
+        assert status[6].message == 'receiving'
         said = [ln for ln in capfd.readouterr().err.splitlines() if "frame 'bumper'" in ln]
         assert len(said) == 1
     finally:

@@ -29,8 +29,9 @@ def test_help_lists_the_interface_and_every_parameter(capsys):
     from dyngrid_ros.data_io.rosaria import CLOUD_NODE_PARAMETERS
     listed = set(load_params_file(Path(__file__).resolve().parents[2] / 'config' /
                                   'pioneer16.yaml'))
-    assert 'lists all but the sonar cloud ones' in out
-    assert listed == set(NODE_PARAMETERS) and not listed & set(CLOUD_NODE_PARAMETERS)
+    assert 'lists all but the sonar cloud ones and sonar_frames (empty)' in out
+    assert listed == set(NODE_PARAMETERS) - {'sonar_frames'}
+    assert not listed & set(CLOUD_NODE_PARAMETERS)
 
 
 def test_help_of_the_console_script_exits_at_once(ros_env):

@@ -122,8 +122,8 @@ def test_one_namespaced_robot_names_the_option(static, tmp_path):
         process(one, MapperConfig(), tmp_path / 'none')
 
 
-def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, original,
-                                                                     tmp_path, capsys, caplog):
+def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(
+        static, original, tmp_path, capsys, caplog):
     frames = [f'sonar_{i}_link' for i in range(16)]
 
     def one_topic(topic, log_ns, msg):
@@ -148,7 +148,7 @@ def test_one_range_topic_told_apart_by_frame_id_gives_the_same_maps(static, orig
     assert sum("frame 'bumper_link'" in r.getMessage() for r in caplog.records) == 1
     assert main(['process', str(merged), '--sonar-topics', '/sonars', '--sonar-frames',
                  *frames[:3], '--out', str(tmp_path / 'few')]) == 2
-    assert "sonar_frames has 3 frame ids (3 distinct): expected 16" in capsys.readouterr().err
+    assert 'sonar_frames has 3 frame ids (3 distinct): expected 16' in capsys.readouterr().err
 
 
 def test_a_log_of_two_pioneers_one_clock_set_apart_maps_both(tmp_path, capsys):
@@ -182,7 +182,8 @@ def test_convert_takes_one_robot_of_a_log_by_its_namespace(tmp_path, capsys):
     assert main(['convert', str(lab), '--out', str(tmp_path / 'none')]) == 1
     err = capsys.readouterr().err
     assert 'holds 2 robots (namespaces /PIONIER1, /PIONIER4)' in err and len(err.splitlines()) == 1
-    assert main(['convert', str(lab), '--namespace', 'PIONIER4', '--out', str(tmp_path / 'p4')]) == 0
+    assert main(['convert', str(lab), '--namespace', 'PIONIER4',
+                 '--out', str(tmp_path / 'p4')]) == 0
     assert main(['convert', str(one.path), '--out', str(tmp_path / 'plain')]) == 0
     with_ns = local_ranges(tmp_path / 'p4')
     assert with_ns == local_ranges(tmp_path / 'plain') and with_ns
@@ -198,7 +199,7 @@ P2OS = 'p2os_msgs/msg/SonarArray'
 
 
 def _write_p2os_bag(cloud_log, path, *, empty_every: int = 0):
-    """The RosAria log's ring as p2os publishes it: a SonarArray on /sonar, odometry on /pose."""
+    """Write the RosAria log's ring as p2os publishes it: SonarArray on /sonar, odometry /pose."""
     import numpy as np
     from dyngrid_ros.core.ring import PIONEER_16
     from dyngrid_ros.data_io.bagio import read_messages
