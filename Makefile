@@ -24,13 +24,15 @@ STOCK_VENV := .venv-stock
 STOCK_BIN := $(STOCK_VENV)/bin
 STOCK_STAMP := $(STOCK_VENV)/.installed
 # The node's tests: they need none of the tools' packages. Hypothesis' explorations
-# run in the main profile only; slow tests marked `stock` run in both.
+# run in the main profile only; slow tests marked `stock` run in both; those marked `tools`
+# (they run the dyngrid tools) in the main profile only.
 STOCK_TESTS := test/test_dependencies.py \
-	$(addprefix test/core/test_,rules.py sonar.py grid.py mapper.py config.py odometry.py \
+	$(addprefix test/core/test_,rule_facts.py rule_params.py rule_equations.py \
+		rule_properties.py rule_kernels.py sonar.py grid.py mapper.py config.py odometry.py \
 		vfh.py kernels.py) \
 	$(addprefix test/nodes/test_,domain.py mapper_node.py node_help.py avoider_node.py \
 		node_memory.py)
-STOCK_MARKS := (not slow or stock) and not hypothesis
+STOCK_MARKS := (not slow or stock) and not hypothesis and not tools
 
 .PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table lint clean
 

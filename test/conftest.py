@@ -25,8 +25,41 @@ else:
 # submission's result does not depend on the luck of the draw; runs on a
 # developer's machine keep drawing new examples and finding new cases.
 settings.register_profile('ci', derandomize=True, database=None)
-if os.environ.get('CI'):
+CI = bool(os.environ.get('CI'))
+if CI:
     settings.load_profile('ci')
+
+
+def _missing_dependency(excinfo: Any) -> str | None:
+    """Give the message of a skip for a module that cannot be imported (importorskip's)."""
+    if excinfo is None or not isinstance(excinfo.value, pytest.skip.Exception):
+        return None
+    message = str(excinfo.value.msg)
+    return message if message.startswith('could not import') else None
+
+
+# Under CI a test (or a test file) skipped for a missing dependency fails: a broken
+# installation must not give a green run with skips.
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: Any, call: Any) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()
+    message = _missing_dependency(call.excinfo) if CI and report.skipped else None
+    if message:
+        report.outcome = 'failed'
+        report.longrepr = f'CI=true and a dependency of this test is missing: {message}'
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: Any) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()
+    if CI and report.skipped and isinstance(report.longrepr, tuple):
+        message = str(report.longrepr[2])
+        if 'could not import' in message:
+            report.outcome = 'failed'
+            report.longrepr = (f'CI=true and a dependency of {collector.nodeid} is missing: '
+                               f'{message}')
 
 
 def _domain_id() -> str:
@@ -80,3 +113,14 @@ def context() -> Iterator[Any]:
         yield ctx
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def listener(ros_env: dict[str, str]) -> Iterator[Any]:
+    """Give this process's listener to the mapper node (``ros_graph.Listener``)."""
+    from ros_graph import Listener
+    node = Listener()
+    try:
+        yield node
+    finally:
+        node.close()

@@ -15,12 +15,9 @@ import shutil
 import subprocess
 import sys
 
+from processes import stop
 import pytest
-
-pytest.importorskip('rclpy')
-
-from nodes.test_mapper_node import Listener, wait_node_up  # noqa: E402, I100
-from processes import stop  # noqa: E402
+from ros_graph import Listener, wait_node_up
 
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 

@@ -400,7 +400,6 @@ def test_compare_has_a_nav2_row_with_all(tmp_path_factory):
 
 
 def test_mapper_help_names_the_baseline():
-    pytest.importorskip('rclpy')
     from dyngrid_ros.nodes.mapper import usage
 
     text = usage()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from compiled import ahead_of_time, plain
 from dyngrid_ros.core import sonar
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.sonar import cone_cells, SonarModel, SonarParams, TAPER_FLOOR
@@ -11,7 +12,6 @@ from hypothesis import given, settings, strategies as st
 from numba import njit
 import numpy as np
 import pytest
-from test_rules import ahead_of_time, plain
 
 RES = 0.05
 N = 120          # a 6 m window: long readings leave it, short ones do not

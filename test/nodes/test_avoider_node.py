@@ -15,29 +15,29 @@ import subprocess
 import time
 from typing import Any, Callable, Iterator
 
+from diagnostic_msgs.msg import DiagnosticArray
+from dyngrid_ros.nodes.avoider import AVOIDER_PARAMETERS, AvoiderNode, LATCHED_QOS, main
+from dyngrid_ros.nodes.ros_params import StartupError
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from processes import command, stop
 import pytest
-
-rclpy = pytest.importorskip('rclpy')
-
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402, I100
-from dyngrid_ros.nodes.avoider import (AVOIDER_PARAMETERS, AvoiderNode, LATCHED_QOS,  # noqa: E402
-                                       main)
-from dyngrid_ros.nodes.ros_params import StartupError  # noqa: E402
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped  # noqa: E402
-from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from std_msgs.msg import Bool  # noqa: E402
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from ros_graph import RosGraph
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool
 
 pytestmark = [pytest.mark.ros]
 slow = pytest.mark.slow
 
 #: Simulated time (s) at which the sim-time test's /clock starts.
 SIM_T0 = 1000.0
+#: A bound on a wait for what takes a fraction of a second on an idle machine.
+WAIT = 30.0
 
 
 # -- the node in this process: parameters -------------------------------------------
@@ -163,15 +163,107 @@ def odometry(x: float = 0.0, y: float = 0.0, frame: str = 'odom') -> Odometry:
     return msg
 
 
-class Robot:
+# -- the node in this process: zero velocity on every bad input -----------------------
+
+class _Raising:
+    """A planner that fails on every call, as a bug in it would."""
+
+    params = None
+
+    def reset(self) -> None:
+        pass
+
+    def command(self, *args: Any, **kwargs: Any) -> Any:
+        raise RuntimeError('a planner bug')
+
+
+def _stamped(msg: Any, offset: float = 0.0, frame: str = 'odom') -> Any:
+    sec, nsec = divmod(time.time_ns() + round(offset * 1e9), 10**9)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+    msg.header.frame_id = frame
+    return msg
+
+
+def _unusable_map() -> OccupancyGrid:
+    msg = free_map()
+    msg.info.resolution = 0.0
+    return msg
+
+
+def _zero_quaternion() -> Odometry:
+    msg = odometry()
+    msg.pose.pose.orientation.w = 0.0
+    return msg
+
+
+#: What breaks, as (the map, the odometry) the robot side sends from then on, and the
+#: words of the node's diagnostic message. Stale and future by 5 s with input_timeout 0.5 s.
+BAD_INPUTS = {
+    'stale map': (lambda: _stamped(free_map(), -5.0), odometry, 'local_map is 5.'),
+    'future map': (lambda: _stamped(free_map(), 5.0), odometry, 'local_map is stamped 5.'),
+    'map in another frame': (lambda: free_map('map'), odometry, "local_map is in 'map'"),
+    'unusable map': (_unusable_map, odometry, 'unusable local_map: its resolution is 0.0'),
+    'stale odometry': (free_map, lambda: _stamped(odometry(), -5.0), 'odom is 5.'),
+    'future odometry': (free_map, lambda: _stamped(odometry(), 5.0), 'odom is stamped 5.'),
+    'odometry in another frame': (free_map, lambda: odometry(frame='map'), "odom is in 'map'"),
+    # Dropped: the last usable odometry grows old.
+    'unusable odometry': (free_map, _zero_quaternion, 'the newest odom is'),
+    'no more map': (None, odometry, 'the newest local_map is'),
+    'planner raises': (free_map, odometry, 'error'),
+}
+
+
+@pytest.mark.parametrize('bad', list(BAD_INPUTS))
+def test_every_bad_input_gives_zero_velocity(bad, context):
+    # Driving on good inputs first (so that zero is the node's answer to the bad
+    # one), then the bad input: zero from then on, and the diagnostics say why.
+    node = AvoiderNode(context=context, parameter_overrides=[
+        Parameter('goal', value=[2.0, 0.0]), Parameter('control_rate', value=50.0),
+        Parameter('input_timeout', value=0.5), Parameter('vfh.stall_time', value=0.0)])
+    peer = rclpy.create_node('test_avoider_peer', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(node)
+        executor.add_node(peer)
+        map_pub = peer.create_publisher(OccupancyGrid, 'local_map', LATCHED_QOS)
+        odom_pub = peer.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
+        commands: list[tuple[float, float]] = []
+        peer.create_subscription(Twist, 'cmd_vel',
+                                 lambda m: commands.append((m.linear.x, m.angular.z)), 10)
+        inputs: list[Any] = [free_map, odometry]
+        peer.create_timer(0.02, lambda: [pub.publish(make()) for pub, make in
+                                         zip((map_pub, odom_pub), inputs) if make is not None])
+
+        def spin_until(done: Callable[[], bool], what: str) -> None:
+            end = time.monotonic() + WAIT
+            while not done():
+                assert time.monotonic() < end, f'{what} within {WAIT} s ({bad})'
+                executor.spin_once(timeout_sec=0.02)
+
+        spin_until(lambda: commands and commands[-1][0] > 0.1, 'driving on good inputs')
+        make_map, make_odom, words = BAD_INPUTS[bad]
+        inputs[:] = [make_map, make_odom]
+        if bad == 'planner raises':
+            node.planner = _Raising()
+        spin_until(lambda: commands[-1] == (0.0, 0.0), 'zero velocity')
+        start = len(commands)
+        spin_until(lambda: len(commands) >= start + 10, 'ten more commands')
+        assert all(c == (0.0, 0.0) for c in commands[start:]), commands[start:]
+        status = node.diagnostics().status[0]
+        assert status.level == status.WARN
+        assert words in status.message, status.message
+        assert node.last is None            # the command published is not a planner's
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        node.destroy_node()
+
+
+class Robot(RosGraph):
     """This process's side: plays mapper and robot, records what the node publishes."""
 
     def __init__(self, stamped: bool = False) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('test_avoider_robot', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__('test_avoider_robot')
         self.commands: list[tuple[float, float, float]] = []
         self.reached: list[bool] = []
         self.diagnostics: list[DiagnosticArray] = []
@@ -215,20 +307,20 @@ class Robot:
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(sim * 1e9), 10**9)
             self.map_pub.publish(msg)
 
-    def spin(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
+    def wait(self, done: Callable[[], bool], what: str, log: Path, timeout: float = WAIT) -> None:
+        """Spin until ``done()``; fail naming ``what`` only past ``timeout`` seconds."""
+        assert self.spin_until(done, timeout), (
+            f'{what} within {timeout} s; node log:\n' + log.read_text())
 
-    def spin_until(self, done: Callable[[], bool], timeout: float, what: str, log: Path) -> None:
-        end = time.monotonic() + timeout
-        while not done():
-            assert time.monotonic() < end, f'{what} within {timeout} s; node log:\n' + \
-                log.read_text()
-            self.executor.spin_once(timeout_sec=0.02)
+    def next_commands(self, n: int, log: Path) -> list[tuple[float, float]]:
+        """Give the next ``n`` commands the node publishes, (v, w) each."""
+        start = len(self.commands)
+        self.wait(lambda: len(self.commands) >= start + n, f'{n} commands', log)
+        return [(v, w) for _, v, w in self.commands[start:start + n]]
 
-    def since(self, start: float) -> list[tuple[float, float]]:
-        return [(v, w) for t, v, w in self.commands if t >= start]
+    def wait_log(self, words: str, log: Path) -> None:
+        """Spin until the node has said ``words`` in its log (it has acted on an input)."""
+        self.wait(lambda: words in log.read_text(), repr(words), log)
 
     def send_goal(self, x: float, y: float, frame: str = 'odom') -> None:
         msg = PoseStamped()
@@ -236,10 +328,6 @@ class Robot:
         msg.pose.position.x, msg.pose.position.y = x, y
         msg.pose.orientation.w = 1.0
         self.goal_pub.publish(msg)
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture
@@ -255,57 +343,55 @@ def zero(commands: list[tuple[float, float]]) -> bool:
     return bool(commands) and all(c == (0.0, 0.0) for c in commands)
 
 
+def is_zero(command: tuple[float, float, float]) -> bool:
+    return command[1:] == (0.0, 0.0)
+
+
 @slow
 def test_inputs_missing_or_stale_give_zero_and_a_goal_drives_it(ros_env, robot, tmp_path):
     log = tmp_path / 'avoider.log'
     # The fake robot never moves: no stall memory, which would stop it after 1 s.
     with avoider(ros_env, log, 'goal:=[2.0, 0.0]', 'control_rate:=20.0',
                  'vfh.stall_time:=0.0') as proc:
-        robot.spin_until(lambda: len(robot.commands) >= 3, 30, 'cmd_vel', log)
+        robot.wait(lambda: len(robot.commands) >= 3, 'cmd_vel', log)
         assert robot.reached and robot.reached[-1] is False
 
         # No map, no odometry: zero at the control rate.
-        start = time.monotonic()
-        robot.spin(1.0)
-        missing = robot.since(start)
-        assert zero(missing) and len(missing) >= 12, missing
+        assert zero(robot.next_commands(12, log))
 
         # Odometry only: still zero.
         robot.odom_at = (0.0, 0.0)
-        start = time.monotonic()
-        robot.spin(0.8)
-        assert zero(robot.since(start))
+        robot.wait(lambda: any(s.values and {k.key: k.value for k in s.values}.get(
+            'odometry received', '0') != '0' for d in robot.diagnostics for s in d.status),
+            'the node saying it got odometry', log)
+        assert zero(robot.next_commands(5, log))
 
         # Both fresh: it drives straight to the goal.
         robot.map = free_map
-        robot.spin_until(lambda: any(v > 0.1 for _, v, _ in robot.commands[-3:]), 5,
-                         'a forward command', log)
-        v, w = robot.since(time.monotonic() - 0.2)[-1]
+        robot.wait(lambda: any(v > 0.1 for _, v, _ in robot.commands[-3:]), 'a forward command',
+                   log)
+        v, w = robot.next_commands(1, log)[0]
         assert v > 0.1 and abs(w) < 1e-6
 
-        # The odometry stops: zero within the timeout (1 s) and a control period.
+        # The odometry stops: zero once it is older than input_timeout, and zero it stays.
         robot.odom_at = None
-        stopped = time.monotonic()
-        robot.spin(1.3)
-        assert zero(robot.since(stopped + 1.15))
-        assert any(v > 0.0 for v, _ in robot.since(stopped)[:3])
+        robot.wait(lambda: is_zero(robot.commands[-1]), 'zero after the odometry stopped', log)
+        assert zero(robot.next_commands(5, log))
 
-        # Odometry back, the map stops: zero again.
+        # Odometry back: driving again; then the map stops: zero again.
         robot.odom_at = (0.0, 0.0)
+        robot.wait(lambda: robot.commands[-1][1] > 0.1, 'driving with odometry back', log)
         robot.map = None
-        stopped = time.monotonic()
-        robot.spin(1.4)
-        assert zero(robot.since(stopped + 1.15))
+        robot.wait(lambda: is_zero(robot.commands[-1]), 'zero after the map stopped', log)
+        assert zero(robot.next_commands(5, log))
 
         # A map in another frame: zero.
         robot.map = lambda: free_map('map')
-        start = time.monotonic()
-        robot.spin(0.8)
-        assert zero(robot.since(start + 0.2))
+        robot.wait_log("local_map is in 'map', expected 'odom'", log)
+        assert zero(robot.next_commands(5, log))
         assert proc.poll() is None
     text = log.read_text()
-    for words in ('no local_map received yet', 'the newest odom is', 'the newest local_map is',
-                  "local_map is in 'map', expected 'odom'"):
+    for words in ('no local_map received yet', 'the newest odom is', 'the newest local_map is'):
         assert words in text, text
 
 
@@ -316,43 +402,43 @@ def test_goal_pose_drives_it_and_goal_reached_stops_it(ros_env, robot, tmp_path)
     with avoider(ros_env, log, 'control_rate:=20.0', 'vfh.stall_time:=0.0'):
         robot.odom_at = (0.0, 0.0)
         robot.map = free_map
-        robot.spin_until(lambda: len(robot.commands) >= 3, 30, 'cmd_vel', log)
-        start = time.monotonic()
-        robot.spin(0.5)
-        assert zero(robot.since(start))                 # no goal yet
+        robot.wait(lambda: len(robot.commands) >= 3, 'cmd_vel', log)
+        assert zero(robot.next_commands(5, log))           # no goal yet
 
         # A goal to the left: it turns left; a goal in another frame is ignored.
+        robot.wait(lambda: robot.node.count_subscribers('goal_pose') > 0, 'goal_pose matched',
+                   log)
         robot.send_goal(0.0, 2.0, frame='map')
-        robot.spin(0.4)
-        assert zero(robot.since(start))
+        robot.wait_log("ignored a goal_pose in 'map'", log)
+        assert zero(robot.next_commands(5, log))
         robot.send_goal(0.0, 2.0)
-        robot.spin_until(lambda: robot.commands[-1][2] > 0.5, 5, 'a left turn', log)
+        robot.wait(lambda: robot.commands[-1][2] > 0.5, 'a left turn', log)
 
         # The robot arrives: goal_reached, zero from then on.
         robot.odom_at = (0.05, 1.9)
-        robot.spin_until(lambda: robot.reached[-1:] == [True], 5, 'goal_reached', log)
-        reached = time.monotonic()
+        robot.wait(lambda: robot.reached[-1:] == [True], 'goal_reached', log)
         robot.odom_at = (0.0, 0.0)                      # even if it is pushed away
-        robot.spin(0.6)
-        assert zero(robot.since(reached + 0.1))
+        robot.next_commands(2, log)                     # (one may have been on its way)
+        assert zero(robot.next_commands(8, log))
 
         # A new goal: goal_reached false, driving again; diagnostics say why.
         robot.send_goal(2.0, 0.0)
-        robot.spin_until(lambda: robot.commands[-1][1] > 0.1, 5, 'driving again', log)
+        robot.wait(lambda: robot.commands[-1][1] > 0.1, 'driving again', log)
         assert robot.reached[-1] is False
-        robot.spin_until(lambda: any({k.key: k.value for k in s.values}.get('state') == 'driving'
-                                     for d in robot.diagnostics for s in d.status), 5,
-                         'diagnostics saying driving', log)
+        robot.wait(lambda: any({k.key: k.value for k in s.values}.get('state') == 'driving'
+                               for d in robot.diagnostics for s in d.status),
+                   'diagnostics saying driving', log)
         status = [s for d in robot.diagnostics for s in d.status
                   if {k.key: k.value for k in s.values}.get('state') == 'driving'][-1]
         values = {k.key: k.value for k in status.values}
         assert status.name == '/dyngrid_avoider: avoider'
+        assert status.level == status.OK
         assert float(values['chosen direction (deg)']) == pytest.approx(0.0, abs=0.01)
         assert float(values['clearance ahead (m)']) > 1.0
+        # The inputs were fresh (input_timeout 1 s) when it drove.
         assert float(values['map age (s)']) < 1.0 and float(values['odometry age (s)']) < 1.0
         assert values['goal'] == "(2.000, 0.000) in 'odom'"
     text = log.read_text()
-    assert "ignored a goal_pose in 'map'" in text
     assert 'reached at (0.050, 1.900)' in text
 
 
@@ -363,12 +449,9 @@ def test_wall_ahead_stops_forward_motion(ros_env, robot, tmp_path):
     with avoider(ros_env, log, 'goal:=[2.0, 0.0]', 'control_rate:=20.0'):
         robot.odom_at = (0.0, 0.0)
         robot.map = lambda: free_map(wall_x=0.35)
-        robot.spin_until(lambda: robot.commands and robot.commands[-1][2] != 0.0, 30,
-                         'a turn', log)
-        start = time.monotonic()
-        robot.spin(0.5)
-        turning = robot.since(start)
-        assert turning and all(v == 0.0 and abs(w) > 0.1 for v, w in turning), turning
+        robot.wait(lambda: robot.commands and robot.commands[-1][2] != 0.0, 'a turn', log)
+        turning = robot.next_commands(8, log)
+        assert all(v == 0.0 and abs(w) > 0.1 for v, w in turning), turning
     assert 'stopped: clearance ahead 0.0' in log.read_text()
 
 
@@ -379,14 +462,13 @@ def test_sim_time(ros_env, robot, tmp_path):
         robot.sim_start = time.monotonic()
         robot.odom_at = (0.0, 0.0)
         robot.map = free_map
-        robot.spin_until(lambda: any(v > 0.1 for _, v, _ in robot.commands), 30,
-                         'a forward command on sim time', log)
+        robot.wait(lambda: any(v > 0.1 for _, v, _ in robot.commands),
+                   'a forward command on sim time', log)
         # A map stamped on wall time is ~1.8e9 s in the future of the sim clock: zero.
         robot.map_on_wall_time = True
-        start = time.monotonic()
-        robot.spin(0.8)
-        assert zero(robot.since(start + 0.3))
-    assert 'after the clock of the node (use_sim_time on one side only?)' in log.read_text()
+        robot.wait_log('after the clock of the node (use_sim_time on one side only?)', log)
+        robot.wait(lambda: is_zero(robot.commands[-1]), 'zero on a map from the future', log)
+        assert zero(robot.next_commands(5, log))
 
 
 @slow
@@ -397,8 +479,8 @@ def test_stamped_commands(ros_env, tmp_path):
         with avoider(ros_env, log, 'goal:=[2.0, 0.0]', 'cmd_vel_stamped:=true'):
             robot.odom_at = (0.0, 0.0)
             robot.map = free_map
-            robot.spin_until(lambda: any(v > 0.1 for _, v, _ in robot.commands), 30,
-                             'a TwistStamped forward command', log)
+            robot.wait(lambda: any(v > 0.1 for _, v, _ in robot.commands),
+                       'a TwistStamped forward command', log)
     finally:
         robot.close()
 

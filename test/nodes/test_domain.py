@@ -64,9 +64,9 @@ TOOLS = [
 ]
 
 
+@pytest.mark.tools
 @pytest.mark.parametrize('argv, name', TOOLS)
 def test_the_tools_that_open_dds_refuse_a_bad_domain(argv, name, ros_env, tmp_path):
-    pytest.importorskip('rosbags')          # the dyngrid tools need it
     value = '300'
     env = dict(ros_env, ROS_DOMAIN_ID=value)
     args = [a.format(value=value) for a in argv]

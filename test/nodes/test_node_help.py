@@ -6,12 +6,9 @@ from pathlib import Path
 import subprocess
 
 from dyngrid_ros.core.config import NODE_PARAMETERS
+from dyngrid_ros.nodes.mapper import main
+from processes import command
 import pytest
-
-pytest.importorskip('rclpy')
-
-from dyngrid_ros.nodes.mapper import main  # noqa: E402, I100
-from processes import command  # noqa: E402
 
 
 def test_help_lists_the_interface_and_every_parameter(capsys):

@@ -26,15 +26,12 @@ import math
 from pathlib import Path
 import time
 
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from test_mapper_node import Listener, mapper_node, wait_node_up
-
-rclpy = pytest.importorskip('rclpy')
-
-from nav_msgs.msg import Odometry  # noqa: E402, I100
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from sensor_msgs.msg import Range  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data
+from ros_graph import Listener, mapper_node, wait_node_up
+from sensor_msgs.msg import Range
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -12,21 +12,16 @@ import json
 from pathlib import Path
 import subprocess
 import sys
-import time
 from typing import Any
 
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry
 from processes import command, stop
 import pytest
-
-rclpy = pytest.importorskip('rclpy')
-
-from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402, I100
-from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,  # noqa: E402
-                       ReliabilityPolicy)
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import Range  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data
+from ros_graph import LATCHED, RosGraph
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Range
 
 pytestmark = [pytest.mark.ros]
 
@@ -78,20 +73,15 @@ def test_ros_arguments_after_ros_args_reach_the_node(ros_env, tmp_path) -> None:
             command('dyngrid') + ['sim', '--scene', 'open', '--clock', '--duration', '30',
                                   '--exit', '--ros-args', '-r', '__ns:=/robot1'],
             env=ros_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    graph = RosGraph('test_sim_namespace')
     try:
-        node = rclpy.create_node('test_sim_namespace', context=context)
-        deadline = time.monotonic() + 30
-        names: dict[str, Any] = {}
-        while '/robot1/odom' not in names:
-            assert proc.poll() is None and time.monotonic() < deadline, (names, log.read_text())
-            time.sleep(0.2)
-            names = dict(node.get_topic_names_and_types())
-        assert '/robot1/sonar_0' in names and '/odom' not in names
+        assert graph.spin_until(lambda: proc.poll() is not None or '/robot1/odom' in dict(
+            graph.node.get_topic_names_and_types())), log.read_text()
+        names = dict(graph.node.get_topic_names_and_types())
+        assert '/robot1/sonar_0' in names and '/odom' not in names, (names, log.read_text())
     finally:
         stop(proc)
-        rclpy.try_shutdown(context=context)
+        graph.close()
     done = subprocess.run(command('dyngrid') + ['sim', '--scene', 'open', '--ros-args', '-r'],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     ours = [line for line in done.stderr.splitlines() if line.startswith('dyngrid_sim:')]
@@ -102,30 +92,23 @@ def test_ros_arguments_after_ros_args_reach_the_node(ros_env, tmp_path) -> None:
 def test_publishes_the_robot_and_follows_cmd_vel(ros_env, tmp_path) -> None:
     log = tmp_path / 'sim.log'
     got: dict[str, list[Any]] = {'clock': [], 'odom': [], 'sonar': [], 'truth': [], 'goal': []}
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    graph = RosGraph('test_sim_listener')
+    node = graph.node
     proc = sim_process(ros_env, log, '--scene', 'open', '--clock', '--duration', '8', '--exit')
     try:
-        node = rclpy.create_node('test_sim_listener', context=context)
         node.create_subscription(Clock, '/clock', got['clock'].append, 10)
         node.create_subscription(Odometry, 'odom', got['odom'].append, qos_profile_sensor_data)
         node.create_subscription(Range, 'sonar_3', got['sonar'].append, qos_profile_sensor_data)
-        node.create_subscription(OccupancyGrid, 'ground_truth', got['truth'].append, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(OccupancyGrid, 'ground_truth', got['truth'].append, LATCHED)
         node.create_subscription(PoseStamped, 'goal_pose', got['goal'].append, 10)
         cmd = node.create_publisher(Twist, 'cmd_vel', 10)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 40
         forward = Twist()
         forward.linear.x = 0.3
-        while proc.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-            cmd.publish(forward)
+        node.create_timer(0.02, lambda: cmd.publish(forward))
+        assert graph.spin_until(lambda: proc.poll() is not None, 120), log.read_text()
     finally:
         stop(proc)
-        rclpy.try_shutdown(context=context)
+        graph.close()
     assert got['clock'] and got['odom'] and got['sonar'] and got['truth'], log.read_text()
     assert got['goal'] and got['goal'][0].pose.position.x == pytest.approx(7.0)
     assert got['sonar'][0].radiation_type == Range.ULTRASOUND
@@ -149,14 +132,21 @@ def test_mapper_avoider_and_sim_reach_the_goal_of_the_static_scene(ros_env, tmp_
                 command(name) + ['--ros-args', '-p', 'use_sim_time:=true'], env=ros_env,
                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True))
     sim = None
+    graph = RosGraph('test_sim_watch')
     try:
-        time.sleep(3.0)                     # both nodes up before the clock starts
+        # Both nodes up, and on /clock, before the clock starts.
+        assert graph.spin_until(lambda: any(p.poll() is not None for p in nodes) or (
+            graph.node.count_subscribers('/clock') >= 2
+            and graph.node.count_publishers('/cmd_vel') >= 1
+            and graph.node.count_publishers('/local_map') >= 1), 60), [
+                p.read_text() for p in logs.values()]
         sim = sim_process(ros_env, logs['sim'], '--scene', 'open', '--clock', '--exit')
         sim.wait(timeout=150)
     finally:
         for proc in [sim, *nodes]:
             if proc is not None:
                 stop(proc)
+        graph.close()
     said = events(logs['sim'])
     end = said[-1]
     report = '\n'.join(f'--- {n}\n{p.read_text()[-3000:]}' for n, p in logs.items())

@@ -5,8 +5,6 @@ from __future__ import annotations
 from dyngrid_ros.tools.cli import main
 import pytest
 
-pytest.importorskip('rosbags')          # the dyngrid tools need it
-
 
 @pytest.mark.parametrize('argv, words', [
     (['--duration', '-1'], ['argument --duration', '-1']),
