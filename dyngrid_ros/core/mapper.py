@@ -294,9 +294,18 @@ class Mapper:
         elif outcome is not None:
             self.counts[outcome] += 1
             if outcome == 'odom_out_of_order' and self._went_back(stamp):
+                # The first pose of the fresh odometry, counted once (as out of order).
                 self._start_afresh(stamp)
-                return self.add_odometry(stamp, x, y, yaw)
+                self.odometry.add(stamp, x, y, yaw)
+                self._follow(stamp, x, y)
+                return None
             return outcome
+        self.counts['odom'] += 1
+        self._follow(stamp, x, y)
+        return None
+
+    def _follow(self, stamp: float, x: float, y: float) -> None:
+        # The window follows an accepted pose.
         self._back_in_time.clear()
         if not self._placed:
             self._place(x, y, stamp)
@@ -306,9 +315,7 @@ class Mapper:
             # it even where a reading extrapolated past its stamp.
             self.sonar.set_window(*self.grid.window)
         self._centre_stamp = max(self._centre_stamp, stamp)
-        self.counts['odom'] += 1
         self._seen(stamp)
-        return None
 
     def _place(self, x: float, y: float, stamp: float) -> None:
         # A fresh grid centred on (x, y), following the poses from `stamp` on.

@@ -260,6 +260,8 @@ def test_time_going_back_starts_afresh():
     assert 'went back in time' in warnings[-1]
     assert mapper.pose.x == 0.25 and (mapper.occupancy().data == -1).all()
     assert mapper.counts['odom_out_of_order'] == 1 + TIME_JUMP_CONFIRM
+    # Every message counted once: the one that confirmed the jump is not also an 'odom'.
+    assert mapper.counts['odom'] == 2
     assert mapper.add_range(10.0 + TIME_JUMP_CONFIRM - 1, 0, 2.0, **LIMITS) == 'echo'
     assert mapper.add_range(11.0 + TIME_JUMP_CONFIRM, 0, 2.0, **LIMITS) == 'too_new'
 
