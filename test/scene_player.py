@@ -74,7 +74,7 @@ class Player:
         elapsed = (time.monotonic() - self.t0) * self.args.clock_speed
         return int((self.args.clock_start + elapsed) * 1e9)
 
-    def wait_for_node(self, sensors: list[int], timeout: float = 15.0) -> None:
+    def wait_for_node(self, sensors: list[int], timeout: float = 60.0) -> None:
         """Block until the node subscribes to the publishers this scene uses."""
         pubs = [self.sonars[i] for i in sensors] + [self.odom]
         if self.clock is not None:

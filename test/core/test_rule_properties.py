@@ -6,7 +6,8 @@ from dyngrid_ros.core.rules import CELL_RULES, make_rule
 from hypothesis import given, strategies as st
 import numpy as np
 import pytest
-from rule_cases import apply_events, LIGHT, N_CELLS, ONE, PROPERTY, random_series, VARIANTS
+from rule_cases import apply_events, LIGHT, N_CELLS, OBS, ONE, PROPERTY, random_series, VARIANTS
+from rule_reference import reference
 
 
 @pytest.mark.parametrize('rule', list(CELL_RULES))
@@ -143,3 +144,52 @@ def test_a_cell_not_known_is_in_the_initial_state(rule, data):
     for cells in _history(rule, data):
         for array, initial in cells.state_arrays():
             assert np.all(array[..., ~cells.known] == initial)
+
+
+REFERENCE_RULES = ['probabilistic', 'evidence', 'fuzzy', 'histogramic', 'differential',
+                   'majority']
+
+
+def _gradual(rule: str) -> bool:
+    # SPEC §3 scales the update by |o| for these; majority takes the sign alone, and
+    # histogramic's table has no gradual reading.
+    return rule not in ('histogramic',)
+
+
+@pytest.mark.parametrize('rule', REFERENCE_RULES)
+@PROPERTY
+@given(data=st.data())
+def test_every_cell_follows_the_specs_equations(rule, data):
+    # One cell of the rule against the table of SPEC §3 written out in plain Python
+    # (test/rule_reference.py, none of the package's code), reading by reading.
+    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
+    obs = OBS if _gradual(rule) else st.sampled_from([-1.0, 1.0])
+    series = data.draw(st.lists(st.one_of(obs, st.none()), min_size=1, max_size=60),
+                       label='series')
+    _same_as_the_reference(rule, values, series)
+
+
+@pytest.mark.parametrize('rule', REFERENCE_RULES)
+def test_every_cell_follows_the_specs_equations_seeded(rule):
+    # The same on seeded series (what the stock profile, without Hypothesis, runs).
+    rng = np.random.default_rng(5)
+    for values in VARIANTS[rule]:
+        for _ in range(20):
+            series = [None if rng.random() < 0.15 else
+                      (float(rng.choice([-1.0, 1.0])) if rng.random() < 0.5 or not _gradual(rule)
+                       else float(rng.uniform(0.01, 1.0) * rng.choice([-1.0, 1.0])))
+                      for _ in range(int(rng.integers(1, 80)))]
+            _same_as_the_reference(rule, values, series)
+
+
+def _same_as_the_reference(rule, values, series) -> None:
+    cell = make_rule(rule, 1, values)
+    ref = reference(rule, values)
+    for k, o in enumerate(series):
+        if o is None:
+            cell.forget()
+            ref.forget()
+        else:
+            cell.update(ONE, o)
+            ref.update(o)
+        assert cell.belief()[0] == pytest.approx(ref.belief(), abs=1e-9), (k, series[:k + 1])

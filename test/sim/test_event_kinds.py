@@ -6,7 +6,6 @@ import json
 import math
 
 from dyngrid_ros.sim.event_kinds import EventKinds, OTHER
-from dyngrid_ros.sim.scenes import build_scene
 import numpy as np
 import pytest
 
@@ -73,6 +72,11 @@ def test_other_bags_have_no_kinds(custom):
     assert EventKinds.from_bag_info({'custom_data': custom, 'start_ns': 0}) is None
 
 
-def test_same_scene_as_built():
-    kinds = EventKinds.from_bag_info(_info('corridor', 60.0))
-    assert kinds.scene.events['crossings'] == build_scene('corridor', 60.0).events['crossings']
+def test_the_scene_is_rebuilt_for_the_bags_own_duration_and_drift():
+    # The person crosses twice in 60 s, four times in 180 s (a crossing every ~30-50 s).
+    short = EventKinds.from_bag_info(_info('corridor', 60.0))
+    long = EventKinds.from_bag_info(_info('corridor', 180.0, drift=True))
+    assert len(short.scene.events['crossings']) == 2
+    assert all(0.0 < t < 60.0 for t in short.scene.events['crossings'])
+    assert len(long.scene.events['crossings']) == 4
+    assert (short.drift, long.drift) == (False, True)
