@@ -92,3 +92,39 @@ def test_dynamic_rules_are_order_sensitive(rule):
         assert abs(forward - backward) > 0.5
         # The last readings win: sequence A ends empty, its reverse B occupied.
         assert forward < backward
+
+
+#: The paper's TSO/TSH comparison, row by row: (rule, series, latencies), each worked
+#: by hand from SPEC §3's equations with the paper's parameters, theta 0.95.
+PAPERS_ROWS = [
+    # Figure 2: the obstacle in 15 readings; a symmetric model (0.7/0.3) takes exactly
+    # as long for the hole after the same evidence; more evidence, more inertia, up to
+    # the clamp: L = n logit(0.7) = 0.8473 n, at most logit(1 - 1e-7) = 16.12; belief
+    # 0.95 is L = logit(0.975) = 3.664: (8.47 + 3.66) / 0.847 = 14.3, (16.12 + 3.66) /
+    # 0.847 = 23.3.
+    ('probabilistic', '-10 +40', [5, 15]),
+    ('probabilistic', '+10 -40', [5, 15]),
+    ('probabilistic', '+40 -60', [5, 24]),
+    # Like Bayes after the first readings (14 against 15), and the same inertia.
+    ('evidence', '-10 +40', [3, 14]),
+    ('evidence', '+40 -60', [3, 17]),
+    # Algebraic sum blocks: after ten readings mu_O = 1 - 0.3^10, and mu_E grows to it,
+    # so mu_O - mu_E never gets below 0.
+    ('fuzzy', '+10 -40', [3, None]),
+    # CV from 0 by 3 to 15: belief 2 CV / 15 - 1 >= 0.95 at CV = 15, after 5 readings; back
+    # by 1: at CV = 0, after 15. Three times as long for the hole, at every change.
+    ('histogramic', '+20 -20 +20 -20', [5, 15, 5, 15]),
+    # e += o sat seq speed: 0.133, 0.364, then 1 - 0.636 * 0.6^(n-2): 7 readings to 0.95;
+    # the hole after 9 whatever the run before (no inertia: e saturates).
+    ('differential', '+10 -40', [7, 9]),
+    ('differential', '+100 -40', [7, 9]),
+    # N = 10, thresholds 2 and 8: S = n >= 2 + 0.95 * 6 = 7.7 from an empty memory; from a
+    # full one S = 10 - 2n <= -7.7 after 9, every time (figure 5).
+    ('majority', '+10 -40', [8, 9]),
+    ('majority', '+20 -20 +20 -20', [8, 9, 9, 9]),
+]
+
+
+@pytest.mark.parametrize('rule,series,expected', PAPERS_ROWS)
+def test_the_papers_tso_tsh_comparison(rule, series, expected):
+    assert [c.latency for c in analyse(rule, series).changes] == expected

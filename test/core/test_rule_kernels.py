@@ -11,6 +11,7 @@ import sys
 from compiled import ahead_of_time, plain
 from dyngrid_ros.core import kernels
 from dyngrid_ros.core.kernels import cache_dir
+from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import CELL_RULES, make_rule, Rule, rule_class, warm_up
 from hypothesis import given, strategies as st
 from numba.core.registry import CPUDispatcher as Dispatcher
@@ -172,5 +173,14 @@ def test_cache_dir_is_in_the_users_cache_without_numba_cache_dir(monkeypatch, tm
 
 
 @pytest.mark.parametrize('rule', list(CELL_RULES))
-def test_warm_up_runs_the_kernels_a_reading_runs(rule):
-    assert warm_up(rule) > 0
+def test_warm_up_takes_the_rules_parameters_and_refuses_bad_ones(rule):
+    # What the node warms up is the rule it runs, with its parameters: a bad value is
+    # the same one-line refusal as the rule's, before the first reading.
+    assert warm_up(rule, rule_class(rule).Params()) >= 0.0
+    with pytest.raises(ParamError, match='no_such_parameter'):
+        warm_up(rule, {'no_such_parameter': 1})
+
+
+def test_warm_up_refuses_an_unknown_rule():
+    with pytest.raises(ParamError, match='bogus'):
+        warm_up('bogus')

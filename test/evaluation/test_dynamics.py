@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dyngrid_ros.core.params import ParamError
-from dyngrid_ros.core.rules import CELL_RULES, make_rule
+from dyngrid_ros.core.rules import CELL_RULES
 from dyngrid_ros.evaluation.dynamics import (analyse, Change, find_changes, parse_series,
                                              robustness, robustness_table, run_series, series_text,
                                              SeriesError, THETA, ticks, Token)
@@ -114,16 +114,14 @@ def test_lengths_must_match():
 
 # -- running rules ----------------------------------------------------------------
 
-def test_run_series_matches_a_one_cell_rule_tick_by_tick():
-    rule = make_rule('differential', 1)
-    expected = []
-    for step in ticks('+4 f3 -2').tolist():
-        if step:
-            rule.update(np.array([0]), float(step))
-        else:
-            rule.forget()
-        expected.append(rule.belief()[0])
-    assert run_series('differential', '+4 f3 -2').tolist() == expected
+def test_run_series_gives_the_belief_after_every_tick():
+    # Differential by hand (speed 0.4, seq_length 3, forgetting 0.98): e += o sat seq
+    # speed, seq = 1/3, 2/3, then 1 within a run; forgetting steps multiply e.
+    expected = [0.4 / 3, 0.36444, 0.61867, 0.77120,             # +4
+                0.75578, 0.74066, 0.72585,                      # f3: e * 0.98
+                0.72585 - 1.72585 * 0.4 / 3,                    # -1: sat = |-1 - e|
+                0.09687]
+    assert run_series('differential', '+4 f3 -2') == pytest.approx(expected, abs=1e-4)
 
 
 def test_analyse_with_forgetting_in_a_real_rule():

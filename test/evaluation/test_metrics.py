@@ -210,10 +210,12 @@ def test_every_rule_maps_every_scene_better_than_chance(scene, rule, tmp_path_fa
     # clearly beat chance.
     assert m.occupied_precision >= 2 * m.occupied_fraction
     # Lost echoes at grazing incidence come back as max range and clear whole cones through
-    # the walls, so most truly occupied cells are shown free (measured 0.39-0.98): we only
-    # require that the map shows some of them occupied and not all of them free.
-    assert m.occupied_recall > 0
-    assert m.false_free_rate < 1.0
+    # the walls, so many truly occupied cells are shown free. These bags are the same on
+    # every run (seeded): measured, recall 0.07-0.56 and false-free rate 0.08-0.68 over
+    # every rule and scene; a map that never marks an obstacle, or clears every one,
+    # is outside both bounds.
+    assert m.occupied_recall >= 0.05
+    assert m.false_free_rate <= 0.8
 
 
 @pytest.mark.parametrize('rule', ['differential', 'majority'])

@@ -18,14 +18,13 @@ import sys
 import time
 
 from dyngrid_ros.core.config import NODE_PARAMETERS
-from dyngrid_ros.core.rules import make_rule
 import numpy as np
 from processes import stop
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters, ListParameters
 from ros_graph import (FREE_VALUE, Grid, HOLE_VALUE, Listener, MAPPER, mapper_node, NODE,
-                       OCCUPIED_VALUE, run_scene, sonar_point, THETA, wait_node_up)
+                       OCCUPIED_VALUE, run_scene, sonar_point, wait_node_up)
 from std_srvs.srv import Trigger
 
 pytestmark = [pytest.mark.ros]
@@ -34,17 +33,10 @@ slow = pytest.mark.slow
 
 # -- expectations ----------------------------------------------------------------
 
-def predicted_tsh(rule: str, present: int, theta: float = THETA) -> int | None:
-    """Count the emptiness readings ``rule`` needs to show a hole after ``present`` echoes."""
-    cell = np.array([0])
-    model = make_rule(rule, 1)
-    for _ in range(present):
-        model.update(cell, 1.0)
-    for k in range(1, 200):
-        model.update(cell, -1.0)
-        if model.belief()[0] <= -theta:
-            return k
-    return None
+#: The emptiness readings a cell needs to show a hole after ten echoes (TSH, SPEC §4),
+#: worked by hand: differential's e reaches 0.989 and falls below -0.95 after 9;
+#: histogramic's CV is at 15 and falls by 1 a reading to 0 (belief -1) after 15.
+TSH_AFTER_TEN = {'differential': 9, 'histogramic': 15}
 
 
 # -- tests -------------------------------------------------------------------
@@ -54,8 +46,7 @@ def predicted_tsh(rule: str, present: int, theta: float = THETA) -> int | None:
                                   'histogramic'])
 def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
     r, present = 1.0, 10
-    tsh = predicted_tsh(rule, present)
-    assert tsh is not None
+    tsh = TSH_AFTER_TEN[rule]
     absent = tsh + 4
     with mapper_node(ros_env, tmp_path / 'node.log', f'rule:={rule}', 'publish_rate:=20.0') \
             as node:
