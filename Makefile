@@ -45,16 +45,24 @@ install_package = $(1)/pip install --quiet --no-build-isolation --no-deps -e . &
 	$(1)/python -m dyngrid_ros.core.kernels
 
 $(STAMP): requirements.txt requirements-ros.txt setup.py pyproject.toml package.xml
+	@echo '== make setup: a venv in $(VENV) with everything pinned (a minute or two)'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+	@echo '== installing ROS 2 Jazzy'"'"'s Python packages (requirements-ros.txt) and the pinned' \
+		'dependencies (requirements.txt: numpy, numba, rosbags, mcap, matplotlib, tqdm,' \
+		'pytest, flake8, colcon)'
 	$(BIN)/pip install --quiet -r requirements-ros.txt -r requirements.txt
+	@echo '== installing dyngrid_ros editable and compiling its kernels ahead of time (about 30 s)'
 	$(call install_package,$(BIN))
 	touch $(STAMP)
+	@echo '== done: $(BIN)/dyngrid, $(BIN)/mapper and $(BIN)/avoider are ready'
 
 # pip check: the ROS wheels and setup.py's install_requires accept these versions.
 # Its kernels compiled with numba 0.58's pycc against numpy 1.26 (_kernels_np1, beside the
 # main profile's _kernels_np2 in the same source tree).
 $(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py pyproject.toml package.xml
+	@echo '== the stock profile: a venv in $(STOCK_VENV) with Ubuntu 24.04'"'"'s versions' \
+		'(requirements-stock.txt), no tools'"'"' dependencies'
 	rm -rf $(STOCK_VENV)
 	$(PYTHON) -m venv $(STOCK_VENV)
 	$(STOCK_BIN)/pip install --quiet --no-compile -r requirements-ros.txt -r requirements-stock.txt

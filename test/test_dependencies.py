@@ -100,7 +100,7 @@ def test_a_node_imports_only_its_declared_dependencies(module):
                          f"does not declare (the tools' dependencies belong to the tools)")
 
 
-TOOLS_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'matplotlib'}
+TOOLS_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'matplotlib', 'tqdm'}
 
 
 @pytest.mark.parametrize('module, kept_off', [

@@ -31,6 +31,7 @@ import struct
 from typing import Any, Callable, Iterator, Mapping, Sequence
 import uuid
 
+from dyngrid_ros.core.ring import ring_order_key, ring_sorted
 from dyngrid_ros.data_io.bagbase import (BagError, normalize_topic, normalize_type, OCCUPANCY_GRID,
                                          ODOMETRY, RANGE)
 import numpy as np
@@ -197,7 +198,7 @@ def _select(reader: AnyReader, path: Path, topics: Mapping[str, str] | None,
             connections = available.get(topic)
             if not connections:
                 if required:
-                    have = ', '.join(sorted(available)) or 'none'
+                    have = ', '.join(ring_sorted(available)) or 'none'
                     raise BagError(f'bag {path} has no topic {topic} (topics: {have})')
                 continue
             for connection in connections:
@@ -392,7 +393,8 @@ class Bag:
         try:
             count = reader.message_count
             topics = {name: {'type': info.msgtype, 'count': info.msgcount}
-                      for name, info in sorted(reader.topics.items())}
+                      for name, info in sorted(reader.topics.items(),
+                                                      key=lambda t: ring_order_key(t[0]))}
             start = reader.start_time if count else 0
             # AnyReader's end time is one past the last message.
             end = max(start, reader.end_time - 1) if count else 0

@@ -54,6 +54,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.mapper import APPLIED, Mapper
 from dyngrid_ros.core.odometry import yaw_from_quaternion
+from dyngrid_ros.core.ring import ring_sorted
 from dyngrid_ros.data_io.bagio import bag_info, BagError, FIELDS, normalize_type, read_messages
 from dyngrid_ros.data_io.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format
 from dyngrid_ros.data_io.rosaria_log import expand_clouds
@@ -324,7 +325,7 @@ class TopicPlan:
             elif want is not None and kind != want and not (self.cloud and topic in self.sonars):
                 raise ReplayError(f'topic {topic} has type {kind}, expected {want}')
         # Which topics it has, so that a bag of another robot's names says them.
-        has = f'its topics: {", ".join(sorted(topic_types)) or "none"}'
+        has = f'its topics: {", ".join(ring_sorted(topic_types)) or "none"}'
         if self.cloud:
             if self.cloud not in topic_types or counts.get(self.cloud, 1) == 0:
                 raise ReplayError(f'no sonar messages: topic {self.cloud} is not in the bag '

@@ -76,7 +76,7 @@ from typing import Any, Mapping, NamedTuple, Sequence
 
 from dyngrid_ros.core.params import ParamError, ParamSpec
 from dyngrid_ros.core.ring import (PIONEER_16, PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE,
-                                   SensorPose)
+                                   ring_sorted, SensorPose)
 from dyngrid_ros.data_io.bagbase import BagError, normalize_topic, normalize_type
 import numpy as np
 
@@ -449,7 +449,7 @@ class CloudConverter:
 @dataclass(frozen=True)
 class CloudOptions:
     """
-    How the tools read the sonar of a bag (``--sonar-format``, ``--sonar-topic``, ...).
+    How the tools read the sonar of a bag (``--sonar-format``, ``--cloud-topic``, ...).
 
     :ivar sonar_format: ``auto``, ``range`` or ``pointcloud``.
     :ivar cloud_topic: The RosAria cloud topic.
@@ -567,8 +567,8 @@ def detect_sonar_format(topic_types: Mapping[str, str], *, cloud_topic: str,
     if cloud_type is not None:
         raise CloudError(f'sonar topic {cloud} has type {cloud_type}, expected '
                          f'{" or ".join(CLOUD_TYPES)}')
-    clouds = sorted(t for t, v in types.items() if v in CLOUD_TYPES)
-    hint = f' (clouds in the bag: {", ".join(clouds)}; use --sonar-topic)' if clouds else ''
+    clouds = ring_sorted(t for t, v in types.items() if v in CLOUD_TYPES)
+    hint = f' (clouds in the bag: {", ".join(clouds)}; use --cloud-topic)' if clouds else ''
     first = normalize_topic(range_topics[0]) if range_topics else '/sonar_0'
     what = (f'no sonar topic {cloud}' if requested == 'pointcloud'
             else f'no sonar: neither Range topics ({first} ...) nor a cloud on {cloud}')

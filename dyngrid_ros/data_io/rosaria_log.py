@@ -16,6 +16,7 @@ from contextlib import contextmanager
 import os
 from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Sequence
 
+from dyngrid_ros.core.ring import ring_sorted
 from dyngrid_ros.data_io.bagio import (bag_info, BagError, normalize_topic, normalize_type,
                                        ODOMETRY, RANGE, range_msg, read_messages)
 from dyngrid_ros.data_io.rosaria import (CloudConverter, CloudError, DEFAULT_CLOUD_TOPIC,
@@ -126,7 +127,7 @@ def read_sonar_log(path: str | os.PathLike[str], *, range_topics: Sequence[str],
                               requested=sonar_format)
     odom = normalize_topic(odom_topic)
     if odom not in types:
-        have = ', '.join(sorted(types)) or 'none'
+        have = ', '.join(ring_sorted(types)) or 'none'
         raise BagError(f'bag {path} has no odometry topic {odom} (topics: {have}; use '
                        f'--odom-topic)')
     extra = dict(optional or {})

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Callable
+from typing import Any, Callable, Sequence
 
-__all__ = ['positive_up_to', 'seed']
+from dyngrid_ros.core.params import close_name, ParamError
+from dyngrid_ros.core.ring import ring_order_problem
+
+__all__ = ['add_any_order_argument', 'check_ring_order', 'positive_up_to', 'rule_names', 'seed']
 
 
 def seed(text: str) -> int:
@@ -39,3 +42,44 @@ def positive_up_to(high: float, unit: str = '') -> Callable[[str], float]:
         return value
 
     return parse
+
+
+def rule_names(values: Sequence[str], known: Sequence[str], option: str = '--rules') -> list[str]:
+    """
+    Read a list of rule names given either way: ``a,b``, ``a b`` or both; ``all`` for ``known``.
+
+    :raises ParamError: naming the unknown names and the known ones.
+    """
+    names = [n.strip() for v in values for n in v.split(',') if n.strip()]
+    if names == ['all']:
+        return list(known)
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        given = ' '.join(values)
+        close = close_name(unknown[0], list(known)) if unknown else None
+        guess = f' (did you mean {close}?)' if close else ''
+        raise ParamError(f'{option} {given!r} is not allowed{guess}: expected all or rule '
+                         f'names separated by commas or spaces, of {", ".join(known)}')
+    return names
+
+
+def add_any_order_argument(parser: Any) -> None:
+    """Add ``--any-order``: take ``--sonar-topics`` in the order given, even out of ring order."""
+    parser.add_argument('--any-order', action='store_true',
+                        help='take --sonar-topics in the order given even when their indices '
+                             'are out of ring order (sonar_0, sonar_10, sonar_2, ...; refused '
+                             'without it: the i-th topic is the i-th transducer)')
+
+
+def check_ring_order(topics: Sequence[str] | None, any_order: bool,
+                     option: str = '--sonar-topics') -> None:
+    """
+    Refuse a list of sonar topics whose indices are out of ring order, unless ``any_order``.
+
+    :raises ParamError: naming the first topic out of place and the order expected.
+    """
+    if not topics or any_order:
+        return
+    problem = ring_order_problem(list(topics))
+    if problem is not None:
+        raise ParamError(f'{option}: {problem} (--any-order takes them as given)')

@@ -47,8 +47,9 @@ from typing import Any, Callable
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.mapper import Mapper
 from dyngrid_ros.core.ring import PIONEER_FOV, PIONEER_MAX_RANGE, PIONEER_MIN_RANGE
-from dyngrid_ros.core.rules import CELL_RULES, make_rule
+from dyngrid_ros.core.rules import CELL_RULES, make_rule, RULES
 from dyngrid_ros.evaluation.dynamics import cell_rule_class
+from dyngrid_ros.tools import argtypes
 import numpy as np
 
 __all__ = ['bench_rule', 'missed_targets', 'register', 'run', 'TARGETS']
@@ -75,7 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object keyed by rule name')
     parser.add_argument('--rules', nargs='+', metavar='RULE', default=None,
-                        help=f'rules to measure (default: all of {", ".join(CELL_RULES)}; '
+                        help='rules to measure, separated by spaces or commas (default: all '
+                        f'of {", ".join(CELL_RULES)}; '
                         'nav2: see dyngrid process --bench)')
     parser.add_argument('--readings', type=int, default=4000, metavar='N',
                         help='readings per rule and run (default 4000)')
@@ -91,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark; print a table, or JSON with ``--json``."""
     if args.live is not None:
         return _live(args)
-    names = args.rules or list(CELL_RULES)
+    names = argtypes.rule_names(args.rules, list(RULES)) if args.rules else list(CELL_RULES)
     for name in names:
         cell_rule_class(name)                  # ParamError naming the rule
     if args.readings < 100:

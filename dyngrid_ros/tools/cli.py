@@ -21,7 +21,7 @@ from dyngrid_ros.core.params import ParamError
 __all__ = ['TOOLS_DEPENDENCIES', 'build_parser', 'main']
 
 #: What the tools need beyond the node's dependencies (setup.py's extra "tools").
-TOOLS_DEPENDENCIES = ('rosbags', 'matplotlib')
+TOOLS_DEPENDENCIES = ('rosbags', 'matplotlib', 'tqdm')
 
 
 def build_parser() -> argparse.ArgumentParser:

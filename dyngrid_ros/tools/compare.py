@@ -40,6 +40,7 @@ from dyngrid_ros.evaluation.echo import EchoScorer
 from dyngrid_ros.evaluation.path import PathMetrics, PathScorer
 from dyngrid_ros.evaluation.scene import LatencyStats, MetricsConfig, SceneMetrics, SceneScorer
 from dyngrid_ros.sim.event_kinds import EventKinds, KINDS, OTHER
+from dyngrid_ros.tools import argtypes
 from dyngrid_ros.tools.process import (add_config_arguments, build_config, cloud_options,
                                        make_output_directory, sonar_plan)
 
@@ -47,16 +48,9 @@ __all__ = ['compare', 'format_kinds_table', 'format_table', 'parse_rules', 'plot
            'register', 'run']
 
 
-def parse_rules(text: str) -> list[str]:
-    """``all`` or a comma-separated list of rule names, in the paper's order."""
-    if text.strip() == 'all':
-        return list(RULES)
-    names = [n.strip() for n in text.split(',') if n.strip()]
-    unknown = [n for n in names if n not in RULES]
-    if unknown or not names:
-        raise ParamError(f'--rules {text!r} is not allowed: expected all or a comma-separated '
-                         f'list of {", ".join(RULES)}')
-    return names
+def parse_rules(text: str | Sequence[str]) -> list[str]:
+    """``all`` or rule names separated by commas or spaces, in the order given."""
+    return argtypes.rule_names([text] if isinstance(text, str) else list(text), list(RULES))
 
 
 def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
@@ -297,9 +291,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument('bag', help='rosbag2 directory with the sonar topics, odom and '
                                     '/ground_truth (e.g. from dyngrid simulate), or a real '
                                     'log (rosbag2 or ROS 1 bag, e.g. RosAria) without it')
-    parser.add_argument('--rules', default='all', metavar='all|R1,R2',
-                        help=f'the rules to compare (default all: {", ".join(RULES)}; '
-                        "nav2 is nav2 RangeSensorLayer's model, ported, a baseline)")
+    parser.add_argument('--rules', nargs='+', default=['all'], metavar='RULE',
+                        help=f'the rules to compare, separated by spaces or commas (default '
+                        f'all: {", ".join(RULES)}; nav2 is nav2 RangeSensorLayer\'s model, '
+                        'ported, a baseline)')
     add_config_arguments(parser, with_rule=False)
     parser.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
                         help='print JSON instead of the table (or write it to FILE)')
@@ -309,6 +304,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     rules = parse_rules(args.rules)
+    argtypes.check_ring_order(args.sonar_topics, args.any_order)
     if args.plot and Path(args.plot).suffix.lower() != '.png':
         raise ParamError(f'--plot {args.plot} must end in .png')
     try:

@@ -2,7 +2,7 @@
 ``dyngrid convert``: turn a sonar log (ROS 1 bag or rosbag2) into the node's input bag.
 
 Reads the sonar as RosAria publishes it, one ``sensor_msgs/PointCloud`` (or
-``PointCloud2``) per ring cycle on ``--sonar-topic``, or as Range topics,
+``PointCloud2``) per ring cycle on ``--cloud-topic``, or as Range topics,
 and the odometry (``nav_msgs/Odometry`` on ``--odom-topic``), and writes an
 MCAP rosbag2 directory with ``/sonar_0`` ... ``/sonar_15``
 (``sensor_msgs/msg/Range``, one message per transducer with a reading, field
@@ -31,7 +31,8 @@ from dyngrid_ros.data_io.rosaria import (AXIS_TOLERANCE, CloudConverter, DEFAULT
                                          DEFAULT_ODOM_TOPIC, DEFAULT_REPEAT_REFRESH,
                                          DEFAULT_REPEATS, range_topic_names, SONAR_FORMATS)
 from dyngrid_ros.data_io.rosaria_log import read_sonar_log
-from dyngrid_ros.tools.process import add_repeat_arguments
+from dyngrid_ros.tools import argtypes
+from dyngrid_ros.tools.process import add_cloud_topic_argument, add_repeat_arguments
 
 __all__ = ['ODOM_OUT', 'convert', 'register', 'run']
 
@@ -117,17 +118,18 @@ def register(subparsers: Any) -> None:
     parser.add_argument('bag', help='input ROS 1 bag (.bag) or rosbag2 directory')
     parser.add_argument('--out', required=True, metavar='OUTBAG',
                         help='output rosbag2 directory (MCAP) with /sonar_<i> and /odom')
-    parser.add_argument('--sonar-topic', default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
-                        help=f'the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    add_cloud_topic_argument(parser)
     parser.add_argument('--odom-topic', default=DEFAULT_ODOM_TOPIC, metavar='TOPIC',
                         help=f'the odometry topic (default {DEFAULT_ODOM_TOPIC})')
     parser.add_argument('--sonar-format', choices=SONAR_FORMATS, default='auto',
                         help='how the sonar arrives: pointcloud (PointCloud/PointCloud2 on '
-                             '--sonar-topic), range (Range topics, --range-topics) or auto '
+                             '--cloud-topic), range (Range topics, --sonar-topics) or auto '
                              '(Range topics if present, else the cloud; default)')
-    parser.add_argument('--range-topics', nargs='+', metavar='TOPIC',
+    parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
                         help='the input Range topics for --sonar-format range, in ring order '
                              '(default /sonar_0 ... /sonar_15)')
+    parser.add_argument('--range-topics', dest='sonar_topics', nargs='+', help=argparse.SUPPRESS)
+    argtypes.add_any_order_argument(parser)
     parser.add_argument('--fov', type=float, default=PIONEER_FOV, metavar='RAD',
                         help=f'field of view written into the Range messages (default '
                              f'{PIONEER_FOV:.4f} = 30 deg, a Pioneer 3; 0.2618 = 15 deg for a '
@@ -137,11 +139,12 @@ def register(subparsers: Any) -> None:
                              f'(+inf) (default {PIONEER_MAX_RANGE:g})')
     parser.add_argument('--min-range', type=float, default=PIONEER_MIN_RANGE, metavar='M',
                         help=f'min_range of the Range messages (default {PIONEER_MIN_RANGE:g})')
-    parser.add_argument('--tolerance', type=float, default=math.degrees(AXIS_TOLERANCE),
-                        metavar='DEG',
+    parser.add_argument('--axis-tolerance', type=float,
+                        default=math.degrees(AXIS_TOLERANCE), metavar='DEG',
                         help="largest angle between a point and its transducer's axis "
                              f'(default {math.degrees(AXIS_TOLERANCE):g} deg: half the 20 deg '
                              'between neighbouring transducers)')
+    parser.add_argument('--tolerance', dest='axis_tolerance', type=float, help=argparse.SUPPRESS)
     add_repeat_arguments(parser)
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML whose sensor_x/sensor_y/sensor_yaw give '
@@ -155,13 +158,14 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    argtypes.check_ring_order(args.sonar_topics, args.any_order)
     try:
-        summary = convert(args.bag, args.out, sonar_topic=args.sonar_topic,
+        summary = convert(args.bag, args.out, sonar_topic=args.cloud_topic,
                           odom_topic=args.odom_topic, sonar_format=args.sonar_format,
                           ring=_ring(args), field_of_view=args.fov, max_range=args.max_range,
-                          min_range=args.min_range, tolerance=math.radians(args.tolerance),
+                          min_range=args.min_range, tolerance=math.radians(args.axis_tolerance),
                           repeats=args.cloud_repeats, repeat_refresh=args.repeat_refresh,
-                          range_topics=args.range_topics, overwrite=args.overwrite)
+                          range_topics=args.sonar_topics, overwrite=args.overwrite)
     except (BagError, ValueError) as error:
         print(f'dyngrid convert: error: {error}', file=sys.stderr)
         return 1 if isinstance(error, BagError) else 2

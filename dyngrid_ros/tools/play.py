@@ -42,7 +42,7 @@ from dyngrid_ros.data_io.rosaria import (CloudConverter, DEFAULT_CLOUD_TOPIC, DE
                                          range_topic_names)
 from dyngrid_ros.data_io.rosaria_log import read_sonar_log
 from dyngrid_ros.nodes.domain import check_domain_id
-from dyngrid_ros.tools.process import add_repeat_arguments
+from dyngrid_ros.tools.process import add_cloud_topic_argument, add_repeat_arguments
 
 __all__ = ['message_class', 'play', 'register', 'run']
 
@@ -78,12 +78,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--settle', type=float, default=0.3, metavar='S',
                         help='pause after the first clock, before the first message '
                              '(default 0.3)')
-    parser.add_argument('--quiet', action='store_true', help='no summary at the end')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress bar (drawn only on a terminal) and no summary at '
+                             'the end')
     parser.add_argument('--to-range', action='store_true',
                         help='turn a RosAria sonar cloud into /sonar_<i> Range messages and '
                              'publish the odometry on /odom (as dyngrid convert writes them)')
-    parser.add_argument('--sonar-topic', default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
-                        help=f'with --to-range: the cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    add_cloud_topic_argument(parser, when='with --to-range: ')
     parser.add_argument('--odom-topic', default=DEFAULT_ODOM_TOPIC, metavar='TOPIC',
                         help=f'with --to-range: the odometry topic (default '
                              f'{DEFAULT_ODOM_TOPIC})')
@@ -145,7 +146,8 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
          settle: float = 0.3, node: Any = None, to_range: bool = False,
          cloud_topic: str = DEFAULT_CLOUD_TOPIC, odom_topic: str = DEFAULT_ODOM_TOPIC,
          repeats: str = DEFAULT_REPEATS,
-         repeat_refresh: float = DEFAULT_REPEAT_REFRESH) -> dict[str, int]:
+         repeat_refresh: float = DEFAULT_REPEAT_REFRESH,
+         progress: bool = False) -> dict[str, int]:
     """
     Play ``bag`` (see the module docstring); needs rclpy initialised.
 
@@ -153,6 +155,8 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
     :param to_range: Publish a RosAria cloud (``cloud_topic``) as Range topics and
         ``odom_topic`` as ``/odom`` (``topics`` is ignored then), its repeated
         values treated as ``repeats`` says (:mod:`dyngrid_ros.data_io.rosaria`).
+    :param progress: Show the position in the bag as a progress bar on stderr
+        (tqdm; only when stderr is a terminal).
     :returns: Messages published per topic (and ``/clock``). Topics whose
         message types are not installed here are left out (and named on
         stderr), unless named in ``topics``.
@@ -191,10 +195,12 @@ def play(bag: str, *, rate: float = 1.0, clock: bool = False, clock_rate: float 
         source = ((lambda: _converted(bag, cloud_topic, odom_topic, repeats, repeat_refresh))
                   if to_range
                   else (lambda: read_messages(bag, selected, raw=True)))
-        while True:
-            _play_once(source, publishers, clock_pub, rate, period, settle, counts)
-            if not loop:
-                break
+        with _progress_bar(bag, progress) as bar:
+            while True:
+                _play_once(source, publishers, clock_pub, rate, period, settle, counts, bar)
+                if not loop:
+                    break
+                bar.reset()
         return counts
     finally:
         if own:
@@ -247,8 +253,22 @@ def _publish_clock(pub: Any, stamp_ns: int) -> None:
     pub.publish(msg)
 
 
+@contextmanager
+def _progress_bar(bag: str, enabled: bool) -> Iterator[Any]:
+    """Give a tqdm bar of the bag's seconds (one that draws nothing unless ``enabled``)."""
+    from tqdm import tqdm
+    info = bag_info(bag) if enabled else {'duration': 0.0}
+    # disable=None: drawn only when stderr is a terminal, not into a log or a pipe.
+    with tqdm(total=round(info['duration'], 1), unit='s', desc='playing',
+              disable=None if enabled else True, file=sys.stderr, dynamic_ncols=True,
+              bar_format='{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s of bag '
+                         '[{elapsed}<{remaining}]') as bar:
+        yield bar
+
+
 def _play_once(source: Any, publishers: dict[str, Any], clock_pub: Any,
-               rate: float, period: int, settle: float, counts: dict[str, int]) -> None:
+               rate: float, period: int, settle: float, counts: dict[str, int],
+               bar: Any) -> None:
     wall0 = t0 = None
     last_clock = -1
     with source() as messages:
@@ -277,6 +297,9 @@ def _play_once(source: Any, publishers: dict[str, Any], clock_pub: Any,
                 last_clock = log_ns
             publishers[topic].publish(data)
             counts[topic] += 1
+            position = round((log_ns - t0) * 1e-9, 1)
+            if position > bar.n:
+                bar.update(position - bar.n)
 
 
 def _sleep_until(wall: float) -> None:
@@ -297,9 +320,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         counts = play(args.bag, rate=args.rate, clock=args.clock, clock_rate=args.clock_rate,
                       loop=args.loop, topics=args.topics, wait=args.wait, settle=args.settle,
-                      to_range=args.to_range, cloud_topic=args.sonar_topic,
+                      to_range=args.to_range, cloud_topic=args.cloud_topic,
                       odom_topic=args.odom_topic, repeats=args.cloud_repeats,
-                      repeat_refresh=args.repeat_refresh)
+                      repeat_refresh=args.repeat_refresh, progress=not args.quiet)
     except BagError as error:
         print(f'dyngrid play: error: {error}', file=sys.stderr)
         return 1

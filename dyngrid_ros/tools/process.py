@@ -7,7 +7,7 @@ against the ground truth where the bag has it, else the path metrics:
 obstacles shown under the robot, occupied among known cells) and a picture
 (PNG: the final map beside the ground truth; GIF: the whole run). The sonar
 comes as Range topics or, in ROS 1 Pioneer logs, as RosAria's sonar cloud
-(``--sonar-format``, ``--sonar-topic``; detected from the bag by default). Every output
+(``--sonar-format``, ``--cloud-topic``; detected from the bag by default). Every output
 is complete or absent: the bag is written under a temporary name and renamed
 at the end, the metrics and picture are renamed into place only after it; an
 error or Ctrl-C leaves nothing behind.
@@ -64,7 +64,7 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 
 #: What the tools take instead of the node's sonar cloud parameters.
-CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --sonar-topic gives it',
+CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --cloud-topic gives it',
                  'sonar_cloud_type': 'the bag gives it',
                  'sonar_max_range': 'the option --max-range gives it',
                  'sonar_cloud_tolerance': 'the option --axis-tolerance gives it (in degrees)',
@@ -126,7 +126,9 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML file, as for the node')
     parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
-                        help='the sonar topics in sensor order (default sonar_0 ... sonar_15)')
+                        help='the sensor_msgs/Range topics in ring order (default sonar_0 ... '
+                             'sonar_15)')
+    argtypes.add_any_order_argument(parser)
     parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
     parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
                         help='the ground-truth grid topic for metrics (default /ground_truth)')
@@ -137,17 +139,23 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
         'to '
         f'{DEFAULT_ODOM_TOPIC} when the bag lacks --odom-topic.')
     group.add_argument('--sonar-format', choices=SONAR_FORMATS, default='auto',
-                       help='range (the sonar topics), pointcloud (--sonar-topic) or auto '
+                       help='range (the sonar topics), pointcloud (--cloud-topic) or auto '
                             '(the sonar topics if present, else the cloud; default)')
-    group.add_argument('--sonar-topic', '--cloud-topic', dest='cloud_topic',
-                       default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
-                       help=f'the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    add_cloud_topic_argument(group)
     group.add_argument('--max-range', type=float, default=5.0, metavar='M',
                        help='the driver\'s maximum range: a point at it is "no echo" (default 5)')
     group.add_argument('--axis-tolerance', type=float, default=math.degrees(AXIS_TOLERANCE),
                        metavar='DEG', help="largest angle of a point off its transducer's "
                                            'axis (default 10)')
     add_repeat_arguments(group)
+
+
+def add_cloud_topic_argument(parser: Any, *, when: str = '') -> None:
+    """Add ``--cloud-topic`` (the RosAria cloud; ``--sonar-topic``, its old name, still works)."""
+    parser.add_argument('--cloud-topic', dest='cloud_topic', default=DEFAULT_CLOUD_TOPIC,
+                        metavar='TOPIC',
+                        help=f'{when}the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    parser.add_argument('--sonar-topic', dest='cloud_topic', help=argparse.SUPPRESS)
 
 
 def add_repeat_arguments(parser: Any) -> None:

@@ -204,7 +204,7 @@ def test_detect_sonar_format():
                                range_topics=ranges) == 'range'
     assert detect_sonar_format(both, cloud_topic='/RosAria/sonar', range_topics=ranges,
                                requested='pointcloud') == 'pointcloud'
-    with pytest.raises(CloudError, match='use --sonar-topic'):
+    with pytest.raises(CloudError, match='use --cloud-topic'):
         detect_sonar_format(cloud, cloud_topic='/sonar', range_topics=ranges)
     with pytest.raises(CloudError, match='has type nav_msgs/msg/Odometry'):
         detect_sonar_format(cloud, cloud_topic='/RosAria/pose', range_topics=ranges)
