@@ -24,7 +24,8 @@ Scenes:
 
 With ``--clock-start`` the player also publishes ``/clock`` starting at that
 time and running ``--clock-speed`` times faster than the wall clock, and
-stamps everything with that simulated time.
+stamps everything with that simulated time; with ``--no-clock`` too, it stamps
+with that time but publishes no ``/clock`` (a bag's stamps, played without it).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class Player:
                        for i in range(16)]
         self.odom = self.node.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         self.clock = (self.node.create_publisher(Clock, '/clock', 10)
-                      if args.clock_start is not None else None)
+                      if args.clock_start is not None and not args.no_clock else None)
         self.pose = (0.0, 0.0, 0.0)
         self.odom_on = True
         self.t0 = time.monotonic()
@@ -69,7 +70,7 @@ class Player:
     # -- time -------------------------------------------------------------
 
     def now_ns(self) -> int:
-        if self.clock is None:
+        if self.args.clock_start is None:
             return time.time_ns()
         elapsed = (time.monotonic() - self.t0) * self.args.clock_speed
         return int((self.args.clock_start + elapsed) * 1e9)
@@ -268,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--clock-start', type=float, default=None,
                         help='publish /clock from this time (s) and stamp with it')
     parser.add_argument('--clock-speed', type=float, default=1.0)
+    parser.add_argument('--no-clock', action='store_true',
+                        help='with --clock-start: stamp with that time, publish no /clock')
     args = parser.parse_args(argv)
     rclpy.init()
     try:

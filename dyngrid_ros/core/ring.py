@@ -105,9 +105,10 @@ def ring_order_problem(names: Sequence[str]) -> str | None:
     return None
 
 
-def span_words(names: Sequence[str], *, shown: int = 4) -> str:
+def span_words(names: Sequence[str], *, shown: int = 4, count: bool = True) -> str:
     """Give a list of names in a few words: ``a, b, c, ..., z (16 names)`` when long."""
     names = list(names)
     if len(names) <= shown + 1:
         return ', '.join(names) or 'none'
-    return ', '.join(names[:shown - 1]) + f', ..., {names[-1]} ({len(names)} names)'
+    more = f' ({len(names)} names)' if count else ''
+    return ', '.join(names[:shown - 1]) + f', ..., {names[-1]}{more}'

@@ -38,6 +38,7 @@ from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
+from dyngrid_ros.nodes.watch import InputWatch
 from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
                                           run_node, stamp_seconds as _stamp_seconds, StartupError,
                                           WarningThrottle, with_guesses)
@@ -145,6 +146,7 @@ class MapperNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._sonar_subs: list[Any] = []
         self._odom_sub: Any = None
+        self._watch = InputWatch(self, self._steady)
         self._subscribe()
         self._publish_timer: Any = None
         self._forget_timer: Any = None
@@ -157,8 +159,9 @@ class MapperNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
             f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
-            f'publishing local_map at {self.config.publish_rate:g} Hz '
+            f'publishing {self._map_pub.topic_name} at {self.config.publish_rate:g} Hz '
             f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+        self._watch.started()
 
     # -- parameters -------------------------------------------------------
 
@@ -298,6 +301,8 @@ class MapperNode(Node):
                                          qos_profile_sensor_data)
                 for i, topic in enumerate(self.config.sonar_topics)]
         self._reset_sensor_bookkeeping()
+        self._watch.subscribed(self._sonar_subs, self._odom_sub,
+                               [self._map_pub, self._diag_pub])
 
     def _reset_sensor_bookkeeping(self) -> None:
         n = len(self.config.sonar_topics)
@@ -324,6 +329,7 @@ class MapperNode(Node):
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
         stamp = msg.header.stamp
+        self._watch.reading(sensor, _stamp_seconds(stamp))
         start = time.perf_counter()
         try:
             outcome = self.mapper.add_range(
@@ -442,6 +448,7 @@ class MapperNode(Node):
         msg.data = array.array('b', grid.data.tobytes())
         self._map_pub.publish(msg)
         self._published += 1
+        self._watch.published(self.mapper.applied)
         self._publish_stats.add(time.perf_counter() - start)
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
