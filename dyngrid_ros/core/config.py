@@ -17,13 +17,14 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
-from dyngrid_ros.core.params import close_name, param, ParamError, ParamSet, ParamSpec
+from dyngrid_ros.core.params import param, ParamError, ParamSet, ParamSpec, unknown_names
 from dyngrid_ros.core.ring import PIONEER_16, ring_from_lists, SensorPose
 from dyngrid_ros.core.rules import rule_class, RULES
 from dyngrid_ros.core.sonar import SonarParams
 
 __all__ = ['FLOAT_LIST', 'GridParams', 'MapperConfig', 'NODE_NAME', 'NODE_PARAMETERS',
-           'ParamInfo', 'STRING_LIST', 'dump_params_yaml', 'load_params_file']
+           'PARAMS_FILE', 'ParamInfo', 'STRING_LIST', 'dump_params_yaml', 'listed_in',
+           'load_params_file', 'shipped_path']
 
 NODE_NAME = 'dyngrid_mapper'
 #: The type of the list parameters in :data:`NODE_PARAMETERS` (compare with ``==``).
@@ -215,11 +216,7 @@ class MapperConfig:
         """
         unknown = [name for name in values if name not in NODE_PARAMETERS]
         if unknown:
-            close = close_name(unknown[0], list(NODE_PARAMETERS))
-            guess = f' (did you mean {close!r}?)' if close else ''
-            raise ParamError(
-                f'unknown parameter {unknown[0]!r}{guess} ({len(unknown)} unknown in all); '
-                'mapper --help and config/pioneer16.yaml list the known names')
+            raise unknown_names(unknown, list(NODE_PARAMETERS), listed_in())
         merged = (base or cls()).to_parameters()
         merged.update(values)
         scalars = GridParams.from_mapping({n: merged[n] for n in GridParams.specs()})
@@ -257,6 +254,41 @@ class MapperConfig:
                    odom_topic=scalars.odom_topic,
                    inactive_rule_params=tuple(
                        p for name, p in rule_sets.items() if name != scalars.rule))
+
+
+PACKAGE = 'dyngrid_ros'
+#: The parameters file shipped with the package, relative to its share directory.
+PARAMS_FILE = 'config/pioneer16.yaml'
+
+
+def shipped_path(relative: str = PARAMS_FILE) -> str:
+    """
+    Give the path of a file the package installs (``config/pioneer16.yaml``), as it is here.
+
+    The package's share directory when ROS knows the package
+    (``ament_index_python``, an installed or colcon-built package), else the
+    file in the package's source tree (an editable install), else the path
+    relative to the share directory.
+    """
+    try:
+        from ament_index_python.packages import (get_package_share_directory,
+                                                 PackageNotFoundError)
+    except ImportError:
+        pass
+    else:
+        try:
+            return str(Path(get_package_share_directory(PACKAGE)) / relative)
+        except (PackageNotFoundError, OSError):     # OSError: no AMENT_PREFIX_PATH at all
+            pass
+    source = Path(__file__).resolve().parents[2] / relative
+    if source.exists():
+        return str(source)
+    return f'share/{PACKAGE}/{relative}'
+
+
+def listed_in() -> str:
+    """Say where the known parameter names are listed, with the installed file's path."""
+    return f'mapper --help and {shipped_path()}'
 
 
 def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:

@@ -14,16 +14,52 @@ import difflib
 import math
 from typing import Any, ClassVar, Mapping, Sequence
 
-__all__ = ['ParamError', 'ParamSet', 'ParamSpec', 'RCLPY_PARAMETERS', 'close_name', 'param']
+__all__ = ['ParamError', 'ParamSet', 'ParamSpec', 'RCLPY_PARAMETERS', 'close_name', 'close_names',
+           'guess_words', 'param', 'unknown_names']
 
 #: Parameters rclpy declares on every node (``ros2 param dump`` writes them too).
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
+def close_names(name: str, known: Sequence[str]) -> list[str]:
+    """
+    Give the known names that ``name`` is close to: the same last part, else a typo.
+
+    ``memory`` is ``majority.memory`` without its prefix (difflib alone would
+    not say so: the names differ by more than half); ``decay`` is the decay of
+    four rules, and all four are given.
+    """
+    leaf = name.rpartition('.')[2]
+    same = [k for k in known if k != name and k.rpartition('.')[2] == leaf]
+    return same or difflib.get_close_matches(name, known, n=1)
+
+
 def close_name(name: str, known: Sequence[str]) -> str | None:
-    """Give the known name that ``name`` is close to (a typo), or None."""
-    close = difflib.get_close_matches(name, known, n=1)
+    """Give the known name that ``name`` is closest to (a typo), or None."""
+    close = close_names(name, known)
     return close[0] if close else None
+
+
+def guess_words(name: str, known: Sequence[str]) -> str:
+    """Say ``name`` with the known names it is close to: ``memory (did you mean majority.memory?)``."""
+    close = close_names(name, known)
+    if not close:
+        return name
+    said = close[0] if len(close) == 1 else ', '.join(close[:-1]) + ' or ' + close[-1]
+    return f'{name} (did you mean {said}?)'
+
+
+def unknown_names(unknown: Sequence[str], known: Sequence[str], listed_in: str) -> ParamError:
+    """
+    Refuse parameter names that are not known, each with its guess: the node's and the tools' words.
+
+    An unknown name is refused, not ignored: a misspelt one would leave its
+    parameter at the default without a word.
+    """
+    names = ', '.join(guess_words(n, known) for n in unknown)
+    plural = 's' if len(unknown) > 1 else ''
+    return ParamError(f'unknown parameter{plural} {names}: refused, as a misspelt name would '
+                      f'leave its parameter at the default; {listed_in} list the known names')
 
 
 class ParamError(ValueError):

@@ -26,12 +26,11 @@ import sys
 from typing import Any, NamedTuple, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from dyngrid_ros.core.config import FLOAT_LIST, ParamInfo
-from dyngrid_ros.core.params import param, ParamError, ParamSet, ParamSpec
+from dyngrid_ros.core.config import FLOAT_LIST, ParamInfo, shipped_path
+from dyngrid_ros.core.params import param, ParamError, ParamSet, ParamSpec, unknown_names
 from dyngrid_ros.core.vfh import Command, VFHParams, VFHPlanner
 from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain, run_node,
-                                          stamp_seconds, StartupError, WarningThrottle,
-                                          with_guesses)
+                                          stamp_seconds, StartupError, WarningThrottle)
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
@@ -211,10 +210,9 @@ class AvoiderNode(Node):
     def _declare_parameters(self) -> None:
         unknown = declare_parameters(self, AVOIDER_PARAMETERS)
         if unknown:
-            self.get_logger().warning(
-                'ignoring unknown parameter(s): '
-                + ', '.join(with_guesses(unknown, list(AVOIDER_PARAMETERS)))
-                + ' (avoider --help lists the known ones)')
+            # Refused as the mapper refuses them.
+            raise unknown_names(unknown, list(AVOIDER_PARAMETERS), 'avoider --help and '
+                                f'{shipped_path("config/avoider.yaml")}')
 
     def _parameter_values(self) -> dict[str, Any]:
         values = {}

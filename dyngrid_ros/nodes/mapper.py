@@ -31,17 +31,18 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
-from dyngrid_ros.core.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
+from dyngrid_ros.core.config import (listed_in, MapperConfig, NODE_NAME, NODE_PARAMETERS,
+                                     shipped_path)
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
-from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.params import ParamError, unknown_names
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
 from dyngrid_ros.nodes.watch import InputWatch
 from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
                                           run_node, stamp_seconds as _stamp_seconds, StartupError,
-                                          WarningThrottle, with_guesses)
+                                          WarningThrottle)
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -111,7 +112,7 @@ class MapperNode(Node):
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
-            unknown = self._declare_parameters()
+            self._refuse_unknown(self._declare_parameters())
             self.config = MapperConfig.from_parameters(self._parameter_values())
             self._cloud_values = self._cloud_parameter_values()
             self._converter = cloud_converter_from_parameters(
@@ -122,7 +123,6 @@ class MapperNode(Node):
         except StartupError:
             self.destroy_node()
             raise
-        self._warn_unknown(unknown)
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         # The rule's compiled kernels, before the first reading.
         kernels_s = warm_up(self.config.rule, self.config.rule_params)
@@ -177,12 +177,11 @@ class MapperNode(Node):
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
 
-    def _warn_unknown(self, unknown: list[str]) -> None:
+    @staticmethod
+    def _refuse_unknown(unknown: list[str]) -> None:
+        """Refuse unknown names as the tools do (``dyngrid process --params-file``)."""
         if unknown:
-            known = [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS]
-            self.get_logger().warning(
-                'ignoring unknown parameter(s): ' + ', '.join(with_guesses(unknown, known))
-                + ' (see config/pioneer16.yaml for the known ones)')
+            raise unknown_names(unknown, [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS], listed_in())
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole: open ranges and constraints between parameters."""
@@ -577,7 +576,7 @@ def usage() -> str:
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
         '',
-        'parameters (name, default: description; config/pioneer16.yaml lists all but the '
+        f'parameters (name, default: description; {shipped_path()} lists all but the '
         'sonar cloud ones):',
     ]
     declared = {name: (info.kind, info.default, info.spec) for name, info in

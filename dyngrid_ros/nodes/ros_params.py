@@ -19,7 +19,7 @@ import typing
 from typing import Any, Callable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
-from dyngrid_ros.core.params import close_name, ParamError, ParamSpec, RCLPY_PARAMETERS
+from dyngrid_ros.core.params import guess_words, ParamError, ParamSpec, RCLPY_PARAMETERS
 from dyngrid_ros.nodes.domain import check_domain_id, DomainIdError
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -30,7 +30,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 import yaml
 
-__all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
+__all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'as_declared', 'declare_parameters',
+           'describe',
            'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
            'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
            'stamp_seconds', 'WarningThrottle', 'with_guesses']
@@ -66,11 +67,11 @@ def ros_type(kind: Any, default: Any) -> int:
 TYPE_WORDS = {
     ParameterType.PARAMETER_BOOL: 'true or false',
     ParameterType.PARAMETER_INTEGER: 'an integer',
-    ParameterType.PARAMETER_DOUBLE: 'a double (written with a decimal point, e.g. 1.0)',
+    ParameterType.PARAMETER_DOUBLE: 'a number',
     ParameterType.PARAMETER_STRING: 'a string',
     ParameterType.PARAMETER_BOOL_ARRAY: 'a list of booleans',
     ParameterType.PARAMETER_INTEGER_ARRAY: 'a list of integers',
-    ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of doubles (e.g. [0.1, -0.2])',
+    ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of numbers (e.g. [0.1, -0.2])',
     ParameterType.PARAMETER_STRING_ARRAY: 'a list of strings',
 }
 
@@ -165,8 +166,13 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
         initial = ros_value(descriptor.type, default)
         if isinstance(initial, list) and not initial:
             initial = Parameter.Type(descriptor.type)
+        widened = as_declared(plain(given[name].value), descriptor.type) if name in given \
+            else None
+        if widened is not None:
+            initial = widened
         try:
-            node.declare_parameter(name, initial, descriptor)
+            node.declare_parameter(name, initial, descriptor,
+                                   ignore_override=widened is not None)
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             value = given[name].value if name in given else default
             raise StartupError(
@@ -178,12 +184,26 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
 
 
 def with_guesses(unknown: Sequence[str], known: Sequence[str]) -> list[str]:
-    """Give each unknown name with the known one it is close to, if any (a typo)."""
-    out = []
-    for name in unknown:
-        close = close_name(name, known)
-        out.append(f'{name} (did you mean {close}?)' if close else name)
-    return out
+    """Give each unknown name with the known ones it is close to, if any (a typo)."""
+    return [guess_words(name, known) for name in unknown]
+
+
+def as_declared(value: Any, kind: int) -> Any:
+    """
+    Give a value given at start-up as the declared type takes it, or None if it is not one.
+
+    An integer is a double where a double is declared (``-p resolution:=1``,
+    ``sensor_x:=[1, 0]``, as ROS users write them and as the tools take them);
+    rclpy would refuse it as the wrong type.
+    """
+    if kind == ParameterType.PARAMETER_DOUBLE and isinstance(value, int) \
+            and not isinstance(value, bool):
+        return float(value)
+    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY and not isinstance(value, (str, bytes)) \
+            and hasattr(value, '__len__') and len(value) \
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        return [float(v) for v in value]
+    return None
 
 
 def parameter_lines(declared: Mapping[str, tuple[Any, Any, ParamSpec]]) -> list[str]:

@@ -122,7 +122,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
                                  'differential)')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a node parameter, e.g. majority.memory=12 or resolution=0.1 '
-                             '(repeatable; names as in config/pioneer16.yaml)')
+                             '(repeatable; names as in the package\'s config/pioneer16.yaml, '
+                             'listed by mapper --help)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML file, as for the node')
     parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
@@ -222,8 +223,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('bag', help='input rosbag2 directory (MCAP or sqlite3) or ROS 1 bag')
     add_config_arguments(parser)
     parser.add_argument('--out', metavar='OUTBAG',
-                        help='output rosbag2 directory (MCAP) with /local_map (required '
-                             'unless --bench)')
+                        help='output rosbag2 directory (MCAP) with /local_map (needed '
+                             'unless --metrics, --render or --bench is given)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing outputs (only once the new ones are complete)')
     parser.add_argument('--metrics', metavar='FILE.json',
@@ -425,13 +426,15 @@ def make_output_directory(option: str, path: str | os.PathLike[str]) -> None:
 
 
 def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
-            out: str | os.PathLike[str], *, metrics: str | os.PathLike[str] | None = None,
+            out: str | os.PathLike[str] | None, *, metrics: str | os.PathLike[str] | None = None,
             render: str | os.PathLike[str] | None = None, overwrite: bool = False,
             truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
             progress: Callable[[int], None] | None = None,
             sonar: CloudOptions | None = None, timer: Any = None) -> dict[str, Any]:
     """
     Replay ``bag`` (a path, or a :class:`~.data_io.bagio.Bag` open already) into ``out``.
+
+    With ``out`` None no bag is written: only the metrics and the picture, if asked for.
 
     See the module docstring.
 
@@ -450,8 +453,8 @@ def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
                                  '--metrics', overwrite)
     render_path = _check_output(None if render is None else str(render), ('.png', '.gif'),
                                 '--render', overwrite)
-    out = Path(out)
-    if out.exists() and not overwrite:
+    out = None if out is None else Path(out)
+    if out is not None and out.exists() and not overwrite:
         raise BagError(f'output {out} exists already (use --overwrite)')
     source = open_bag(bag)
     try:
@@ -463,7 +466,7 @@ def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
             source.close()
 
 
-def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path | None,
+def _process(source: Bag, config: MapperConfig, out: Path | None, *, metrics_path: Path | None,
              render_path: Path | None, overwrite: bool, truth_topic: str | None,
              gif_interval: float, progress: Callable[[int], None] | None,
              sonar: CloudOptions | None, timer: Any) -> dict[str, Any]:
@@ -499,11 +502,15 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
     temps: list[tuple[Path, Path]] = []
     try:
         with ExitStack() as stack:
-            writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
-            writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
+            writer = None
+            if out is not None:
+                writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
+                writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
             frame_id = config.map_frame
 
             def write(frame: MapFrame) -> None:
+                if writer is None:
+                    return
                 g = frame.grid
                 writer.write(MAP_TOPIC, frame.stamp_ns, occupancy_grid_msg(
                     frame.header_ns, frame_id, g.origin_x, g.origin_y, g.resolution, g.width,
@@ -565,7 +572,8 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
         for tmp, _ in temps:
             with suppress(OSError):  # never written, or cannot be
                 tmp.unlink()
-    return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
+    return {'frames': frames, 'counts': dict(mapper.counts),
+            'out': None if out is None else str(out),
             'odometry': {k: mapper.counts[k] for k in ODOM_OUTCOMES if mapper.counts[k]},
             'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
             'metrics': result, 'clouds': clouds,
@@ -577,6 +585,7 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
 
 
 def run(args: argparse.Namespace) -> int:
+    argtypes.check_ring_order(args.sonar_topics, args.any_order)
     if args.bench:
         if args.repeat < 1:
             raise ParamError(f'--repeat={args.repeat} is out of range: expected at least 1')
@@ -595,8 +604,9 @@ def run(args: argparse.Namespace) -> int:
             _print_bench(results)
             _print_stages(results)
         return 0
-    if not args.out:
-        raise ParamError('--out OUTBAG is required (unless --bench)')
+    if not (args.out or args.metrics or args.render):
+        raise ParamError('nothing to write: give --out OUTBAG (the maps as a bag), --metrics '
+                         'FILE.json or --render FILE.png|.gif (or --bench)')
     config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
     progress = None
@@ -616,7 +626,7 @@ def run(args: argparse.Namespace) -> int:
     progress.close()
     dropped = summary['dropped']
     words = ', '.join(f'{k} {n}' for k, n in dropped.items()) or 'none'
-    print(f'{args.out}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
+    print(f'{args.out or args.bag}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
           f'rule {config.rule}; readings applied {summary["applied"]}, dropped '
           f'{sum(dropped.values())} ({words})')
     odometry = summary['odometry']

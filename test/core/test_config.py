@@ -30,7 +30,7 @@ def test_pioneer16_yaml_holds_every_default():
 
 
 def test_pioneer16_yaml_writes_doubles_as_doubles():
-    # ROS refuses an integer for a double parameter: 5.0, not 5.
+    # Doubles written as doubles, 5.0, not 5 (the node takes 5 too; rclpy alone would not).
     values = load_params_file(PIONEER_YAML)
     for name, info in NODE_PARAMETERS.items():
         value = values[name]
@@ -129,11 +129,14 @@ def test_bad_values_name_the_parameter(values, name):
     ('majoraty.memory', 'majority.memory'),
     ('resolutoin', 'resolution'),
     ('sonar.arcwidth', 'sonar.arc_width'),
+    ('memory', 'majority.memory'),
+    ('transition', 'markov.transition'),
+    ('decay', 'probabilistic.decay, evidence.decay, fuzzy.decay or histogramic.decay'),
 ])
 def test_a_misspelt_parameter_gets_the_known_name_it_is_close_to(name, guess):
     with pytest.raises(ParamError) as error:
         MapperConfig.from_parameters({name: 3})
-    assert f'unknown parameter {name!r} (did you mean {guess!r}?)' in str(error.value)
+    assert f'unknown parameter {name} (did you mean {guess}?): refused' in str(error.value)
     assert 'mapper --help' in str(error.value)
 
 

@@ -83,27 +83,28 @@ def test_parameters_declared_with_ranges(context):
 
 def test_goal_and_unknown_names_given_at_start_up(context, capfd):
     given = [Parameter('goal', value=[2.0, -1.0]), Parameter('vfh.max_speed', value=0.3),
-             Parameter('no_such_thing', value=1), Parameter('qos_overrides./odom.depth', value=5),
-             Parameter('vfh.max_sped', value=0.3)]
+             Parameter('qos_overrides./odom.depth', value=5)]
     node = AvoiderNode(context=context, parameter_overrides=given)
     try:
         assert node.goal == (2.0, -1.0)
         assert node.planner.params.max_speed == 0.3
-        assert not node.has_parameter('no_such_thing')
         assert node.set_parameters([Parameter('goal', value=[0.5, 0.5])])[0].successful
         assert node.goal == (0.5, 0.5)
     finally:
         node.destroy_node()
-    warnings = [line for line in capfd.readouterr().err.splitlines() if 'unknown' in line]
-    assert len(warnings) == 1 and warnings[0].endswith(
-        'ignoring unknown parameter(s): no_such_thing, vfh.max_sped (did you mean '
-        'vfh.max_speed?) (avoider --help lists the known ones)')
+    assert 'unknown' not in capfd.readouterr().err
+    given = [Parameter('no_such_thing', value=1), Parameter('vfh.max_sped', value=0.3)]
+    with pytest.raises(StartupError) as error:
+        AvoiderNode(context=context, parameter_overrides=given)
+    assert str(error.value).startswith(
+        'unknown parameters no_such_thing, vfh.max_sped (did you mean vfh.max_speed?): refused')
+    assert 'avoider --help' in str(error.value)
 
 
 @pytest.mark.parametrize('override, words', [
     (('vfh.robot_radius', -0.1), ['vfh.robot_radius=-0.1', 'out of range']),
     (('vfh.sector_width', 7.0), ['vfh.sector_width=7.0', 'divides 360']),
-    (('control_rate', 10), ['control_rate=10', 'wrong type', 'double']),
+    (('control_rate', 'fast'), ["control_rate='fast'", 'wrong type', 'a number']),
     (('goal', [1.0, 2.0, 3.0]), ['goal=[1.0, 2.0, 3.0]', '[x, y]']),
     (('map_frame', ''), ["map_frame=''"]),
 ])

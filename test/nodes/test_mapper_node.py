@@ -641,7 +641,7 @@ def test_a_params_file_for_another_node_is_warned_about(section, applies, ros_en
             start_new_session=True)
     try:
         deadline = time.monotonic() + 30
-        while 'publishing local_map' not in log.read_text():
+        while 'publishing /robot1/local_map at' not in log.read_text():
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
         time.sleep(0.5)
@@ -712,7 +712,8 @@ def test_set_parameters_in_process(context):
     (('size', -1.0), ['size=-1.0', 'out of range']),
     (('differential.speed', 1.5), ['differential.speed=1.5', '(0.0, 1.0]']),
     (('majority.memory', 2000), ['majority.memory=2000', '[1, 1000]']),
-    (('resolution', 1), ['resolution=1', 'wrong type', 'double']),
+    (('resolution', True), ['resolution=True', 'wrong type', 'a number']),
+    (('sensor_x', ['a'] * 16), ['sensor_x=', 'wrong type', 'a list of numbers']),
     (('sonar.beam', 'pencil'), ["sonar.beam='pencil'", "'cone'"]),
 ])
 def test_bad_value_at_start_up_in_process(override, words, context):
@@ -727,17 +728,37 @@ def test_bad_value_at_start_up_in_process(override, words, context):
     assert all(w in text for w in words), text
 
 
-def test_a_misspelt_parameter_is_warned_about_with_the_name_it_is_close_to(context, capfd):
+def test_integers_are_taken_where_doubles_are_declared(context):
+    # As ROS users write them: -p resolution:=1, sensor_x:=[0, 1, ...].
     from dyngrid_ros.nodes.mapper import MapperNode
     from rclpy.parameter import Parameter
 
-    given = [Parameter('majoraty.memory', value=3), Parameter('no_such_thing', value=1)]
+    given = [Parameter('resolution', value=1), Parameter('size', value=20),
+             Parameter('sensor_x', value=[0] * 16)]
     node = MapperNode(context=context, parameter_overrides=given)
-    node.destroy_node()
-    warnings = [line for line in capfd.readouterr().err.splitlines() if 'unknown' in line]
-    assert len(warnings) == 1 and warnings[0].endswith(
-        'ignoring unknown parameter(s): majoraty.memory (did you mean majority.memory?), '
-        'no_such_thing (see config/pioneer16.yaml for the known ones)')
+    try:
+        assert node.config.resolution == 1.0 and node.config.size == 20.0
+        assert node.get_parameter('resolution').type_ == Parameter.Type.DOUBLE
+        assert node.get_parameter('resolution').value == 1.0
+        assert [s.x for s in node.config.sensors] == [0.0] * 16
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('given, words', [
+    ({'majoraty.memory': 3, 'no_such_thing': 1},
+     'unknown parameters majoraty.memory (did you mean majority.memory?), no_such_thing: '
+     'refused'),
+    ({'memory': 12}, 'unknown parameter memory (did you mean majority.memory?): refused'),
+])
+def test_a_misspelt_parameter_is_refused_with_the_name_it_is_close_to(given, words, context):
+    from dyngrid_ros.nodes.mapper import MapperNode, StartupError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(StartupError) as error:
+        MapperNode(context=context,
+                   parameter_overrides=[Parameter(n, value=v) for n, v in given.items()])
+    assert words in str(error.value) and 'config/pioneer16.yaml' in str(error.value)
 
 
 def test_malformed_messages_in_process(context):
