@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>
     Dynamic local occupancy grids from a sonar ring: the probabilistic, evidence,
-    fuzzy, histogramic, differential and majority update rules, a mapper node that
+    fuzzy, histogramic, differential, majority and markov update rules (and nav2's
+    RangeSensorLayer model as a baseline), a mapper node that
     publishes nav_msgs/OccupancyGrid, and tools to measure how fast each rule shows
     obstacles and holes.
   </description>

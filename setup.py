@@ -74,8 +74,9 @@ setup(
     zip_safe=False,
     maintainer='dyngrid_ros developers',
     maintainer_email='dyngrid-ros@example.com',
-    description='Dynamic local occupancy grids from a sonar ring: six update rules, '
-                'a ROS 2 mapper node and the tools to compare them.',
+    description='Dynamic local occupancy grids from a sonar ring: seven update rules and '
+                "nav2's model as a baseline, a ROS 2 mapper node and the tools to compare "
+                'them.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

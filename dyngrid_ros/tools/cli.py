@@ -12,16 +12,60 @@ import argparse
 import importlib
 import os
 import pkgutil
+import re
 import sys
+import textwrap
 from typing import Sequence
 
 from dyngrid_ros import __version__, tools
 from dyngrid_ros.core.params import ParamError
 
-__all__ = ['TOOLS_DEPENDENCIES', 'build_parser', 'main']
+__all__ = ['PlainHelpFormatter', 'TOOLS_DEPENDENCIES', 'build_parser', 'main', 'plain_text']
 
 #: What the tools need beyond the node's dependencies (setup.py's extra "tools").
 TOOLS_DEPENDENCIES = ('rosbags', 'matplotlib', 'tqdm')
+
+
+#: reST roles of the docstrings (:mod:`a.b`, :class:`~a.b.C`) and inline literals (``x``).
+_ROLE = re.compile(r':[a-z]+:`~?([^`]+)`')
+_LITERAL = re.compile(r'``([^`]+)``')
+
+
+def plain_text(text: str) -> str:
+    """Give a docstring's text as plain text: ``x`` is x, :mod:`a.b` is a.b, :class:`~a.C` is C."""
+    def role(match: re.Match[str]) -> str:
+        target = match.group(1)
+        return target.rsplit('.', 1)[-1] if match.group(0).split('`')[1].startswith('~') \
+            else target
+    return _LITERAL.sub(r'\1', _ROLE.sub(role, text))
+
+
+class PlainHelpFormatter(argparse.HelpFormatter):
+    """
+    Help as plain wrapped text, whatever the docstrings it is made of hold.
+
+    reST markup is dropped; a description's paragraphs are wrapped to the
+    terminal, except those that are laid out (a line indented or a list item
+    ``- ...``), which are kept as they are: tables of scenes, examples.
+    """
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        paragraphs = re.split(r'\n\s*\n', plain_text(text).strip('\n'))
+        out = []
+        for paragraph in paragraphs:
+            lines = paragraph.splitlines()
+            if any(line[:1].isspace() or line.startswith('- ') for line in lines):
+                out.append('\n'.join(indent + line.rstrip() for line in lines))
+            else:
+                out.append(textwrap.fill(' '.join(line.strip() for line in lines), width,
+                                         initial_indent=indent, subsequent_indent=indent,
+                                         break_on_hyphens=False))
+        return '\n\n'.join(out)
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        # Not at the hyphens of option names (--cloud-topic).
+        return textwrap.wrap(re.sub(r'\s+', ' ', plain_text(text)).strip(), width,
+                             break_on_hyphens=False)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
         register = getattr(module, 'register', None)
         if register is not None:
             register(sub)
+    for command in sub.choices.values():
+        command.formatter_class = PlainHelpFormatter
     return parser
 
 

@@ -8,7 +8,7 @@
    ``DIR/demo_live`` (a bag), exactly as on a robot.
 3. Draw the last live map beside the ground truth: ``DIR/demo_map.png``, and
    say how well it agrees with the offline replay of the same bag.
-4. Compare all six rules and the nav2 baseline offline on the scene (scene
+4. Compare every rule and the nav2 baseline offline on the scene (scene
    metrics and the echo test): the table on stdout, ``DIR/compare.json`` and
    ``DIR/compare.png``; then once more with the paper's cone
    (:meth:`~dyngrid_ros.core.sonar.SonarParams.paper`: a one-cell arc, +-1 in the
@@ -39,6 +39,7 @@ import sys
 import time
 from typing import Any
 
+from dyngrid_ros.core.rules import CELL_RULES
 from dyngrid_ros.data_io.bagio import bag_info, BagError, BagWriter, OCCUPANCY_GRID, TYPESTORE
 from dyngrid_ros.nodes.domain import check_domain_id
 from dyngrid_ros.tools import argtypes
@@ -54,14 +55,21 @@ DRIVE_GIF_SCENE = 'door'
 DRIVE_GIF = 'drive_door.gif'
 
 
+def _count_words(n: int) -> str:
+    words = ('no', 'one', 'two', 'three', 'four', 'five', 'six', 'seven', 'eight', 'nine', 'ten')
+    return words[n] if n < len(words) else str(n)
+
+
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         'demo', help='the main job: the live node on a simulated corridor, then all rules',
         description=' '.join(__doc__.split('\n\n')[0].split()),
         epilog='Steps: simulate the corridor scene (cached), run the node live with '
                'rule:=majority fed by dyngrid play --clock, record /local_map, render the '
-               'final map beside the ground truth, compare the six rules offline, then the '
-               'closed loop: every rule driving the avoider through every drive scene.')
+               'final map beside the ground truth, compare the '
+               f'{_count_words(len(CELL_RULES))} rules ({", ".join(CELL_RULES)}) and the nav2 '
+               'baseline offline, then the closed loop: every rule driving the avoider '
+               'through every drive scene.')
     parser.add_argument('--out', default='out', metavar='DIR',
                         help='directory for everything (default out)')
     parser.add_argument('--duration', type=argtypes.positive_up_to(86_400.0, 'seconds'),
