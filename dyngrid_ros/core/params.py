@@ -41,7 +41,7 @@ def close_name(name: str, known: Sequence[str]) -> str | None:
 
 
 def guess_words(name: str, known: Sequence[str]) -> str:
-    """Say ``name`` with the known names it is close to: ``memory (did you mean majority.memory?)``."""
+    """Say ``name`` with the known names it is close to (``memory (did you mean ...?)``)."""
     close = close_names(name, known)
     if not close:
         return name
@@ -51,7 +51,7 @@ def guess_words(name: str, known: Sequence[str]) -> str:
 
 def unknown_names(unknown: Sequence[str], known: Sequence[str], listed_in: str) -> ParamError:
     """
-    Refuse parameter names that are not known, each with its guess: the node's and the tools' words.
+    Refuse names that are not known, each with its guess: the node's and the tools' words.
 
     An unknown name is refused, not ignored: a misspelt one would leave its
     parameter at the default without a word.

@@ -392,9 +392,9 @@ class Bag:
         reader = self._reader
         try:
             count = reader.message_count
+            ring_order = sorted(reader.topics.items(), key=lambda t: ring_order_key(t[0]))
             topics = {name: {'type': info.msgtype, 'count': info.msgcount}
-                      for name, info in sorted(reader.topics.items(),
-                                                      key=lambda t: ring_order_key(t[0]))}
+                      for name, info in ring_order}
             start = reader.start_time if count else 0
             # AnyReader's end time is one past the last message.
             end = max(start, reader.end_time - 1) if count else 0

@@ -3,8 +3,9 @@ Pictures of maps: the final map beside the ground truth (PNG), a whole run (GIF)
 
 Matplotlib with the Agg backend (no display needed); GIFs through
 matplotlib's Pillow writer. Colours: free white, occupied black, the belief in
-between in shades of grey, unknown a blue-grey (distinct from "no preference",
-which is mid grey), the robot a red triangle pointing along its heading.
+between in shades of grey (a colour bar under the panels gives the values),
+unknown a blue-grey (distinct from "undecided", which is mid grey), the robot
+a red triangle pointing along its heading.
 Files are written to a temporary name and renamed, so a picture is complete
 or absent.
 """
@@ -113,7 +114,8 @@ def _figure(n_panels: int) -> Any:
     import matplotlib
     matplotlib.use('Agg', force=False)
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(5.0 * n_panels, 5.4), dpi=100, layout='constrained')
+    # Tall enough for the square maps under their titles and over the colour bar and legend.
+    fig = Figure(figsize=(5.0 * n_panels, 6.6), dpi=100, layout='constrained')
     axes = fig.subplots(1, n_panels, squeeze=False)[0]
     return fig, list(axes)
 
@@ -128,13 +130,20 @@ def _draw_robot(ax: Any, pose: tuple[float, float, float] | None) -> Any:
     return line
 
 
-def _legend(fig: Any) -> None:
+def _key(fig: Any) -> None:
+    """Say what the colours are: a colour bar of the cell values, and unknown and the robot."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
     from matplotlib.patches import Patch
-    handles = [Patch(facecolor='white', edgecolor='black', label='free'),
-               Patch(facecolor='black', edgecolor='black', label='occupied'),
-               Patch(facecolor=UNKNOWN_RGB, edgecolor='black', label='unknown'),
+    values = ScalarMappable(norm=Normalize(0, 100), cmap='gray_r')
+    maps = list(fig.axes)
+    bar = fig.colorbar(values, ax=maps, location='bottom', shrink=0.75 if len(maps) == 1 else 0.5,
+                       aspect=30, pad=0.01, ticks=[0, 50, 100])
+    bar.ax.set_xticklabels(['0: free', '50: undecided', '100: occupied'])
+    bar.set_label('cell value as published (belief = value / 50 - 1)')
+    handles = [Patch(facecolor=UNKNOWN_RGB, edgecolor='black', label='unknown (-1)'),
                Patch(facecolor=ROBOT_COLOUR, label='robot')]
-    fig.legend(handles=handles, loc='outside lower center', ncols=4, frameon=False)
+    fig.legend(handles=handles, loc='outside lower center', ncols=2, frameon=False)
 
 
 def _panels(snapshot: Snapshot, title: str, truth_title: str) -> tuple[Any, list[Any]]:
@@ -170,7 +179,7 @@ def render_png(path: str | os.PathLike[str], snapshot: Snapshot, *, title: str =
     fig, _ = _panels(snapshot, title, truth_title)
     for ax in fig.axes:
         _draw_robot(ax, snapshot.pose)
-    _legend(fig)
+    _key(fig)
     return save_png(fig, path)
 
 
@@ -201,7 +210,7 @@ def render_gif(path: str | os.PathLike[str], snapshots: Sequence[Snapshot], *,
         first = Snapshot(first.stamp, first.data, first.extent, first.pose, truth_seen)
     fig, images = _panels(first, title, 'ground truth')
     robots = [_draw_robot(ax, first.pose or (0.0, 0.0, 0.0)) for ax in fig.axes]
-    _legend(fig)
+    _key(fig)
     label = fig.suptitle('')
     t0 = snapshots[0].stamp
 

@@ -39,10 +39,10 @@ from dyngrid_ros.core.params import ParamError, unknown_names
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
-from dyngrid_ros.nodes.watch import InputWatch
 from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
                                           run_node, stamp_seconds as _stamp_seconds, StartupError,
                                           WarningThrottle)
+from dyngrid_ros.nodes.watch import InputWatch
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType

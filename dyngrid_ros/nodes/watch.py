@@ -113,7 +113,7 @@ class InputWatch:
     # -- what the node tells it ----------------------------------------------
 
     def subscribed(self, sonar: Sequence[Any], odometry: Any, published: Sequence[Any]) -> None:
-        """Say the resolved topics of the node's subscriptions and publishers (after each change)."""
+        """Say the resolved topics of the node's subscriptions and publishers (at each change)."""
         self._sonar_topics = [s.topic_name for s in sonar]
         self._sonar_type = self._type_of(sonar)
         self._readings = 0

@@ -14,7 +14,8 @@ from typing import Any, Callable, Sequence
 from dyngrid_ros.core.params import close_name, ParamError
 from dyngrid_ros.core.ring import ring_order_problem
 
-__all__ = ['add_any_order_argument', 'check_ring_order', 'positive_up_to', 'rule_names', 'seed']
+__all__ = ['add_any_order_argument', 'check_ring_order', 'positive_up_to', 'rule_names', 'seed',
+           'split_names']
 
 
 def seed(text: str) -> int:
@@ -44,13 +45,18 @@ def positive_up_to(high: float, unit: str = '') -> Callable[[str], float]:
     return parse
 
 
+def split_names(values: Sequence[str]) -> list[str]:
+    """Split names given with commas, spaces or both (``['a,b', 'c']``) into one list."""
+    return [n.strip() for v in values for n in v.split(',') if n.strip()]
+
+
 def rule_names(values: Sequence[str], known: Sequence[str], option: str = '--rules') -> list[str]:
     """
     Read a list of rule names given either way: ``a,b``, ``a b`` or both; ``all`` for ``known``.
 
     :raises ParamError: naming the unknown names and the known ones.
     """
-    names = [n.strip() for v in values for n in v.split(',') if n.strip()]
+    names = split_names(values)
     if names == ['all']:
         return list(known)
     unknown = [n for n in names if n not in known]

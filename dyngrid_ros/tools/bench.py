@@ -93,9 +93,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark; print a table, or JSON with ``--json``."""
     if args.live is not None:
         return _live(args)
-    names = argtypes.rule_names(args.rules, list(RULES)) if args.rules else list(CELL_RULES)
-    for name in names:
-        cell_rule_class(name)                  # ParamError naming the rule
+    for name in argtypes.split_names(args.rules or []):
+        if name in RULES and name not in CELL_RULES:
+            cell_rule_class(name)              # the nav2 baseline: where it is measured
+    names = argtypes.rule_names(args.rules, list(CELL_RULES)) if args.rules else list(CELL_RULES)
     if args.readings < 100:
         print(f'dyngrid bench: error: --readings={args.readings} is too few: expected >= 100',
               file=sys.stderr)

@@ -117,6 +117,12 @@ COLUMNS = ('rule', 'precision', 'recall', 'false-free', 'face recall', 'face ff'
            'phantom')
 #: The echo test's columns (:mod:`dyngrid_ros.evaluation.echo`), in per cent.
 ECHO_COLUMNS = COLUMNS[-3:]
+#: What the columns of :func:`format_table` mean, in one line to print under it.
+TABLE_KEY = ('precision, recall, false-free: occupied cells against the truth (face: only the '
+             'faces in view); TSO/TSH med, p90: seconds until the map shows an obstacle / a '
+             'hole, "never" once over half (p90: a tenth) of the events never show; never: '
+             'events never shown / events; supported, contradicted, phantom: % of echoes the '
+             'map shows, contradicts, sees through')
 
 
 def _echo_cells(m: SceneMetrics | PathMetrics) -> tuple[str, str, str]:
@@ -208,11 +214,17 @@ def results_json(bag: str | os.PathLike[str],
 
 def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetrics], *,
                     title: str = '') -> Path:
-    """Draw map quality (bars) and scene TSO/TSH (bars, never drawn hatched) to a PNG."""
+    """
+    Draw the comparison to a PNG: map quality; TSO/TSH medians; the share never shown.
+
+    The latencies a rule never reaches are drawn apart, in a panel of their own
+    (the share of events never shown), not as bars off the chart; where a
+    median is "never", its slot in the latency panel says so. Legends sit under
+    the panels, clear of the bars.
+    """
     import matplotlib
     matplotlib.use('Agg', force=False)
     from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
     import numpy as np
 
     from dyngrid_ros.evaluation.render import save_png
@@ -220,54 +232,94 @@ def plot_comparison(path: str | os.PathLike[str], results: dict[str, SceneMetric
     path = Path(path)
     rules = list(results)
     x = np.arange(len(rules))
-    fig = Figure(figsize=(12, 4.8), dpi=100, layout='constrained')
-    left, right = fig.subplots(1, 2)
-    quality = [('occupied precision', 'occupied_precision', '#4c72b0'),
-               ('occupied recall', 'occupied_recall', '#55a868'),
-               ('false-free rate', 'false_free_rate', '#c44e52')]
-    width = 0.8 / len(quality)
-    for i, (label, attr, colour) in enumerate(quality):
-        values = [getattr(results[r], attr) for r in rules]
-        left.bar(x + (i - 1) * width, [0 if v is None else v for v in values], width,
-                 label=label, color=colour)
-    left.set_xticks(x, rules, rotation=20)
-    left.set_ylim(0, 1)
-    left.set_ylabel('fraction of cells')
-    left.set_title('map quality (higher precision/recall, lower false-free)')
-    left.legend(loc='upper left', fontsize='small')
-
-    latency = [('TSO', 'tso', '#dd8452'), ('TSH', 'tsh', '#8172b3')]
-    finite = [v for r in rules for _, a, _ in latency
-              for v in (getattr(results[r], a).median, getattr(results[r], a).p90)
-              if v is not None]
-    top = max(finite, default=1.0) * 1.15 or 1.0
-    width = 0.8 / len(latency)
-    for i, (label, attr, colour) in enumerate(latency):
-        for j, rule in enumerate(rules):
-            stats = getattr(results[rule], attr)
-            pos = x[j] + (i - 0.5) * width
-            if stats.events == 0:
-                continue
-            if stats.median is None:
-                right.bar(pos, top, width, color='none', edgecolor=colour, hatch='//')
-            else:
-                right.bar(pos, stats.median, width, color=colour)
-                if stats.p90 is not None:
-                    right.plot([pos, pos], [stats.median, stats.p90], color='black', lw=1)
-                    right.plot([pos], [stats.p90], marker='_', color='black', markersize=8)
-                else:
-                    right.plot([pos], [top], marker='^', color='black', markersize=5)
-    handles = [Patch(facecolor=c, label=f'{n} median (whisker: p90, ^ never)')
-               for n, _, c in latency]
-    handles.append(Patch(facecolor='none', edgecolor='grey', hatch='//', label='median never'))
-    right.set_xticks(x, rules, rotation=20)
-    right.set_ylim(0, top)
-    right.set_ylabel('seconds')
-    right.set_title('scene TSO / TSH: time until the map agrees')
-    right.legend(handles=handles, loc='upper left', fontsize='small')
+    fig = Figure(figsize=(13, 6.2), dpi=100, layout='constrained')
+    left_fig, right_fig = fig.subfigures(1, 2, width_ratios=[1, 1.1])
+    left = left_fig.subplots()
+    latency_ax, never_ax = right_fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1])
+    _plot_quality(left, results, rules, x)
+    _plot_latency(latency_ax, never_ax, results, rules, x)
     if title:
         fig.suptitle(title)
     return save_png(fig, path)
+
+
+_QUALITY = (('occupied precision', 'occupied_precision', '#4c72b0'),
+            ('occupied recall', 'occupied_recall', '#55a868'),
+            ('false-free rate', 'false_free_rate', '#c44e52'))
+_LATENCY = (('TSO', 'tso', '#dd8452'), ('TSH', 'tsh', '#8172b3'))
+
+
+def _plot_quality(ax: Any, results: dict[str, SceneMetrics], rules: list[str], x: Any) -> None:
+    width = 0.8 / len(_QUALITY)
+    for i, (label, attr, colour) in enumerate(_QUALITY):
+        values = [getattr(results[r], attr) for r in rules]
+        ax.bar(x + (i - 1) * width, [0 if v is None else v for v in values], width,
+               label=label, color=colour)
+    ax.set_xticks(x, rules, rotation=20)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel('fraction of cells')
+    ax.set_title('map quality (higher precision/recall, lower false-free)')
+    ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.14), ncols=3, frameon=False)
+
+
+def _plot_latency(ax: Any, never_ax: Any, results: dict[str, SceneMetrics], rules: list[str],
+                  x: Any) -> None:
+    finite = [v for r in rules for _, a, _ in _LATENCY
+              for v in (getattr(results[r], a).median, getattr(results[r], a).p90)
+              if v is not None]
+    top = max(finite, default=1.0) * 1.2 or 1.0
+    from matplotlib.patches import Patch
+    width = 0.8 / len(_LATENCY)
+    handles = []
+    for i, (label, attr, colour) in enumerate(_LATENCY):
+        if not any(getattr(results[r], attr).events for r in rules):
+            handles.append(Patch(facecolor='none', edgecolor=colour,
+                                 label=f'{label}: no events in this bag'))
+            continue
+        handles.append(Patch(facecolor=colour, label=label))
+        shares = []
+        for j, rule in enumerate(rules):
+            stats = getattr(results[rule], attr)
+            pos = x[j] + (i - 0.5) * width
+            shares.append(stats.never / stats.events if stats.events else 0.0)
+            if stats.events == 0:
+                ax.text(pos, 0.02 * top, 'no events', rotation=90, ha='center', va='bottom',
+                        fontsize='x-small', color='grey')
+            elif stats.median is None:
+                ax.text(pos, 0.02 * top, 'never', rotation=90, ha='center', va='bottom',
+                        fontsize='small', color=colour, fontweight='bold')
+            else:
+                ax.bar(pos, stats.median, width, color=colour)
+                # A median of 0 s has no bar to see: a mark at it.
+                ax.plot([pos - width / 2, pos + width / 2], [stats.median] * 2, color=colour,
+                        lw=2.5, solid_capstyle='butt', clip_on=False)
+                if stats.p90 is None:
+                    # p90 never: a dashed whisker to the top, an arrow inside the frame.
+                    ax.plot([pos, pos], [stats.median, 0.96 * top], color='black', lw=1,
+                            linestyle=(0, (3, 2)))
+                    ax.plot([pos], [0.96 * top], marker='^', color='black', markersize=6)
+                else:
+                    ax.plot([pos, pos], [stats.median, stats.p90], color='black', lw=1)
+                    ax.plot([pos], [stats.p90], marker='_', color='black', markersize=9,
+                            clip_on=False)
+        bars = never_ax.bar(x + (i - 0.5) * width, shares, width, color=colour)
+        for bar, rule in zip(bars, rules):
+            stats = getattr(results[rule], attr)
+            if stats.events:
+                never_ax.annotate(f'{stats.never}/{stats.events}', (bar.get_x() + width / 2,
+                                  bar.get_height()), xytext=(0, 2), textcoords='offset points',
+                                  ha='center', va='bottom', fontsize='x-small')
+    ax.set_ylim(0, top)
+    ax.set_ylabel('seconds')
+    ax.set_title('scene TSO / TSH: time until the map agrees\n'
+                 '(bar: median, whisker: p90, dashed to ^: p90 never; "never": the median)',
+                 fontsize='medium')
+    never_ax.set_ylim(0, 1.25)
+    never_ax.set_yticks([0, 0.5, 1])
+    never_ax.set_ylabel('never shown\n(share of events)')
+    never_ax.set_xticks(x, rules, rotation=20)
+    never_ax.legend(handles=handles, loc='upper center', bbox_to_anchor=(0.5, -0.32), ncols=2,
+                    frameon=False)
 
 
 def write_json(path: str | os.PathLike[str], data: dict[str, Any]) -> Path:
@@ -345,6 +397,7 @@ def _report(args: argparse.Namespace, results: dict[str, Any]) -> None:
     else:
         print(f'{args.bag}: scene metrics per rule (latencies in s; never/events)')
         print(format_table(results))
+        print(TABLE_KEY)
         by_kind = format_kinds_table(results)
         if by_kind is not None:
             print('\nscene TSO/TSH per kind of event: median s (never/events)')

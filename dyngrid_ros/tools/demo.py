@@ -285,12 +285,13 @@ def _comparison(out: Path, bag: Path, truth_part: Any) -> None:
     from dyngrid_ros.core.rules import RULES
     from dyngrid_ros.core.sonar import SonarParams
     from dyngrid_ros.tools.compare import compare, format_table, plot_comparison, \
-        results_json, write_json
+        results_json, TABLE_KEY, write_json
     import numpy as np
 
     _say(f'[4/6] comparison of all rules on {bag} (offline, bag time):')
     results = compare(bag, list(RULES))
-    print(format_table(results), flush=True)
+    print(format_table(results))
+    print(TABLE_KEY, flush=True)
     json_path = write_json(out / 'compare.json', results_json(bag, results))
     plot_path = plot_comparison(out / 'compare.png', results, title=f'{bag.name}')
     _say(f'      {json_path}, {plot_path}')

@@ -122,7 +122,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
                                  'differential)')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a node parameter, e.g. majority.memory=12 or resolution=0.1 '
-                             '(repeatable; names as in the package\'s config/pioneer16.yaml, '
+                             "(repeatable; names as in the package's config/pioneer16.yaml, "
                              'listed by mapper --help)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML file, as for the node')

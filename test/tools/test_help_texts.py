@@ -18,7 +18,7 @@ WIDTH = 80
 
 
 def _help(argv: list[str]) -> str:
-    """What ``dyngrid ARGV --help`` prints on a terminal 80 columns wide."""
+    """Give what ``dyngrid ARGV --help`` prints on a terminal 80 columns wide."""
     out = io.StringIO()
     with mock.patch.dict(os.environ, COLUMNS=str(WIDTH)), redirect_stdout(out):
         with pytest.raises(SystemExit) as done:
@@ -28,7 +28,7 @@ def _help(argv: list[str]) -> str:
 
 
 def _commands() -> list[str]:
-    """The subcommands, as ``dyngrid --help`` lists them."""
+    """List the subcommands, as ``dyngrid --help`` lists them."""
     return re.findall(r'^    ([a-z_]+) ', _help([]), flags=re.MULTILINE)
 
 
@@ -67,7 +67,8 @@ def test_demo_help_counts_the_rules_it_runs():
 @pytest.mark.parametrize('text, plain', [
     ('``dyngrid process``: on ``--cloud-topic``', 'dyngrid process: on --cloud-topic'),
     ('(:mod:`dyngrid_ros.data_io.rosaria`)', '(dyngrid_ros.data_io.rosaria)'),
-    (':class:`~dyngrid_ros.core.sonar.SonarParams` and :meth:`~a.B.paper`', 'SonarParams and paper'),
+    (':class:`~dyngrid_ros.core.sonar.SonarParams` and :meth:`~a.B.paper`',
+     'SonarParams and paper'),
 ])
 def test_plain_text_drops_the_markup(text, plain):
     assert plain_text(text) == plain

@@ -48,7 +48,7 @@ def _tool_refusal(capsys, command: str, *argv: str) -> str:
 
 
 def _ring_bag(path: Path, names: list[str], odom: str) -> Path:
-    """A few seconds of a ring under other names (a robot's namespace)."""
+    """Write a few seconds of a ring under other names (a robot's namespace)."""
     with BagWriter(path) as writer:
         for topic in names:
             writer.add_topic(topic, RANGE)
