@@ -1,53 +1,88 @@
 from glob import glob
+import importlib.util
 from importlib.metadata import PackageNotFoundError, version
+import json
 import os
 import subprocess
 import sys
 
 from setuptools import Extension, find_packages, setup
 from setuptools.command.build_ext import build_ext
+from setuptools.errors import CompileError
 
 package_name = 'dyngrid_ros'
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
+def _cpu():
+    """Give ``dyngrid_ros/core/cpu.py`` (the instruction sets), loaded by its path."""
+    spec = importlib.util.spec_from_file_location(
+        'dyngrid_ros_cpu', os.path.join(HERE, package_name, 'core', 'cpu.py'))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 class BuildKernels(build_ext):
     """
-    Compile the kernels ahead of time (``dyngrid_ros.core.kernels.build``, numba.pycc).
+    Compile the kernels ahead of time (``dyngrid_ros.core.aot``, numba.pycc).
 
-    In a process of its own, the package's kernels as numba compiles them.
-    Without numba.pycc or a C compiler, one line says so and the package
-    runs its kernels with numba's JIT.
+    In a process of its own, the package's kernels as numba compiles them,
+    once per instruction set of the architecture (``dyngrid_ros/core/cpu.py``).
+    A compile that fails fails the build, with its error on stderr, where
+    ``pip install --quiet`` and ``colcon build`` show it. ``DYNGRID_KERNELS=jit``
+    in the build's environment builds the package without them (one line on
+    stderr): it then runs its kernels with numba's JIT.
     """
 
-    def build_extension(self, ext):
-        path = os.path.abspath(self.get_ext_fullpath(ext.name))
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        if os.path.exists(path):
-            os.remove(path)             # a failed build must not leave an older one
+    def build_extensions(self):
+        paths = {}
+        for ext in self.extensions:
+            path = os.path.abspath(self.get_ext_fullpath(ext.name))
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            if os.path.exists(path):
+                os.remove(path)         # a failed build must not leave an older one
+            paths[ext.suffix] = path
+        if os.environ.get('DYNGRID_KERNELS') == 'jit':
+            print('dyngrid_ros: kernels not compiled ahead of time (DYNGRID_KERNELS=jit): '
+                  'the package runs them with numba JIT', file=sys.stderr)
+            self.extensions = []
+            return
         env = dict(os.environ, DYNGRID_KERNELS='jit',
                    PYTHONPATH=os.pathsep.join([HERE, os.environ.get('PYTHONPATH', '')]))
-        code = 'import sys; from dyngrid_ros.core.kernels import build; build(sys.argv[1])'
-        result = subprocess.run([sys.executable, '-c', code, path], cwd=HERE, env=env,
-                                capture_output=True, text=True)
-        if result.returncode != 0 or not os.path.exists(path):
+        print(f'dyngrid_ros: compiling the kernels for {len(paths)} instruction sets '
+              '(about 30 s each)', flush=True)
+        result = subprocess.run([sys.executable, '-m', 'dyngrid_ros.core.aot', json.dumps(paths)], cwd=HERE,
+                                env=env, capture_output=True, text=True)
+        missing = [path for path in paths.values() if not os.path.exists(path)]
+        if result.returncode != 0 or missing:
             lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
             errors = [line for line in lines
                       if line.split(':')[0].endswith(('Error', 'Exception'))]
-            print(f'dyngrid_ros: kernels not compiled ahead of time ({(errors or lines)[-1]}); '
-                  'the package runs them with numba JIT', file=sys.stderr)
+            sys.stderr.write('\n'.join(lines[-20:]) + '\n')
+            raise CompileError(
+                f'dyngrid_ros: the kernels did not compile ahead of time '
+                f'({(errors or lines)[-1]}); a C compiler and numba with numba.pycc are '
+                'needed (package.xml, pyproject.toml), or build with DYNGRID_KERNELS=jit to '
+                'run them with numba JIT')
 
 
 def kernel_extensions():
-    """Give the extension of the compiled kernels, named for the numpy it is built against."""
+    """Give the extensions of the compiled kernels: one per instruction set of this architecture."""
     try:
         numpy_major = version('numpy').split('.')[0]
     except PackageNotFoundError:
         print('dyngrid_ros: kernels not compiled ahead of time (no numpy to build against); '
               'the package runs them with numba JIT', file=sys.stderr)
         return []
-    return [Extension(f'{package_name}.core._kernels_np{numpy_major}', sources=[],
-                      optional=True)]
+    cpu = _cpu()
+    extensions = []
+    for target in cpu.targets():
+        extension = Extension(f'{package_name}.core.{cpu.module_name(numpy_major, target.suffix)}',
+                              sources=[])
+        extension.suffix = target.suffix
+        extensions.append(extension)
+    return extensions
 
 
 setup(
@@ -68,7 +103,7 @@ setup(
                  'mcap-ros2-support'],
         'tools': ['rosbags>=0.11', 'matplotlib'],
     },
-    # The kernels compiled ahead of time (dyngrid_ros/core/kernels.py), when numba.pycc can.
+    # The kernels compiled ahead of time (dyngrid_ros/core/kernels.py), one per instruction set.
     ext_modules=kernel_extensions(),
     cmdclass={'build_ext': BuildKernels},
     zip_safe=False,

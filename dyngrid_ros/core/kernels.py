@@ -8,18 +8,22 @@ calls (a rule's equations) are decorated with :func:`njit`. One source, two
 ways to compile it:
 
 - **ahead of time**: ``setup.py`` compiles every kernel with ``numba.pycc``
-  into the extension module ``dyngrid_ros.core._kernels_np<N>`` (N the major
-  version of the numpy it is built against: numpy 1's does not load in
-  numpy 2) when the package is built (``pip install``, ``colcon build``,
-  ``make setup``). A process using it never imports numba, whose code
-  generator is most of a JIT process's memory; the per-cell functions are
-  then plain Python (only the kernels run, compiled).
+  (:mod:`dyngrid_ros.core.aot`) when the package is built (``pip install``, ``colcon build``, ``make
+  setup``), once per instruction set of the architecture
+  (:mod:`dyngrid_ros.core.cpu`: on x86-64, x86-64-v4, x86-64-v3 and the
+  baseline), into the extension modules ``dyngrid_ros.core._kernels_np<N>``
+  (the baseline) and ``_kernels_np<N>_<level>`` (N the major version of the
+  numpy it is built against: numpy 1's does not load in numpy 2). A process
+  takes the best one its processor runs, so a package built on one machine
+  runs them on any other of the same architecture. It never imports numba,
+  whose code generator is most of a JIT process's memory; the per-cell
+  functions are then plain Python (only the kernels run, compiled).
 - **just in time**: numba compiles each kernel for its signature when its
   module is imported and keeps the code in its cache (:func:`cache_dir`).
 
 ``DYNGRID_KERNELS`` picks: ``auto`` (the default) takes the extension when
-it was built from this very source for this processor (a digest of both is
-compiled into it, :func:`build_digest`), else numba, with a one-line
+it was built from this very source (a digest of it is compiled into it,
+:func:`build_digest`), else numba, with a one-line
 warning if the extension is there but stale; ``aot`` requires the
 extension; ``jit`` takes numba. :data:`MODE` says which one this process
 uses. A bad value, or ``aot`` without a current extension, ends the process
@@ -40,10 +44,11 @@ import sys
 import tempfile
 from typing import Any, Callable
 
+from dyngrid_ros.core import cpu
 import numpy as np
 
-__all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build', 'build_digest', 'cache_dir', 'describe',
-           'extension_name', 'kernel', 'njit', 'processor', 'source_files']
+__all__ = ['ENV', 'KERNELS', 'MODE', 'MODES', 'build_digest', 'cache_dir', 'describe',
+           'extension_name', 'extension_names', 'kernel', 'njit', 'source_files']
 
 #: The environment variable that picks the kernels, and its values.
 ENV = 'DYNGRID_KERNELS'
@@ -53,63 +58,71 @@ _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 
 #: Every kernel defined so far, by its exported name (``<module>__<function>``):
 #: numba's function for it (JIT) or its Python function, and its signature. What
-#: :func:`build` compiles.
+#: :func:`dyngrid_ros.core.aot.build` compiles.
 KERNELS: dict[str, tuple[Callable[..., Any], str]] = {}
 
 
 def source_files() -> list[str]:
-    """Give the modules that define kernels: this one, ``sonar.py`` and every one of ``rules/``."""
+    """
+    Give the modules a build compiles: those that define kernels, and how it compiles them.
+
+    This one, ``sonar.py``, every one of ``rules/``, ``aot.py`` (the build)
+    and ``cpu.py`` (the instruction sets compiled for).
+    """
     rules = os.path.join(_PACKAGE, 'rules')
-    return [os.path.join(_PACKAGE, 'kernels.py'), os.path.join(_PACKAGE, 'sonar.py')] + [
+    names = ('kernels.py', 'aot.py', 'cpu.py', 'sonar.py')
+    return [os.path.join(_PACKAGE, name) for name in names] + [
         os.path.join(rules, name) for name in sorted(os.listdir(rules)) if name.endswith('.py')]
-
-
-def processor() -> str:
-    """Give the processor's features (``flags`` of ``/proc/cpuinfo``), '' where unknown."""
-    try:
-        with open('/proc/cpuinfo') as info:
-            return next((line for line in info if line.startswith('flags')), '').strip()
-    except OSError:
-        return ''
 
 
 def build_digest() -> int:
     """
-    Give a digest (63 bits) of :func:`source_files` and of the :func:`processor`.
+    Give a digest (63 bits) of :func:`source_files`: of the source alone.
 
-    Any change to one of the files makes an extension built before it stale;
-    so does another processor, since :func:`build` compiles for this one's.
+    Any change to one of the files makes an extension built before it stale.
+    Nothing of the build machine goes in: an extension built on one machine
+    is current on any other.
     """
-    digest = hashlib.sha256(processor().encode())
+    digest = hashlib.sha256()
     for path in source_files():
         with open(path, 'rb') as source:
             digest.update(os.path.relpath(path, _PACKAGE).encode() + b'\0' + source.read())
     return int.from_bytes(digest.digest()[:8], 'little') >> 1
 
 
-def extension_name(numpy_version: str = np.__version__) -> str:
-    """Give the name of the extension module built against numpy ``numpy_version``."""
-    return f'_kernels_np{numpy_version.split(".")[0]}'
+def extension_name(numpy_version: str = np.__version__, suffix: str = '') -> str:
+    """Give the name of the extension module built against numpy ``numpy_version`` for ``suffix``."""
+    return cpu.module_name(numpy_version.split('.')[0], suffix)
+
+
+def extension_names() -> list[str]:
+    """
+    Give the extension modules this process may take, best first.
+
+    For each instruction set this processor runs (:func:`cpu.runnable`), the
+    build against this numpy, and on numpy 1 the build against numpy 2
+    after them (numpy 2's loads in numpy 1 too).
+    """
+    versions = [np.__version__] + (['2'] if int(np.__version__.split('.')[0]) < 2 else [])
+    return [extension_name(version, target.suffix)
+            for version in versions for target in cpu.runnable()]
 
 
 def _extension() -> tuple[Any, str, bool]:
     """
-    Give the extension module if it was built from this source for this processor.
+    Give the best extension module this processor runs, if built from this source.
 
-    Else None and why not, and whether it is there but stale.
+    Else None and why not, and whether one is there but stale.
     """
-    names = [extension_name()]
-    if int(np.__version__.split('.')[0]) < 2:
-        names.append(extension_name('2'))        # numpy 2's loads in numpy 1 too
-    for name in names:
+    for name in extension_names():
         try:
             module = importlib.import_module(f'dyngrid_ros.core.{name}')
         except ImportError:
             continue
         if module.build_digest() != build_digest():
             return None, (f'the compiled kernels ({os.path.basename(module.__file__)}) are '
-                          'older than their source or built on another processor: rebuild '
-                          'the package (make kernels, pip install, colcon build)'), True
+                          'older than their source: rebuild the package (make kernels, pip '
+                          'install, colcon build)'), True
         return module, '', False
     return None, 'the package was built without its compiled kernels', False
 
@@ -134,7 +147,7 @@ def _mode() -> tuple[str, Any, str]:
 
 #: ``'aot'`` or ``'jit'``: how this process runs its kernels.
 MODE, _AOT, _WHY = _mode()
-# False while build() defines the kernels: pycc compiles them, not the JIT.
+# False while aot.build() defines the kernels: pycc compiles them, not the JIT.
 _compile_at_import = True
 
 
@@ -225,47 +238,6 @@ def kernel(signature: str, **options: Any) -> Callable[[Callable[..., Any]], Any
             dispatcher.disable_compile()
         return dispatcher
     return decorate
-
-
-def build(path: str) -> None:
-    """
-    Compile every kernel ahead of time into the extension module at ``path``.
-
-    What ``setup.py``'s ``build_ext`` runs (in a process of its own, before
-    any module with kernels is imported): numba.pycc compiles each kernel
-    for its signature, through numba's function for it, so that the
-    options (``error_model``) are the JIT's, for this processor; and
-    :func:`build_digest`, which the module gives back at import.
-    """
-    global _compile_at_import
-    if MODE != 'jit' or 'dyngrid_ros.core.sonar' in sys.modules:
-        raise RuntimeError(f'build() needs {ENV}=jit, before any kernel is defined')
-    _compile_at_import = False
-    import dyngrid_ros.core.rules  # noqa: F401 (every rule's kernels)
-    import dyngrid_ros.core.sonar  # noqa: F401
-    from numba.core import sigutils
-    from numba.pycc import CC
-    name = os.path.basename(path).split('.')[0]
-    module = CC(name)
-    module.output_dir, module.output_file = os.path.split(path)
-    # This processor's instructions, as numba's JIT has them (the generic x86-64 of
-    # pycc's default takes 1.7 times as long for the cone); build_digest covers it.
-    module.target_cpu = 'host'
-    for exported, (dispatcher, signature) in sorted(KERNELS.items()):
-        args, _ = sigutils.normalize_signature(signature)
-        module.export(exported, signature)(_forward(dispatcher, len(args)))
-    namespace: dict[str, Any] = {}
-    exec(f'def build_digest():\n    return {build_digest()}\n', namespace)
-    module.export('build_digest', 'int64()')(namespace['build_digest'])
-    module.compile()
-
-
-def _forward(dispatcher: Any, n_args: int) -> Callable[..., Any]:
-    """Give a function of ``n_args`` arguments that calls ``dispatcher`` with them."""
-    args = ', '.join(f'a{i}' for i in range(n_args))
-    namespace = {'dispatcher': dispatcher}
-    exec(f'def forward({args}):\n    return dispatcher({args})\n', namespace)
-    return namespace['forward']
 
 
 if __name__ == '__main__':
