@@ -25,6 +25,9 @@ twenty seeds are twenty different runs, with and without sonar noise.
 - ``cluttered``: a furnished room to cross; nothing moves.
 - ``open``: a room with a box beside the way to the goal; nothing moves (the
   end-to-end test over DDS drives it).
+
+Beside these, :data:`RANDOM` names the seeded worlds of
+:mod:`~dyngrid_ros.sim.random_worlds`, which nobody tuned to.
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ from dyngrid_ros.sim.scenes import CORRIDOR_ROUGHNESS
 from dyngrid_ros.sim.world import Box, closed_polyline, Door, Person, Rect, Wall, World
 import numpy as np
 
-__all__ = ['DRIVE_SCENES', 'DriveScene', 'SceneInfo', 'Trigger', 'build_drive_scene']
+__all__ = ['DRIVE_SCENES', 'DriveScene', 'RANDOM', 'SceneInfo', 'Trigger', 'build_drive_scene']
 
+#: The name of the generated worlds (:mod:`~dyngrid_ros.sim.random_worlds`).
+RANDOM = 'random'
 #: Default length of a closed-loop run (s).
 DURATION = 60.0
 #: Every wall, box and door is painted plaster, as the calibrated corridor's.
@@ -195,17 +200,23 @@ DRIVE_SCENES: dict[str, SceneInfo] = {
 }
 
 
-def build_drive_scene(name: str, seed: int = 0, *, duration: float | None = None) -> DriveScene:
+def build_drive_scene(name: str, seed: int = 0, *, duration: float | None = None,
+                      world: int | None = None) -> DriveScene:
     """
     Build scene ``name`` as seed ``seed`` varies it.
 
+    For :data:`RANDOM`, the world is ``world``, or the seed's own when None.
+
     :raises ValueError: for an unknown scene name.
     """
+    if name == RANDOM:
+        from dyngrid_ros.sim.random_worlds import random_scene
+        return random_scene(int(seed) if world is None else int(world), duration=duration)
     try:
         info = DRIVE_SCENES[name]
     except KeyError:
-        raise ValueError(f'unknown scene {name!r} (choose from {", ".join(DRIVE_SCENES)})'
-                         ) from None
+        raise ValueError(f'unknown scene {name!r} (choose from {", ".join(DRIVE_SCENES)}, '
+                         f'{RANDOM})') from None
     # The scene's own stream, apart from the sonar's: the same layout whatever the rule.
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
     scene = info.build(rng)

@@ -15,7 +15,17 @@ than it already is) stops it at the point of contact, as a bumper or a motor
 stall would; a person may still walk into it. Every contact of the footprint
 with an obstacle is counted once, from touch (clearance below
 :data:`TOUCH`) until the robot is clear again (above :data:`RELEASE`), split
-into static structure (walls, boxes) and people or doors. No ROS import.
+into static structure (walls, boxes) and people or doors, and into *at
+fault* or not: at fault when, at the instant of touch, the robot's own motion
+was closing the gap at more than :data:`AT_FAULT_SPEED` (nuPlan's rule: a
+collision of a stopped ego is not its fault). The least time to collision
+seen is kept too: each object's clearance over the rate it was closing at,
+both moving as they moved.
+
+People come as they are in the scene (blind walkers on their keyframes) or,
+with ``pedestrians='reactive'``, as :class:`~dyngrid_ros.sim.social_force.Crowd`
+walkers that see the robot and avoid it; they are stepped ahead of each
+interval from the robot's pose and speed at its start. No ROS import.
 """
 
 from __future__ import annotations
@@ -32,12 +42,17 @@ from dyngrid_ros.sim.sonar_physics import fire, firing_schedule, SonarModel
 from dyngrid_ros.sim.world import World
 import numpy as np
 
-__all__ = ['Contact', 'Event', 'Obstacles', 'RELEASE', 'RobotParams', 'Simulation', 'TOUCH']
+__all__ = ['AT_FAULT_SPEED', 'Contact', 'Event', 'Obstacles', 'PEDESTRIANS', 'RELEASE',
+           'RobotParams', 'Simulation', 'TOUCH']
 
 #: A contact begins when the footprint comes this close (m) to an obstacle...
 TOUCH = 0.005
 #: ... and ends once it is this far (m) again.
 RELEASE = 0.02
+#: A contact is the robot's fault when it closed the gap faster than this (m/s).
+AT_FAULT_SPEED = 0.05
+#: How people walk: on their keyframes whatever the robot does, or seeing it.
+PEDESTRIANS = ('blind', 'reactive')
 
 
 @dataclass(frozen=True)
@@ -68,13 +83,21 @@ class RobotParams(ParamSet):
 
 
 class Contact(NamedTuple):
-    """The start of one contact: when, with what (``'static'`` or ``'dynamic'``), where."""
+    """
+    The start of one contact: when, with what (``'static'`` or ``'dynamic'``), where.
+
+    ``closing`` is the speed (m/s) at which the robot's own motion closed the
+    gap at touch (negative: it was moving away); ``at_fault`` is whether
+    that was more than :data:`AT_FAULT_SPEED`.
+    """
 
     t: float
     kind: str
     obstacle: str
     x: float
     y: float
+    closing: float = 0.0
+    at_fault: bool = False
 
 
 class Event(NamedTuple):
@@ -167,16 +190,25 @@ class Simulation:
     :param scene: The scene (its world, start, goal and triggers).
     :param seed: Seed of the sonar noise.
     :param sonar: False to fire no sonar (a run fed the ground truth needs none).
+    :param pedestrians: ``'blind'`` (the scene's keyframes) or ``'reactive'`` (the
+        social force: people who see the robot and avoid it).
     """
 
     def __init__(self, scene: DriveScene, *, seed: int = 0, robot: RobotParams | None = None,
                  model: SonarModel | None = None, ring: Sequence[SensorPose] = PIONEER_16,
-                 sonar: bool = True) -> None:
+                 sonar: bool = True, pedestrians: str = 'blind') -> None:
+        if pedestrians not in PEDESTRIANS:
+            raise ValueError(f'pedestrians = {pedestrians!r}: expected one of '
+                             f'{", ".join(PEDESTRIANS)}')
         self.scene = scene
         self.robot = robot or RobotParams()
         self.model = model or SonarModel()
         self.ring = tuple(ring)
-        self.world = scene.world
+        self.crowd = None
+        if pedestrians == 'reactive':
+            from dyngrid_ros.sim.social_force import Crowd
+            self.crowd = Crowd(self.robot.radius)
+        self.world = self.crowd.adopt(scene.world, 0.0) if self.crowd else scene.world
         self.sonar = sonar
         self._rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
         self.dt_ns = int(round(self.robot.step * 1e9))
@@ -197,6 +229,8 @@ class Simulation:
         self.contacts = {'static': 0, 'dynamic': 0}
         self.contact_log: list[Contact] = []
         self.min_clearance = math.inf
+        self.min_ttc = math.inf
+        self._last_clearance: np.ndarray | None = None
         self._touching = np.zeros(0, dtype=bool)
         self._geometry: Obstacles | None = None
         self.pose = tuple(scene.start)
@@ -249,6 +283,10 @@ class Simulation:
         until_ns = min(int(until_ns), self.duration_ns)
         last = -(-until_ns // self.dt_ns)
         if last > self.steps:
+            if self.crowd is not None:
+                i = self.steps
+                self.crowd.step(i * self.robot.step, last * self.robot.step,
+                                (self._x[i], self._y[i], self._yaw[i]), self.v, self.world)
             self._drive(last - self.steps, command)
         events = self._odometry(until_ns)
         if self.sonar:
@@ -287,6 +325,7 @@ class Simulation:
         after = obstacles.clearance(x, y, t, r)
         new = after.min(axis=1)
         bad = np.zeros(0, dtype=int)
+        speed = v.copy()                    # as commanded, before a contact stops it
         if new.min() < 0.0:
             stay = obstacles.clearance(cx[:-1], cy[:-1], t, r).min(axis=1)
             bad = np.nonzero((new < 0.0) & (new < stay - 1e-9))[0]
@@ -303,7 +342,7 @@ class Simulation:
         self._v[i0:i0 + n], self._w[i0:i0 + n] = v, w
         self.v, self.w = float(v[-1]), float(w[-1])
         self.steps += n
-        self._check_contacts(t, x, y, None if bad.size else after)
+        self._check_contacts(t, x, y, None if bad.size else after, speed, yaw - 0.5 * w * dt)
 
     def _contact_fraction(self, x0: float, y0: float, dx: float, dy: float, t: float) -> float:
         # The largest fraction of the step (in 1/64ths) that keeps the footprint out.
@@ -319,14 +358,17 @@ class Simulation:
         return self._geometry
 
     def _check_contacts(self, t: np.ndarray, x: np.ndarray, y: np.ndarray,
-                        c: np.ndarray | None = None) -> None:
+                        c: np.ndarray | None = None, v: np.ndarray | None = None,
+                        heading: np.ndarray | None = None) -> None:
         obstacles = self._obstacles()
         static = obstacles.static
         if c is None:
             c = obstacles.clearance(x, y, t, self.robot.radius)
         if self._touching.size != c.shape[1]:
             self._touching = np.zeros(c.shape[1], dtype=bool)
+            self._last_clearance = None
         self.min_clearance = min(self.min_clearance, float(c.min()))
+        self._time_to_collision(c)
         for k, row in enumerate(c):
             began = ~self._touching & (row < TOUCH)
             self._touching = np.where(self._touching, row <= RELEASE, row < TOUCH)
@@ -334,9 +376,39 @@ class Simulation:
                 self.contacts['static'] += int(began[static].sum())
                 self.contacts['dynamic'] += int(began[~static].sum())
                 for j in np.nonzero(began)[0]:
+                    closing = 0.0 if v is None else self._closing(
+                        int(j), float(t[k]), float(x[k]), float(y[k]), float(v[k]),
+                        float(heading[k]))
                     self.contact_log.append(Contact(
                         round(float(t[k]), 3), 'static' if static[j] else 'dynamic',
-                        obstacles.name(int(j)), round(float(x[k]), 3), round(float(y[k]), 3)))
+                        obstacles.name(int(j)), round(float(x[k]), 3), round(float(y[k]), 3),
+                        round(closing, 3), closing > AT_FAULT_SPEED))
+
+    def _closing(self, j: int, t: float, x: float, y: float, v: float, heading: float) -> float:
+        # The robot's own share of the rate its clearance to object j falls at: its
+        # velocity against the clearance's gradient (the object held where it is at t).
+        e = 1e-3
+        px = np.array([x - e, x + e, x, x])
+        py = np.array([y, y, y - e, y + e])
+        c = self._obstacles().clearance(px, py, np.full(4, t), self.robot.radius)[:, j]
+        if not np.isfinite(c).all():
+            return 0.0
+        gx, gy = (c[1] - c[0]) / (2 * e), (c[3] - c[2]) / (2 * e)
+        return -float(v * (math.cos(heading) * gx + math.sin(heading) * gy))
+
+    def _time_to_collision(self, c: np.ndarray) -> None:
+        # Clearance over the rate it falls at, step to step, while clear.
+        both = np.concatenate([self._last_clearance[None], c]) \
+            if self._last_clearance is not None else c
+        self._last_clearance = c[-1].copy()
+        if both.shape[0] < 2:
+            return
+        before, now = both[:-1], both[1:]
+        with np.errstate(invalid='ignore'):
+            rate = (before - now) / self.robot.step
+            ok = np.isfinite(before) & np.isfinite(now) & (now > TOUCH) & (rate > 1e-6)
+        if ok.any():
+            self.min_ttc = min(self.min_ttc, float((now[ok] / rate[ok]).min()))
 
     def _odometry(self, until_ns: int) -> list[Event]:
         events = []
@@ -372,4 +444,6 @@ class Simulation:
             if math.hypot(x - trigger.x, y - trigger.y) <= trigger.radius:
                 self._pending.remove(trigger)
                 self.world = trigger.apply(self.world, t)
+                if self.crowd is not None:
+                    self.world = self.crowd.adopt(self.world, t)
                 self.fired.append((t, trigger.name))

@@ -1,12 +1,18 @@
 """
-``dyngrid drive``: closed-loop runs that score each rule by what the robot hits.
+``dyngrid drive``: closed-loop runs scored as navigation benchmarks score them.
 
 The simulator, the mapper and the avoider's VFH+ planner stepped together on
-simulated time (:mod:`dyngrid_ros.evaluation.closed_loop`). Per run: goal reached or not, time
-to goal, collisions with static structure and with people or doors, minimum
-clearance, time stopped. ``--rule all`` runs every rule of the package (the
-``nav2`` baseline among them when the package has it) and the reference
-``ground_truth``: the same planner fed the true occupancy grid.
+simulated time (:mod:`dyngrid_ros.evaluation.closed_loop`), in parallel
+across the cores. Per run: success (the goal reached with no collision the
+robot is at fault for), timeout, time to goal, path length, SPL, BARN's
+score; collisions with static structure and with people or doors, these at
+fault (the robot closing on them at more than 0.05 m/s, nuPlan's rule) or
+not; the least distance and the least time to collision. Per scene and rule,
+totals with 95 % intervals over the seeds (Wilson for rates, Student's t for
+means). ``--rule all`` runs every rule of the package (the ``nav2`` baseline
+among them) and the two references: ``sonar_truth``, the same planner fed
+the true grid where the ring's cones reached in the last second (what a
+perfect sonar mapper could know), and ``ground_truth``, fed all of it.
 """
 
 from __future__ import annotations
@@ -14,6 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import multiprocessing
+import os
 import sys
 import textwrap
 import time
@@ -21,13 +29,15 @@ from typing import Any, Sequence
 
 from dyngrid_ros.core.rules import RULES
 from dyngrid_ros.data_io.bagio import BagError
-from dyngrid_ros.evaluation.closed_loop import DriveResult, GROUND_TRUTH, run_drive, summarize
-from dyngrid_ros.sim.drive_scenes import DRIVE_SCENES
-from dyngrid_ros.sim.stepper import RobotParams
+from dyngrid_ros.evaluation.closed_loop import (
+    DriveResult, GROUND_TRUTH, REFERENCES, run_drive, SONAR_TRUTH, summarize, wilson)
+from dyngrid_ros.sim.drive_scenes import DRIVE_SCENES, RANDOM
+from dyngrid_ros.sim.stepper import PEDESTRIANS, RobotParams
 from dyngrid_ros.tools import argtypes
 from dyngrid_ros.tools.process import build_config, make_output_directory, parse_param
 
-__all__ = ['main', 'register', 'report', 'rule_names', 'run', 'seed_count', 'table', 'targets']
+__all__ = ['default_jobs', 'main', 'register', 'report', 'rule_names', 'run', 'seed_count',
+           'table', 'targets']
 
 #: The most seeds one call runs.
 MAX_SEEDS = 1000
@@ -44,6 +54,24 @@ def seed_count(text: str) -> int:
     return value
 
 
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if not 1 <= value <= 256:
+        raise argparse.ArgumentTypeError(f'{text} is out of range [1, 256]')
+    return value
+
+
+def default_jobs() -> int:
+    """Give the cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:                  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _gif(text: str) -> str:
     if not text.lower().endswith('.gif'):
         raise argparse.ArgumentTypeError(f'{text!r} is not a .gif file name')
@@ -51,8 +79,8 @@ def _gif(text: str) -> str:
 
 
 def rule_names() -> list[str]:
-    """Every rule of the package, then the ground-truth reference."""
-    return [*RULES, GROUND_TRUTH]
+    """Every rule of the package, then the two references."""
+    return [*RULES, *REFERENCES]
 
 
 def register(subparsers: Any) -> None:
@@ -65,15 +93,26 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=textwrap.fill(' '.join(__doc__.split('\n\n')[1].split()), 79)
         + '\n\nscenes:\n' + scenes)
-    parser.add_argument('--scene', required=True, choices=[*DRIVE_SCENES, 'all'],
-                        help='the scene, or all of them (one table each)')
+    parser.add_argument('--scene', required=True, choices=[*DRIVE_SCENES, RANDOM, 'all'],
+                        help='the scene; all: every fixed scene (one table each); '
+                             f'{RANDOM}: the generated worlds, one per seed unless --world')
     parser.add_argument('--rule', required=True, choices=[*rule_names(), 'all'],
-                        help=f'the map rule, {GROUND_TRUTH} (the planner fed the true grid), '
-                             'or all of them')
+                        help=f'the map rule, {SONAR_TRUTH} (the planner fed the true grid '
+                             f'where the sonar cones reached in the last second), '
+                             f'{GROUND_TRUTH} (fed all the true grid), or all of them')
     parser.add_argument('--seeds', type=seed_count, default=1, metavar='N',
                         help='runs per rule and scene, seeds K .. K+N-1 (default 1)')
     parser.add_argument('--seed', type=argtypes.seed, default=0, metavar='K',
                         help='the first seed (default 0)')
+    parser.add_argument('--world', type=argtypes.seed, default=None, metavar='N',
+                        help=f'with --scene {RANDOM}: drive world N with every seed (default: '
+                             'world K+i for seed K+i, a new world per seed)')
+    parser.add_argument('--pedestrians', choices=PEDESTRIANS, default='blind',
+                        help='blind: people walk their keyframes whatever the robot does '
+                             '(default); reactive: they see the robot and avoid it (the '
+                             'social force model)')
+    parser.add_argument('--jobs', type=_jobs, default=None, metavar='J',
+                        help=f'runs in parallel (default: the cores, {default_jobs()} here)')
     parser.add_argument('--duration', type=argtypes.positive_up_to(3600.0, 'seconds'),
                         default=None, metavar='S',
                         help="seconds before a run gives up (default: the scene's, 60)")
@@ -85,7 +124,7 @@ def register(subparsers: Any) -> None:
                         help='print every run and the summaries as JSON')
     parser.add_argument('--render', type=_gif, metavar='FILE.gif',
                         help='draw the first run (first rule, first seed, first scene): the '
-                             'map beside the ground truth, with the robot')
+                             'map beside the ground truth, with the robot and the people')
     parser.set_defaults(func=run)
 
 
@@ -108,7 +147,27 @@ def _planner_factory(vfh: dict[str, Any]) -> Any:
     return lambda: VFHPlanner(params)
 
 
+_WORKER: dict[str, Any] = {}
+
+
+def _work_init(settings: dict[str, Any]) -> None:
+    _WORKER.clear()
+    _WORKER.update(settings)
+
+
+def _work(task: tuple[str, str, int, int | None]) -> DriveResult:
+    scene, rule, seed, world = task
+    w = _WORKER
+    return run_drive(scene, rule, seed, config=w['config'], planner=w['planner'](),
+                     robot=w['robot'], duration=w['duration'], pedestrians=w['pedestrians'],
+                     world=world)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.world is not None and args.scene != RANDOM:
+        print(f'dyngrid drive: error: --world {args.world} needs --scene {RANDOM} '
+              f'(not {args.scene})', file=sys.stderr)
+        return 2
     mapper_params, vfh, robot_values = _split_params(args.param)
     config = build_config(params=mapper_params)
     robot = RobotParams.from_mapping(robot_values)
@@ -122,38 +181,68 @@ def run(args: argparse.Namespace) -> int:
     scenes = list(DRIVE_SCENES) if args.scene == 'all' else [args.scene]
     rules = rule_names() if args.rule == 'all' else [args.rule]
     seeds = range(args.seed, args.seed + args.seeds)
+    tasks = [(scene, rule, seed, args.world if scene == RANDOM else None)
+             for scene in scenes for rule in rules for seed in seeds]
+    settings = {'config': config, 'planner': planner, 'robot': robot,
+                'duration': args.duration, 'pedestrians': args.pedestrians}
+    jobs = min(args.jobs or default_jobs(), len(tasks))
     show = sys.stderr.isatty()
-    results: list[DriveResult] = []
-    frames: list[Any] | None = [] if args.render else None
     started = time.monotonic()
-    total = len(scenes) * len(rules) * len(seeds)
-    for scene in scenes:
-        for rule in rules:
-            for seed in seeds:
-                record = frames if frames is not None and not results else None
-                results.append(run_drive(scene, rule, seed, config=config, planner=planner,
-                                         robot=robot, duration=args.duration, record=record))
-                if show:
-                    print(f'\rdyngrid drive: {len(results)}/{total} runs', end='',
-                          file=sys.stderr, flush=True)
+    frames: list[Any] | None = [] if args.render else None
+    results: list[DriveResult | None] = [None] * len(tasks)
+    done = 0
+
+    def progress() -> None:
+        if show:
+            print(f'\rdyngrid drive: {done}/{len(tasks)} runs', end='', file=sys.stderr,
+                  flush=True)
+
+    first = 0
+    _work_init(settings)
+    if frames is not None:                  # the drawn run here, with its snapshots
+        scene, rule, seed, world = tasks[0]
+        results[0] = run_drive(scene, rule, seed, config=config, planner=planner(),
+                               robot=robot, duration=args.duration, record=frames,
+                               pedestrians=args.pedestrians, world=world)
+        first, done = 1, 1
+        progress()
+    rest = tasks[first:]
+    if jobs <= 1 or len(rest) <= 1:
+        for k, task in enumerate(rest):
+            results[first + k] = _work(task)
+            done += 1
+            progress()
+    else:
+        # Fork: the workers inherit the settings (the planner factory is a closure).
+        context = multiprocessing.get_context('fork')
+        with context.Pool(jobs, initializer=_work_init, initargs=(settings,)) as pool:
+            for k, result in pool.imap_unordered(_indexed, list(enumerate(rest))):
+                results[first + k] = result
+                done += 1
+                progress()
     if show:
         print(file=sys.stderr)
-    summaries = {scene: {rule: summarize([r for r in results
+    runs = [r for r in results if r is not None]
+    summaries = {scene: {rule: summarize([r for r in runs
                                           if r.scene == scene and r.rule == rule])
                          for rule in rules} for scene in scenes}
+    wall = time.monotonic() - started
+    meta = {'pedestrians': args.pedestrians, 'world': args.world}
     if args.json:
-        print(json.dumps({'runs': [r.as_dict() for r in results], 'summaries': summaries,
-                          'seeds': list(seeds), 'wall_time': time.monotonic() - started},
+        print(json.dumps({'runs': [r.as_dict() for r in runs], 'summaries': summaries,
+                          'seeds': list(seeds), 'wall_time': wall, 'jobs': jobs, **meta},
                          indent=2, default=_json_value))
     else:
-        print(report(summaries, list(seeds), config.rule))
-        print(f'{len(results)} runs in {time.monotonic() - started:.1f} s')
+        print(report(summaries, list(seeds), config.rule, **meta))
+        print(f'{len(runs)} runs in {wall:.1f} s ({jobs} in parallel)')
     if frames:
         from dyngrid_ros.evaluation.render import render_gif
-        first = results[0]
+        first_run = runs[0]
         try:
             render_gif(args.render, frames,
-                       title=f'{first.scene}: {first.rule} map (seed {first.seed})')
+                       title=f'{_scene_title(first_run.scene, first_run.world)}: '
+                             f'{first_run.rule} map (seed {first_run.seed}, '
+                             f'{args.pedestrians} people)')
         except OSError as error:
             print(f'dyngrid drive: error: cannot write {args.render}: '
                   f'{error.strerror or error}', file=sys.stderr)
@@ -162,39 +251,66 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _indexed(item: tuple[int, tuple[str, str, int, int | None]]) -> tuple[int, DriveResult]:
+    return item[0], _work(item[1])
+
+
+def _scene_title(scene: str, world: int | None) -> str:
+    return f'{scene} world {world}' if scene == RANDOM and world is not None else scene
+
+
+def _describe(scene: str, world: int | None) -> str:
+    if scene == RANDOM:
+        return (f'generated world {world}' if world is not None else
+                'generated worlds, one per seed (rooms, halls, corridors; boxes, pillars, '
+                'table legs, doors, 0-3 people)')
+    return DRIVE_SCENES[scene].description
+
+
 def report(summaries: dict[str, dict[str, dict[str, Any]]], seeds: Sequence[int],
-           default: str) -> str:
-    """Format every scene's table, then the targets for ``default`` if the reference ran."""
+           default: str, *, pedestrians: str = 'blind', world: int | None = None) -> str:
+    """Format every scene's table, then the targets for ``default`` if the references ran."""
     parts = []
     for scene, rows in summaries.items():
         first = f' from {seeds[0]}' if seeds else ''
-        parts.append(f'scene {scene}: {len(seeds)} seed(s){first}, '
-                     f'{DRIVE_SCENES[scene].description}\n{table(rows)}\n')
+        parts.append(f'scene {scene}: {len(seeds)} seed(s){first}, {pedestrians} people, '
+                     f'{_describe(scene, world)}\n{table(rows)}\n')
     rules = set.intersection(*(set(rows) for rows in summaries.values())) if summaries else set()
-    if default in rules and GROUND_TRUTH in rules:
-        parts.append('\n'.join(targets(summaries, default)) + '\n')
+    if default in rules and SONAR_TRUTH in rules:
+        parts.append('\n'.join(targets(summaries, default, pedestrians=pedestrians)) + '\n')
+    parts.append(LEGEND)
     return '\n'.join(parts)
+
+
+#: What the table's columns are.
+LEGEND = textwrap.dedent('''\
+    success: goal reached with no static contact and no contact at fault, (95 % Wilson
+    interval); time, SPL, BARN, least TTC: mean +- half the 95 % interval (Student's t)
+    over the runs (time over those that reached the goal; least TTC capped at 60 s);
+    static, at fault, not at fault: contacts in runs (95 % Wilson interval of the share of
+    runs with any); at fault: the robot closing on the person or door at > 0.05 m/s at
+    touch; min dist: the least clearance of any run (negative: something walked into it).
+    ''')
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the tables of a ``dyngrid drive --json`` output again (``make drive-table``)."""
     parser = argparse.ArgumentParser(prog='python -m dyngrid_ros.tools.drive',
                                      description=main.__doc__)
-    parser.add_argument('json', help='the output of dyngrid drive --json')
+    parser.add_argument('json', nargs='+', help='outputs of dyngrid drive --json')
     args = parser.parse_args(argv)
-    try:
-        with open(args.json, encoding='utf-8') as f:
-            data = json.load(f)
-        summaries, seeds = data['summaries'], data['seeds']
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        print(f'error: cannot read {args.json}: {e}', file=sys.stderr)
-        return 2
-    for rows in summaries.values():
-        for s in rows.values():
-            if s.get('min_clearance') is None:
-                s['min_clearance'] = math.nan
     from dyngrid_ros.core.config import MapperConfig
-    print(report(summaries, seeds, MapperConfig().rule), end='')
+    for path in args.json:
+        try:
+            with open(path, encoding='utf-8') as f:
+                data = json.load(f)
+            summaries, seeds = data['summaries'], data['seeds']
+            meta = {'pedestrians': data.get('pedestrians', 'blind'), 'world': data.get('world')}
+            text = report(summaries, seeds, MapperConfig().rule, **meta)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f'error: cannot read {path}: {e}', file=sys.stderr)
+            return 2
+        print(text, end='')
     return 0
 
 
@@ -204,48 +320,107 @@ def _json_value(value: Any) -> Any:
     raise TypeError(f'cannot write {type(value).__name__} as JSON')
 
 
-def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str) -> list[str]:
-    """
-    Check the issue's figures for ``rule`` against the ground-truth reference.
+def _num(value: Any) -> float:
+    return math.nan if value is None else float(value)
 
-    Over every scene: no collision with static structure in any run; the goal
-    reached in at least 95 % of the runs; per scene, collisions with people and
-    doors no more than the reference's plus one in twenty runs.
+
+def _difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float, float]:
+    # Newcombe's interval (hybrid Wilson score) of the difference of two rates a - b.
+    p1, l1, u1 = _num(a['rate']), _num(a['low']), _num(a['high'])
+    p2, l2, u2 = _num(b['rate']), _num(b['low']), _num(b['high'])
+    d = p1 - p2
+    return (d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
+            d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+
+
+def _pct(rate: dict[str, Any]) -> str:
+    return (f"{100 * _num(rate['rate']):.0f} % ({100 * _num(rate['low']):.0f}-"
+            f"{100 * _num(rate['high']):.0f})")
+
+
+def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str, *,
+            pedestrians: str = 'blind') -> list[str]:
     """
-    runs = sum(s[rule]['runs'] for s in summaries.values())
-    static = sum(s[rule]['collisions_static'] for s in summaries.values())
-    static_runs = sum(s[rule]['runs_with_static_collision'] for s in summaries.values())
-    reached = sum(s[rule]['reached'] for s in summaries.values())
-    share = 100 * reached / max(1, runs)
-    lines = [f'targets for {rule} (the rule of these runs) over {runs} runs:',
-             f'  no collision with static structure: {static} in {static_runs} runs '
-             f"{'met' if static == 0 else 'MISSED'}",
-             f'  goal reached in >= 95 % of runs: {reached}/{runs} = {share:.0f} % '
-             f"{'met' if reached >= 0.95 * runs else 'MISSED'}"]
+    Check the figures for ``rule`` against the ``sonar_truth`` reference (and ``nav2``).
+
+    Per scene: contacts at fault no more than the reference's plus one in twenty
+    runs (none with reactive people); static contacts no more than the
+    reference's. Success at least 95 % over the fixed scenes, within 5 points
+    of the reference's on the random worlds. Ahead of ``nav2`` on success and
+    on runs with a contact at fault, with Newcombe's 95 % interval of the
+    difference saying whether it is real.
+    """
+    ref = SONAR_TRUTH
+    lines = [f'targets for {rule} (the default rule) against {ref}:']
+
+    def verdict(ok: bool) -> str:
+        return 'met' if ok else 'MISSED'
+
     for scene, s in summaries.items():
         n = s[rule]['runs']
-        allowed = s[GROUND_TRUTH]['collisions_dynamic'] + n / 20
-        have = s[rule]['collisions_dynamic']
-        lines.append(f'  {scene}: people/doors {have} <= {GROUND_TRUTH} '
-                     f"{s[GROUND_TRUTH]['collisions_dynamic']} + {n / 20:g}: "
-                     f"{'met' if have <= allowed else 'MISSED'}")
+        have, theirs = s[rule]['collisions_at_fault'], s[ref]['collisions_at_fault']
+        allowed = 0 if pedestrians == 'reactive' else theirs + n / 20
+        words = '0 (reactive people)' if pedestrians == 'reactive' else \
+            f'{ref} {theirs} + {n / 20:g}'
+        static, static_ref = s[rule]['collisions_static'], s[ref]['collisions_static']
+        lines.append(f'  {scene}: at fault {have} <= {words}: {verdict(have <= allowed)}; '
+                     f'static {static} <= {ref} {static_ref}: {verdict(static <= static_ref)}')
+    fixed = [scene for scene in summaries if scene != RANDOM]
+    if fixed:
+        k = sum(summaries[x][rule]['success']['count'] for x in fixed)
+        n = sum(summaries[x][rule]['runs'] for x in fixed)
+        low, high = wilson(k, n)
+        lines.append(f'  success in the fixed scenes >= 95 %: {k}/{n} = {100 * k / n:.0f} % '
+                     f'({100 * low:.0f}-{100 * high:.0f}): {verdict(k >= 0.95 * n)}')
+    if RANDOM in summaries:
+        mine, theirs = summaries[RANDOM][rule]['success'], summaries[RANDOM][ref]['success']
+        gap = 100 * (_num(theirs['rate']) - _num(mine['rate']))
+        lines.append(f'  success on the random worlds within 5 points of {ref}: '
+                     f'{_pct(mine)} against {_pct(theirs)}: {verdict(gap <= 5)}')
+    if all('nav2' in s for s in summaries.values()):
+        for what, key, better in (('success', 'success', 1), ('runs with a contact at fault',
+                                                            'runs_at_fault', -1)):
+            for scene, s in summaries.items():
+                d, low, high = _difference(s[rule][key], s['nav2'][key])
+                d, low, high = better * d, *sorted((better * low, better * high))
+                real = 'real' if low > 0 else ('worse, real' if high < 0 else 'not told apart')
+                lines.append(f'  {scene}: {rule} ahead of nav2 on {what}: '
+                             f'{100 * d:+.0f} points ({100 * low:+.0f} to {100 * high:+.0f}): '
+                             f'{real}')
     return lines
+
+
+def _pm(stat: dict[str, Any], digits: int = 2) -> str:
+    mean, low, high = _num(stat['mean']), _num(stat['low']), _num(stat['high'])
+    if not math.isfinite(mean):
+        return '-'
+    if not math.isfinite(low):
+        return f'{mean:.{digits}f}'
+    return f'{mean:.{digits}f}\u00b1{0.5 * (high - low):.{digits}f}'
+
+
+def _contacts(total: int, rate: dict[str, Any]) -> str:
+    return (f"{total} in {rate['count']} ({100 * _num(rate['low']):.0f}-"
+            f"{100 * _num(rate['high']):.0f} %)")
 
 
 def table(summaries: dict[str, dict[str, Any]]) -> str:
     """Format one scene's summaries (rule -> :func:`~.closed_loop.summarize`)."""
-    head = ('rule', 'reached', 'time s', 'hit static', 'hit people/doors', 'min clear m',
-            'stopped s', 'cpu s')
+    head = ('rule', 'success', 'timeout', 'time s', 'SPL', 'BARN', 'static', 'at fault',
+            'not at fault', 'min dist m', 'least TTC s', 'cpu s')
     rows = []
     for rule, s in summaries.items():
-        name = {GROUND_TRUTH: f'{GROUND_TRUTH} (ref)', 'nav2': 'nav2 (baseline)'}.get(rule, rule)
-        time_text = 'never' if s['time_to_goal_median'] is None else \
-            f"{s['time_to_goal_median']:.1f}"
-        rows.append((name, f"{s['reached']}/{s['runs']}", time_text,
-                     f"{s['collisions_static']} in {s['runs_with_static_collision']}",
-                     f"{s['collisions_dynamic']} in {s['runs_with_dynamic_collision']}",
-                     f"{s['min_clearance']:.2f}", f"{s['time_stopped_mean']:.1f}",
-                     f"{s['cpu_time_mean']:.2f}"))
+        name = {GROUND_TRUTH: f'{GROUND_TRUTH} (ref)', SONAR_TRUTH: f'{SONAR_TRUTH} (ref)',
+                'nav2': 'nav2 (baseline)'}.get(rule, rule)
+        success = s['success']
+        rows.append((name, f"{success['count']}/{s['runs']} ({100 * _num(success['low']):.0f}-"
+                           f"{100 * _num(success['high']):.0f} %)",
+                     str(s['timeout']['count']), _pm(s['time_to_goal'], 1), _pm(s['spl']),
+                     _pm(s['barn_score']), _contacts(s['collisions_static'], s['runs_static']),
+                     _contacts(s['collisions_at_fault'], s['runs_at_fault']),
+                     _contacts(s['collisions_not_at_fault'], s['runs_not_at_fault']),
+                     f"{_num(s['min_clearance']):.2f}", _pm(s['least_ttc'], 1),
+                     f"{_num(s['cpu_time_mean']):.2f}"))
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
     lines = ['  '.join(h.ljust(w) if i == 0 else h.rjust(w)
                        for i, (h, w) in enumerate(zip(head, widths))),
