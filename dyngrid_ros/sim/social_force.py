@@ -15,12 +15,16 @@ standing where they stand) but gets there by the social force model:
   a step ``dt_ellipse`` ahead, less that step (so a walker keeps out of the
   way the other is going);
 - a repulsion from walls, boxes and door leaves, ``U(d) = U0 exp(-d / R)``;
-- forces from behind (outside a field of view of ``2 phi``) weigh ``c``.
+- forces from behind (outside a field of view of ``2 phi``) weigh ``c``;
+- the push from the robot and from other walkers turned ``keep_right`` (10
+  deg) to the walker's right, as people pass on one side: without it two
+  walkers met exactly head on push straight back and never get by.
 
 The paper's walkers are points; here distances are taken between the discs'
 edges (the robot's footprint and the walker's radius), as crowd simulators
 with bodies do, so that the repulsion at contact is the potential's
-strength, not a fraction of it. Parameters are the paper's (V0 2.1 m^2/s^2,
+strength, not a fraction of it; and the plain distance's potential is added
+to the ellipse's, as the ellipse is flat for a walker met head on. Parameters are the paper's (V0 2.1 m^2/s^2,
 sigma 0.3 m, U0 10 m^2/s^2, R 0.2 m, tau 0.5 s, 200 deg, c 0.5, step 2 s).
 The walkers are stepped at ``step`` seconds, semi-implicit Euler, and
 remember where they were, so that :meth:`Walker.positions` answers for any
@@ -56,6 +60,7 @@ class SocialForceParams:
     lookahead: float = 1.0              # the keyframe point steered at, ahead (s)
     step: float = 0.04                  # integration step (s)
     reach: float = 3.0                  # others farther than this (m) exert nothing
+    keep_right: float = math.radians(10.0)  # the push from others turned to the walker's right
 
 
 class Walker:
@@ -92,6 +97,13 @@ class Walker:
                 f = 0.0 if span <= 0 else (t - keys[k, 0]) / span
                 found = keys[k, 1:] + f * (keys[k + 1, 1:] - keys[k, 1:])
         return None if found is None else np.array(found, dtype=float)
+
+    def ahead(self, t: float, dt: float) -> np.ndarray | None:
+        """Where the keyframes put the person ``dt`` after ``t``, within the walk of ``t``."""
+        for keys in self._keys:
+            if keys[0, 0] <= t and (len(keys) == 1 or t <= keys[-1, 0]):
+                return self.scheduled(min(t + dt, keys[-1, 0]) if len(keys) > 1 else t)
+        return self.scheduled(t + dt)
 
     def follow(self, person: Person) -> None:
         """Take ``person``'s keyframes as the schedule from now on (a scene's trigger)."""
@@ -253,9 +265,9 @@ class Crowd:
 
     def _drive(self, walker: Walker, pos: np.ndarray, t: float, top: float) -> np.ndarray:
         p = self.params
-        target = walker.scheduled(t + p.lookahead)
+        target = walker.ahead(t, p.lookahead)
         if target is None:
-            target = walker.scheduled(t)
+            return -walker.velocity / p.tau
         desired = (target - pos) / p.lookahead
         speed = float(np.hypot(*desired))
         if speed > top:
@@ -265,24 +277,30 @@ class Crowd:
     def _repulsion(self, pos: np.ndarray, radius: float, other: np.ndarray, other_v: np.ndarray,
                    other_radius: float) -> np.ndarray:
         # -grad of V0 exp(-b / sigma), b the semi-minor axis of the ellipse through pos
-        # with foci at the other and at the other one step ahead (edge to edge).
+        # with foci at the other and at the other one step ahead, taken edge to edge;
+        # and the same potential of the plain distance between the edges, so that a
+        # walker met head on (where the ellipse is flat) still pushes.
         p = self.params
+        step = other_v * p.dt_ellipse
+        s = float(np.hypot(*step))
 
         def potential(q: np.ndarray) -> float:
             r = q - other
             d = float(np.hypot(*r))
-            step = other_v * p.dt_ellipse
-            s = float(np.hypot(*step))
             ahead = float(np.hypot(*(r - step)))
-            b2 = (d + ahead) ** 2 - s * s
-            b = 0.5 * math.sqrt(max(b2, 0.0))
-            gap = max(b - radius - other_radius, -0.2)
-            return p.v_agent * math.exp(-gap / p.sigma)
+            b = 0.5 * math.sqrt(max((d + ahead) ** 2 - s * s, 0.0))
+            edge = radius + other_radius
+            return p.v_agent * (math.exp(-max(b - edge, -0.2) / p.sigma)
+                                + math.exp(-max(d - edge, -0.2) / p.sigma))
 
         e = 1e-4
         gx = (potential(pos + (e, 0.0)) - potential(pos - (e, 0.0))) / (2 * e)
         gy = (potential(pos + (0.0, e)) - potential(pos - (0.0, e))) / (2 * e)
-        return -np.array([gx, gy])
+        force = -np.array([gx, gy])
+        # People pass on their right: the push turned a little that way (left alone, two
+        # walkers met exactly head on push straight back and never get by).
+        c, si = math.cos(p.keep_right), math.sin(p.keep_right)
+        return np.array([c * force[0] - si * force[1], si * force[0] + c * force[1]])
 
     def _weigh(self, walker: Walker, force: np.ndarray) -> np.ndarray:
         p = self.params

@@ -224,7 +224,7 @@ def test_cli_json_and_table(capsys) -> None:
     assert main(['drive', '--scene', 'cluttered', '--rule', GROUND_TRUTH,
                  '--duration', '3']) == 0
     text = capsys.readouterr().out
-    assert 'ground_truth (ref)' in text and 'hit static' in text
+    assert 'ground_truth (ref)' in text and 'at fault' in text and 'BARN' in text
 
 
 def test_the_table_is_printed_again_from_the_json(tmp_path, capsys) -> None:
