@@ -276,7 +276,7 @@ def test_an_empty_p2os_array_is_counted_and_said_once(tmp_path, capsys):
     log = write_rosaria_bag(tmp_path / 'rosaria.bag', duration=5.0, rear=True)
     p2os = _write_p2os_bag(log.path, tmp_path / 'p2os.bag', empty_every=5)
     capsys.readouterr()
-    assert main(['process', str(p2os), '--sonar-topic', '/sonar', '--odom-topic', '/pose',
+    assert main(['process', str(p2os), '--cloud-topic', '/sonar', '--odom-topic', '/pose',
                  '--out', str(tmp_path / 'maps')]) == 0
     out = capsys.readouterr().out
     said = [ln for ln in out.splitlines() if 'empty arrays' in ln]
