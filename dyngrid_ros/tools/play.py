@@ -37,6 +37,7 @@ from typing import Any, Iterator, Sequence
 
 from dyngrid_ros.data_io.bagio import (bag_info, BagError, normalize_topic, normalize_type,
                                        ODOMETRY, RANGE, read_messages, TYPESTORE)
+from dyngrid_ros.data_io.robots import check_one_robot, in_namespace
 from dyngrid_ros.data_io.rosaria import (CloudConverter, DEFAULT_CLOUD_TOPIC, DEFAULT_ODOM_TOPIC,
                                          DEFAULT_REPEAT_REFRESH, DEFAULT_REPEATS,
                                          range_topic_names)
@@ -89,7 +90,27 @@ def register(subparsers: Any) -> None:
                         help=f'with --to-range: the odometry topic (default '
                              f'{DEFAULT_ODOM_TOPIC})')
     add_repeat_arguments(parser)
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='one robot of a log of several: with --to-range its cloud and '
+                             'odometry are looked up under NS (a log of several robots is '
+                             'refused without it); else only the topics under NS are played')
     parser.set_defaults(func=run)
+
+
+def _robot_topics(args: argparse.Namespace) -> tuple[str, str, Sequence[str] | None]:
+    """Give the cloud and odometry topics and the topics to play for ``--namespace``."""
+    ns = args.namespace.strip('/')
+    if not ns and not args.to_range:
+        return args.cloud_topic, args.odom_topic, args.topics
+    types = {t: normalize_type(v['type']) for t, v in bag_info(args.bag)['topics'].items()}
+    if args.to_range:
+        check_one_robot(args.bag, types, [args.cloud_topic, args.odom_topic, DEFAULT_CLOUD_TOPIC,
+                                          DEFAULT_ODOM_TOPIC], ns)
+        return in_namespace(args.cloud_topic, ns), in_namespace(args.odom_topic, ns), args.topics
+    mine = [t for t in types if t.startswith(f'/{ns}/')]
+    if not mine:
+        raise BagError(f'bag {args.bag} has no topic under /{ns} (--namespace)')
+    return args.cloud_topic, args.odom_topic, args.topics or mine
 
 
 def _select(bag: str, topics: Sequence[str] | None) -> dict[str, str]:
@@ -318,10 +339,11 @@ def run(args: argparse.Namespace) -> int:
         return 1
     rclpy.init()
     try:
+        cloud_topic, odom_topic, topics = _robot_topics(args)
         counts = play(args.bag, rate=args.rate, clock=args.clock, clock_rate=args.clock_rate,
-                      loop=args.loop, topics=args.topics, wait=args.wait, settle=args.settle,
-                      to_range=args.to_range, cloud_topic=args.cloud_topic,
-                      odom_topic=args.odom_topic, repeats=args.cloud_repeats,
+                      loop=args.loop, topics=topics, wait=args.wait, settle=args.settle,
+                      to_range=args.to_range, cloud_topic=cloud_topic,
+                      odom_topic=odom_topic, repeats=args.cloud_repeats,
                       repeat_refresh=args.repeat_refresh, progress=not args.quiet)
     except BagError as error:
         print(f'dyngrid play: error: {error}', file=sys.stderr)

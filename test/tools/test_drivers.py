@@ -281,3 +281,24 @@ def test_an_empty_p2os_array_is_counted_and_said_once(tmp_path, capsys):
     out = capsys.readouterr().out
     said = [ln for ln in out.splitlines() if 'empty arrays' in ln]
     assert len(said) == 1 and '10 empty arrays (the sonars switched off) left out' in said[0]
+
+
+def test_play_takes_one_robot_of_a_log_by_its_namespace(tmp_path):
+    import argparse
+    from dyngrid_ros.tools.play import _robot_topics
+    from rosaria_bags import write_rosaria_bag
+
+    one = write_rosaria_bag(tmp_path / 'one.bag', duration=1.0)
+    lab = merge_bags([(one.path, lambda t, ns, m: [(f'/PIONIER1{t}', ns, m),
+                                                   (f'/PIONIER4{t}', ns, m)])], tmp_path / 'lab')
+
+    def args(**given):
+        values = dict(bag=str(lab), namespace='', to_range=True, topics=None,
+                      cloud_topic='/RosAria/sonar', odom_topic='/RosAria/pose')
+        return argparse.Namespace(**dict(values, **given))
+    with pytest.raises(BagError, match='holds 2 robots'):
+        _robot_topics(args())
+    assert _robot_topics(args(namespace='/PIONIER4'))[:2] == ('/PIONIER4/RosAria/sonar',
+                                                               '/PIONIER4/RosAria/pose')
+    topics = _robot_topics(args(namespace='PIONIER1', to_range=False))[2]
+    assert topics and all(t.startswith('/PIONIER1/') for t in topics)
