@@ -293,12 +293,12 @@ def test_play_takes_one_robot_of_a_log_by_its_namespace(tmp_path):
                                                    (f'/PIONIER4{t}', ns, m)])], tmp_path / 'lab')
 
     def args(**given):
-        values = dict(bag=str(lab), namespace='', to_range=True, topics=None,
-                      cloud_topic='/RosAria/sonar', odom_topic='/RosAria/pose')
-        return argparse.Namespace(**dict(values, **given))
+        values = {'bag': str(lab), 'namespace': '', 'to_range': True, 'topics': None,
+                  'cloud_topic': '/RosAria/sonar', 'odom_topic': '/RosAria/pose'}
+        return argparse.Namespace(**(values | given))
     with pytest.raises(BagError, match='holds 2 robots'):
         _robot_topics(args())
-    assert _robot_topics(args(namespace='/PIONIER4'))[:2] == ('/PIONIER4/RosAria/sonar',
-                                                               '/PIONIER4/RosAria/pose')
+    chosen = _robot_topics(args(namespace='/PIONIER4'))[:2]
+    assert chosen == ('/PIONIER4/RosAria/sonar', '/PIONIER4/RosAria/pose')
     topics = _robot_topics(args(namespace='PIONIER1', to_range=False))[2]
     assert topics and all(t.startswith('/PIONIER1/') for t in topics)
