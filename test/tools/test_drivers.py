@@ -76,6 +76,22 @@ def test_random_jumps_are_refused_as_before(static, tmp_path):
     assert auto['clock_summary'] == ''
 
 
+def test_a_drifting_clock_is_refused_as_before(static, tmp_path):
+    first = []
+
+    def drift(topic, log_ns, msg):
+        if hasattr(msg, 'header'):
+            first.append(first[0] if first else log_ns)
+            msg = shift_header(msg, log_ns - first[0])         # 1 s more every second
+        return [(topic, log_ns, msg)]
+    drifting = rewrite_bag(static, tmp_path / 'drifting', drift)
+    auto = process(drifting, MapperConfig(), tmp_path / 'auto')
+    receive = process(drifting, MapperConfig(), tmp_path / 'receive',
+                      sonar=CloudOptions(clock='receive'))
+    assert auto['counts'] == receive['counts'] and auto['counts']['odom_future'] > 0
+    assert auto['clock_summary'] == ''
+
+
 def test_clock_offset_settles_only_on_agreeing_stamps():
     clock = ClockOffset()
     for k in range(SETTLE_COUNT - 1):
