@@ -60,6 +60,7 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
             sonar_frames: Sequence[str] | None = None,
             truth_topic: str = '/ground_truth', metrics: MetricsConfig | None = None,
             on_rule: Callable[[str, SceneMetrics], None] | None = None,
+            on_clock: Callable[[str], None] | None = None,
             sonar: CloudOptions | None = None, require_truth: bool = True,
             ) -> dict[str, SceneMetrics | PathMetrics]:
     """
@@ -67,6 +68,8 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
 
     :param params: ``NAME=VALUE`` node parameters applied to every rule.
     :param on_rule: Called after each rule with its metrics.
+    :param on_clock: Called once with the line that says a steady clock offset of
+        the odometry's stamps (:mod:`dyngrid_ros.core.clock`), where there is one.
     :param sonar: How the sonar comes (Range topics or a RosAria cloud).
     :param require_truth: Refuse a bag without ground truth; when False, such
         a bag is scored with the path metrics.
@@ -102,6 +105,8 @@ def compare(bag: str | os.PathLike[str], rules: Sequence[str], *,
             if not isinstance(frame, ReadingFrame):
                 scorer.add(frame)
         results[rule] = replace(scorer.result(), echo=echoes.result())
+        if on_clock is not None and clock.describe() and len(results) == 1:
+            on_clock(clock.describe())
         if on_rule is not None:
             on_rule(rule, results[rule])
     return results
@@ -370,7 +375,7 @@ def run(args: argparse.Namespace) -> int:
                 make_output_directory(option, path)
         results = compare(args.bag, rules, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic,
-                          sonar_frames=args.sonar_frames,
+                          sonar_frames=args.sonar_frames, on_clock=_say_clock,
                           truth_topic=args.truth_topic, sonar=cloud_options(args),
                           require_truth=bool(args.plot))
         _report(args, results)
@@ -386,6 +391,11 @@ def _save(path: str, save: Callable[[], Any]) -> None:
         save()
     except OSError as error:
         raise BagError(f'cannot write {path}: {error.strerror or error}') from None
+
+
+def _say_clock(line: str) -> None:
+    # On stderr: stdout may be the JSON (--json -).
+    print(f'{line} (--clock receive refuses them)', file=sys.stderr)
 
 
 def _report(args: argparse.Namespace, results: dict[str, Any]) -> None:

@@ -318,3 +318,12 @@ def test_play_takes_one_robot_of_a_log_by_its_namespace(tmp_path):
     assert chosen == ('/PIONIER4/RosAria/sonar', '/PIONIER4/RosAria/pose')
     topics = _robot_topics(args(namespace='PIONIER1', to_range=False))[2]
     assert topics and all(t.startswith('/PIONIER1/') for t in topics)
+
+
+def test_compare_says_a_steady_offset_once(static, tmp_path, capsys):
+    ahead = rewrite_bag(static, tmp_path / 'ahead',
+                        lambda t, ns, m: [(t, ns, _shifted(m, 600 * SEC))])
+    capsys.readouterr()
+    assert main(['compare', str(ahead), '--rules', 'differential,majority']) == 0
+    said = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith('clock:')]
+    assert len(said) == 1 and '600.000 s ahead' in said[0]
