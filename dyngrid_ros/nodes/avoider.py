@@ -29,8 +29,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core.config import FLOAT_LIST, ParamInfo, shipped_path
 from dyngrid_ros.core.params import param, ParamError, ParamSet, ParamSpec, unknown_names
 from dyngrid_ros.core.vfh import Command, VFHParams, VFHPlanner
-from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain, run_node,
-                                          stamp_seconds, StartupError, WarningThrottle)
+from dyngrid_ros.nodes.ros_params import (declare_parameters, integers_as_doubles,
+                                          parameter_lines, plain, run_node, stamp_seconds,
+                                          StartupError, WarningThrottle)
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
@@ -195,6 +196,7 @@ class AvoiderNode(Node):
         self._control_timer: Any = None
         self._start_timer()
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=self._steady)
+        self.add_pre_set_parameters_callback(integers_as_doubles(self))
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.set_goal(goal, 'the goal parameter')

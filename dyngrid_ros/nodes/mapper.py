@@ -39,8 +39,9 @@ from dyngrid_ros.core.params import ParamError, unknown_names
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
-from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
-                                          run_node, stamp_seconds as _stamp_seconds, StartupError,
+from dyngrid_ros.nodes.ros_params import (declare_parameters, integers_as_doubles,
+                                          parameter_lines, plain as _plain, run_node,
+                                          stamp_seconds as _stamp_seconds, StartupError,
                                           WarningThrottle)
 from dyngrid_ros.nodes.watch import InputWatch
 from nav_msgs.msg import OccupancyGrid, Odometry
@@ -155,6 +156,7 @@ class MapperNode(Node):
                                              clock=self._steady)
         self._clear_srv = self.create_service(Trigger, '~/clear', self._on_clear)
 
+        self.add_pre_set_parameters_callback(integers_as_doubles(self))
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(

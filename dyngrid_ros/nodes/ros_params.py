@@ -31,7 +31,7 @@ from rclpy.parameter import Parameter
 import yaml
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'as_declared', 'declare_parameters',
-           'describe',
+           'describe', 'integers_as_doubles',
            'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
            'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
            'stamp_seconds', 'WarningThrottle', 'with_guesses']
@@ -139,6 +139,26 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
         except ParamError as refused:
             return str(refused)
     return f'{name}={value!r} is not allowed: {error}'
+
+
+def integers_as_doubles(node: Any) -> Callable[[list[Parameter]], list[Parameter]]:
+    """
+    Give a pre-set callback that takes an integer where ``node`` declares a double.
+
+    For changes at run time (``ros2 param set /dyngrid_mapper resolution 1``),
+    as :func:`declare_parameters` takes them at start-up: rclpy would refuse
+    the integer as the wrong type before the node's checks see it.
+    """
+    def widen(parameters: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in parameters:
+            if node.has_parameter(p.name):
+                value = as_declared(plain(p.value), node.describe_parameter(p.name).type)
+                if value is not None:
+                    p = Parameter(p.name, value=value)
+            out.append(p)
+        return out
+    return widen
 
 
 def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]

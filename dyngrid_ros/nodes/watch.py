@@ -6,7 +6,9 @@ its ``/diagnostics`` say "silent", but nobody reads them in the first hour.
 :class:`InputWatch` says it in the log, once each:
 
 - the topics the node subscribes to and publishes, as resolved (a namespace
-  or a remapping shows);
+  or a remapping shows), and a warning when the sonar topics' indices are
+  out of ring order (``sonar_0, sonar_1, sonar_10, ...``: each reading would
+  go to another transducer's pose);
 - under ``use_sim_time``, "waiting for /clock" until the clock runs, and a
   warning when readings come in while it does not;
 - a warning when the readings' stamps are far from the node's clock (a bag
@@ -27,7 +29,7 @@ import os
 import time
 from typing import Any, Sequence
 
-from dyngrid_ros.core.ring import ring_sorted, span_words
+from dyngrid_ros.core.ring import ring_order_problem, ring_sorted, span_words
 
 __all__ = ['CHECK_PERIOD', 'InputWatch', 'NO_SONAR_AFTER', 'STAMP_FAR', 'clock_words',
            'duration_words']
@@ -104,6 +106,7 @@ class InputWatch:
         """Say the topics, and the clock waited for: after the node's own start-up line."""
         self._started = True
         self._log.info(self._subscriptions)
+        self._check_ring_order()
         if self._sim_time and not self._clock_running():
             self._log.info('waiting for /clock (use_sim_time is true): no local_map until it '
                            'runs (the timers of the node run on it)')
@@ -125,6 +128,13 @@ class InputWatch:
             'publishing ' + ', '.join(p.topic_name for p in published))
         if self._started:
             self._log.info(self._subscriptions)
+            self._check_ring_order()
+
+    def _check_ring_order(self) -> None:
+        problem = ring_order_problem(self._sonar_topics) if len(self._sonar_topics) > 1 else None
+        if problem is not None:
+            self._log.warning(f'sonar_topics: {problem}; the i-th topic is taken as the i-th '
+                              'transducer of sensor_x/_y/_yaw, whatever its name says')
 
     def _sonar_words(self) -> str:
         topics, kind = self._sonar_topics, self._sonar_type.replace('/msg/', '/')

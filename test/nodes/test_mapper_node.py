@@ -535,6 +535,12 @@ def test_integers_are_taken_where_doubles_are_declared(context):
         assert node.get_parameter('resolution').type_ == Parameter.Type.DOUBLE
         assert node.get_parameter('resolution').value == 1.0
         assert [s.x for s in node.config.sensors] == [0.0] * 16
+        # At run time too (ros2 param set /dyngrid_mapper resolution 2).
+        assert node.set_parameters([Parameter('resolution', value=2)])[0].successful
+        assert node.config.resolution == 2.0
+        assert node.get_parameter('resolution').type_ == Parameter.Type.DOUBLE
+        refused = node.set_parameters([Parameter('resolution', value='fine')])[0]
+        assert not refused.successful
     finally:
         node.destroy_node()
 

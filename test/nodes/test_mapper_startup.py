@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
+import re
 import subprocess
 import sys
 import time
@@ -73,6 +74,20 @@ def test_the_node_names_its_resolved_topics_and_says_the_first_reading_and_map(
     assert text.count('first sonar reading') == 1
 
 
+def test_sonar_topics_out_of_ring_order_are_warned_about(context, capfd):
+    from dyngrid_ros.nodes.mapper import MapperNode
+    from rclpy.parameter import Parameter
+
+    text_order = sorted(f'sonar_{i}' for i in range(16))
+    node = MapperNode(context=context,
+                      parameter_overrides=[Parameter('sonar_topics', value=text_order)])
+    node.destroy_node()
+    warnings = [line for line in capfd.readouterr().err.splitlines() if 'ring order' in line]
+    assert len(warnings) == 1 and '[WARN]' in warnings[0]
+    assert 'sonar_topics: /sonar_10 is name 3 of the list where ring order has /sonar_2' \
+        in warnings[0]
+
+
 def test_a_namespace_shows_in_the_topics(ros_env, tmp_path):
     log = tmp_path / 'node.log'
     with mapper(ros_env, log, '-r', '__ns:=/robot1') as node:
@@ -90,7 +105,8 @@ def test_a_node_on_the_wall_clock_fed_sim_time_stamps_says_so(ros_env, tmp_path)
                      '--absent=0', '--clock-start=1000', '--no-clock'):
             line = wait_for(log, 'sonar readings are stamped', node)
     assert '[WARN]' in line
-    assert 'stamped 1000.' in line and 'days before the clock of the node' in line
+    # 1000 s and the seconds the player ran before that reading.
+    assert re.search(r'stamped 10\d\d\.\d{3} s, \d+ days before the clock of the node', line)
     assert 'UTC' in line and 'the wall clock' in line
     assert 'use_sim_time:=true' in line and 'dyngrid play BAG --clock' in line
     assert log.read_text().count('sonar readings are stamped') == 1
