@@ -284,7 +284,7 @@ def _cone_and_update_us(mapper: Mapper, n: int, seed: int, *,
 
 
 def _rule_figures(name: str, seed: int) -> dict[str, float]:
-    """The kernel figures: one 2,600-cell update and forgetting on 200 x 200 cells."""
+    """Give the kernel figures: one 2,600-cell update and forgetting on 200 x 200 cells."""
     rng = np.random.default_rng(seed)
     rule = make_rule(name, 200 * 200)
     picks = [np.sort(rng.choice(200 * 200, 2600, replace=False)) for _ in range(50)]

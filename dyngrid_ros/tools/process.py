@@ -364,36 +364,27 @@ def _print_bench(results: dict[str, Any]) -> None:
 
 
 class _Progress:
-    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+    """The position in the bag as a tqdm bar on stderr, drawn only when stderr is a terminal."""
 
     def __init__(self, start_ns: int, end_ns: int, stream: Any = None) -> None:
-        self.stream = stream or sys.stderr
-        self.enabled = bool(getattr(self.stream, 'isatty', lambda: False)())
+        from tqdm import tqdm
         self.start, self.span = start_ns, max(end_ns - start_ns, 1)
-        self._last = 0.0
+        # disable=None: drawn only on a terminal, not into a log or a pipe.
+        self._bar = tqdm(total=round(self.span * 1e-9, 1), unit='s', desc='mapping',
+                         disable=None, file=stream or sys.stderr, dynamic_ncols=True,
+                         bar_format='{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s '
+                                    'of bag [{elapsed}<{remaining}]')
+        self.enabled = not self._bar.disable
 
     def __call__(self, now_ns: int) -> None:
-        if not self.enabled:
-            return
-        wall = time.monotonic()
-        if wall - self._last < 0.1:
-            return
-        self._last = wall
-        self.draw(min(1.0, max(0.0, (now_ns - self.start) / self.span)))
-
-    def draw(self, fraction: float) -> None:
-        width = 30
-        done = int(round(fraction * width))
-        seconds = fraction * self.span * 1e-9
-        self.stream.write(f'\r[{"#" * done}{"." * (width - done)}] {fraction:4.0%} '
-                          f'{seconds:7.1f} / {self.span * 1e-9:.1f} s')
-        self.stream.flush()
+        position = round(min(max(now_ns - self.start, 0), self.span) * 1e-9, 1)
+        if self.enabled and position > self._bar.n:
+            self._bar.update(position - self._bar.n)
 
     def close(self) -> None:
         if self.enabled:
-            self.draw(1.0)
-            self.stream.write('\n')
-            self.stream.flush()
+            self._bar.update(self._bar.total - self._bar.n)
+        self._bar.close()
 
 
 def _check_output(path: str | None, suffixes: Sequence[str], what: str,
@@ -619,8 +610,8 @@ def run(args: argparse.Namespace) -> int:
                               truth_topic=args.truth_topic, gif_interval=args.gif_interval,
                               progress=progress, sonar=cloud_options(args))
     except BagError as error:
-        if progress is not None and progress.enabled:
-            sys.stderr.write('\n')
+        if progress is not None:
+            progress.close()
         print(f'dyngrid process: error: {error}', file=sys.stderr)
         return 1
     progress.close()
