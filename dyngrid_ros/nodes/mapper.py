@@ -43,7 +43,7 @@ from dyngrid_ros.nodes.ros_params import (declare_parameters, integers_as_double
                                           parameter_lines, plain as _plain, run_node,
                                           stamp_seconds as _stamp_seconds, StartupError,
                                           WarningThrottle)
-from dyngrid_ros.nodes.watch import InputWatch
+from dyngrid_ros.nodes.watch import InputWatch, NO_SONAR_AFTER, STAMP_FAR
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -577,6 +577,14 @@ def usage() -> str:
         'transient local',
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
+        '',
+        'At start-up the node logs the topics as resolved (a namespace shows), "waiting for',
+        '/clock" under use_sim_time until it runs, the first reading and the first map; it',
+        f'warns once when readings are stamped over {STAMP_FAR:g} s from its clock '
+        '(use_sim_time or',
+        f'play --clock missing), and when no sonar reading came in {NO_SONAR_AFTER:g} s '
+        '(naming the Range',
+        'and sonar cloud topics on the graph).',
         '',
         f'parameters (name, default: description; {shipped_path()} lists all but the '
         'sonar cloud ones):',
