@@ -1,5 +1,9 @@
 # Defaults of the dyngrid_mapper node: the Pioneer 3-DX ring of SPEC section 6.
 # Use with: ros2 run dyngrid_ros mapper --ros-args --params-file config/pioneer16.yaml
+# What a user sets: the rule, the grid, the rates, the topics and the ring, and each rule's own
+# (only the selected rule's are declared; the others' are kept for a change of rule).
+# The sonar model (sonar.*) is not here: it comes as a whole from its own file
+# (config/sonar_default.yaml, the node's default, or a calibration's); docs/parameters.md.
 # /**/: the node's parameters under any namespace (-r __ns:=/robot1 too), as rcl matches them.
 /**/dyngrid_mapper:
   ros__parameters:
@@ -27,31 +31,6 @@
     sensor_yaw: [1.5707963267948966, 0.8726646259971648, 0.5235987755982988, 0.17453292519943295, -0.17453292519943295, -0.5235987755982988, -0.8726646259971648, -1.5707963267948966, -1.5707963267948966, -2.2689280275926285, -2.6179938779914944, -2.9670597283903604, 2.9670597283903604, 2.6179938779914944, 2.2689280275926285, 1.5707963267948966]
     # sensor_msgs/Range topics, in the order of sensor_x/_y/_yaw
     sonar_topics: ['sonar_0', 'sonar_1', 'sonar_2', 'sonar_3', 'sonar_4', 'sonar_5', 'sonar_6', 'sonar_7', 'sonar_8', 'sonar_9', 'sonar_10', 'sonar_11', 'sonar_12', 'sonar_13', 'sonar_14', 'sonar_15']
-    sonar:
-      # width w (m) of the band of surface evidence around the range; 0 = one cell, max(resolution, 0.05) (the paper)
-      arc_width: 0.15
-      # full cone angle (rad) used instead of the message's; 0 = from the message
-      field_of_view: 0.0
-      # a reading at or beyond max_range (or +inf) clears the cone up to max_range; false drops it
-      clear_on_max_reading: true
-      # cells touched: the whole cone, or only those on the acoustic axis (Borenstein)
-      beam: 'cone'
-      # uniform: |o| = 1 in the whole cone (the paper); tapered: |o| falls off with the angle from the axis and with range
-      evidence_profile: 'tapered'
-      # share of the arc width that lies beyond the range (0.5 = centred on it, the paper): the echo is the nearest surface in the cone, so the obstacle is at the range or behind it
-      arc_behind: 0.625
-      # fraction of the cone angle, centred on the acoustic axis, that gets surface evidence on the arc (1 = the whole cone, the paper; the cell on the axis always does)
-      arc_fraction: 0.75
-      # fraction of the cone angle, centred on the acoustic axis, that gets emptiness evidence (1 = the whole cone, the paper); the arc always spans the whole cone
-      clear_fraction: 1.0
-      # how far emptiness evidence reaches at the edge of the cone, as a fraction of how far it reaches on the axis (up to the arc); in between it falls with the square of the angle (1 = the whole cone, the paper)
-      clear_edge: 0.5
-      # how far (m) a reading without echo clears, at most max_range; 0 = up to max_range
-      no_echo_range: 2.0
-      # share of its surface evidence that an arc cell the map does not show occupied gets when the map shows an occupied cell where the echo gives no evidence in its cone (outside the lobe, beside the arc): the echo is the nearest surface in the cone, and that one may have sent it (1 = off, the paper)
-      explained_weight: 0.5
-      # seconds during which a cell on the arc of an echo takes no emptiness evidence from the other transducers (0 = off)
-      echo_hold: 0.0
     probabilistic:
       # p(occ | surface reading)
       p_occ: 0.7

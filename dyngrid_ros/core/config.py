@@ -8,6 +8,12 @@ and turned back into them with :meth:`MapperConfig.to_parameters`.
 :data:`NODE_PARAMETERS` gives every name's type, default and range, so that the
 node declares each parameter with a description, and :func:`load_params_file`
 reads a ``ros__parameters`` YAML file without ROS.
+
+Not every accepted name is a parameter a user sets one by one
+(``docs/parameters.md``): :data:`PARAMETER_GROUPS` puts them in the order a
+user meets them, :func:`declared_parameters` names the ones the node declares
+for a rule (its own rule's, not the seven others'), and :data:`SONAR_MODEL`
+the sonar model's, which come as a whole from a file.
 """
 
 from __future__ import annotations
@@ -23,7 +29,8 @@ from dyngrid_ros.core.rules import rule_class, RULES
 from dyngrid_ros.core.sonar import SonarParams
 
 __all__ = ['FLOAT_LIST', 'GridParams', 'MapperConfig', 'NODE_NAME', 'NODE_PARAMETERS',
-           'ParamInfo', 'STRING_LIST', 'dump_params_yaml', 'load_params_file']
+           'PARAMETER_GROUPS', 'ParamInfo', 'RULE_PARAMETERS', 'SONAR_MODEL', 'STRING_LIST',
+           'declared_parameters', 'dump_params_yaml', 'load_params_file']
 
 NODE_NAME = 'dyngrid_mapper'
 #: The type of the list parameters in :data:`NODE_PARAMETERS` (compare with ``==``).
@@ -107,6 +114,38 @@ def _node_parameters() -> dict[str, ParamInfo]:
 
 #: Every node parameter: name -> (type, default, spec), in declaration order.
 NODE_PARAMETERS: dict[str, ParamInfo] = _node_parameters()
+
+#: Each rule's own parameters (``majority.memory``, ...), by rule name.
+RULE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    name: tuple(rule.Params.qualified(n) for n in rule.Params.specs())
+    for name, rule in RULES.items()}
+
+#: The sonar model's parameters (``sonar.*``): set as a whole from a file, read-only in the node.
+SONAR_MODEL: tuple[str, ...] = tuple(SonarParams.qualified(n) for n in SonarParams.specs())
+
+#: The node's parameters as a user meets them: (heading, names), in order.
+PARAMETER_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ('the rule and the grid', ('rule', 'resolution', 'size', 'map_frame')),
+    ('rates', ('publish_rate', 'forgetting_period')),
+    ('topics and ring', ('odom_topic', 'odom_tolerance', 'sonar_topics', 'sensor_x',
+                         'sensor_y', 'sensor_yaw')),
+    *((f"the {name} rule's own (declared while rule is {name})", names)
+      for name, names in RULE_PARAMETERS.items()),
+    ("the sonar model's (read-only: set as a whole from a params file, the shipped default "
+     "if none; docs/parameters.md)", SONAR_MODEL),
+)
+
+
+def declared_parameters(rule: str) -> dict[str, ParamInfo]:
+    """
+    Give the parameters the node declares while ``rule`` is selected, in the order of the groups.
+
+    The parameters of the other rules are accepted (from a params file) but not
+    declared; an unknown ``rule`` declares no rule's.
+    """
+    others = {n for name, names in RULE_PARAMETERS.items() if name != rule for n in names}
+    return {n: NODE_PARAMETERS[n] for _, names in PARAMETER_GROUPS for n in names
+            if n not in others}
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import array
 from collections import Counter
+from dataclasses import replace
 import math
 import sys
 import time
@@ -31,19 +32,23 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
-from dyngrid_ros.core.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
+from dyngrid_ros.core.config import (declared_parameters, GridParams, MapperConfig, NODE_NAME,
+                                     NODE_PARAMETERS, PARAMETER_GROUPS, RULE_PARAMETERS,
+                                     SONAR_MODEL)
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
-from dyngrid_ros.core.params import ParamError
-from dyngrid_ros.core.rules import warm_up
+from dyngrid_ros.core.params import ParamError, ParamSpec
+from dyngrid_ros.core.rules import rule_class, RULES, warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
-from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
-                                          run_node, stamp_seconds as _stamp_seconds, StartupError,
+from dyngrid_ros.nodes.ros_params import (declare_parameters, describe, parameter_lines,
+                                          plain as _plain, ros_value, run_node,
+                                          stamp_seconds as _stamp_seconds, StartupError,
                                           WarningThrottle, with_guesses)
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -105,28 +110,67 @@ class MapperNode(Node):
 
     """
 
+    #: Whether the node maps from its start; the managed node waits for its transitions.
+    starts_active = True
+
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         # Every given parameter declared as given, to be read and checked (ros_params).
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
             unknown = self._declare_parameters()
-            self.config = MapperConfig.from_parameters(self._parameter_values())
-            self._cloud_values = self._cloud_parameter_values()
-            self._converter = cloud_converter_from_parameters(
-                self._cloud_values, self.config.sensors, self.config.sonar.field_of_view)
-        except ParamError as error:
-            self.destroy_node()
-            raise StartupError(str(error)) from None
         except StartupError:
             self.destroy_node()
             raise
         self._warn_unknown(unknown)
+        # What configure builds (the grid and the outputs) and activate starts.
+        self.config: MapperConfig | None = None
+        self.mapper: Mapper | None = None
+        self._active = False
+        self._map_pub: Any = None
+        self._diag_pub: Any = None
+        self._clear_srv: Any = None
+        self._sonar_subs: list[Any] = []
+        self._odom_sub: Any = None
+        self._publish_timer: Any = None
+        self._forget_timer: Any = None
+        self._diag_timer: Any = None
+        self._pending: MapperConfig | None = None
+        self._pending_cloud: dict[str, Any] | None = None
+        self._pending_rule: dict[str, Any] | None = None
+        self._declaring = False
+        self._fresh_grids = 0
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        if not self.starts_active:
+            return
+        try:
+            kernels_s = self._configure()
+        except ParamError as error:
+            self.destroy_node()
+            raise StartupError(str(error)) from None
+        self._activate()
+        self.get_logger().info(
+            f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
+            f'publishing local_map at {self.config.publish_rate:g} Hz '
+            f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+
+    # -- states: configured (grid and outputs), active (inputs and timers) ---
+
+    def _configure(self) -> float:
+        """
+        Check the parameters, build the grid and the outputs; give the kernels' warm-up (s).
+
+        :raises ParamError: naming the first bad parameter; nothing is built then.
+        """
+        config = MapperConfig.from_parameters(self._parameter_values())
+        cloud_values = self._cloud_parameter_values()
+        self._converter = cloud_converter_from_parameters(
+            cloud_values, config.sensors, config.sonar.field_of_view)
+        self.config, self._cloud_values = config, cloud_values
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         # The rule's compiled kernels, before the first reading.
         kernels_s = warm_up(self.config.rule, self.config.rule_params)
-        self._pending: MapperConfig | None = None
-        self._fresh_grids = 0
 
         # Bookkeeping for diagnostics and throttled warnings.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -143,33 +187,63 @@ class MapperNode(Node):
 
         self._map_pub = self.create_publisher(OccupancyGrid, 'local_map', MAP_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._sonar_subs: list[Any] = []
-        self._odom_sub: Any = None
+        self._clear_srv = self.create_service(Trigger, '~/clear', self._on_clear)
+        return kernels_s
+
+    def _activate(self) -> None:
+        """Subscribe to the ring and the odometry and start publishing."""
+        self._active = True
         self._subscribe()
-        self._publish_timer: Any = None
-        self._forget_timer: Any = None
         self._start_timers()
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics,
                                              clock=self._steady)
-        self._clear_srv = self.create_service(Trigger, '~/clear', self._on_clear)
 
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self.get_logger().info(
-            f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
-            f'publishing local_map at {self.config.publish_rate:g} Hz '
-            f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+    def _deactivate(self) -> None:
+        """Stop reading and publishing; the grid stays as it is."""
+        self._active = False
+        self._subscribe()
+        self._start_timers()
+        if self._diag_timer is not None:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = None
+
+    def _cleanup(self) -> None:
+        """Free the grid and the outputs (after :meth:`_deactivate`)."""
+        if self._active:
+            self._deactivate()
+        for publisher in (self._map_pub, self._diag_pub):
+            if publisher is not None:
+                self.destroy_publisher(publisher)
+        if self._clear_srv is not None:
+            self.destroy_service(self._clear_srv)
+        self._map_pub = self._diag_pub = self._clear_srv = None
+        self.mapper = None
+        self.config = None
 
     # -- parameters -------------------------------------------------------
 
     def _declare_parameters(self) -> list[str]:
-        declared = {name: (info.kind, info.default, info.spec)
-                    for name, info in NODE_PARAMETERS.items()}
-        declared.update(CLOUD_NODE_PARAMETERS)
-        return declare_parameters(self, declared)
+        """
+        Declare the parameters of the given rule (or the default one), the sonar model read-only.
+
+        The other rules' parameters given at start-up (a params file that lists
+        every rule's) are kept, checked with the configuration and declared
+        when ``rule`` selects theirs.
+        """
+        given = self.get_parameters_by_prefix('')
+        rule = _plain(given['rule'].value) if 'rule' in given else GridParams().rule
+        declared = node_parameters(rule)
+        rule_names = {n for names in RULE_PARAMETERS.values() for n in names}
+        self._rule_values = {n: _plain(p.value) for n, p in given.items()
+                             if n in rule_names and n not in declared}
+        unknown = declare_parameters(self, declared, read_only=SONAR_MODEL)
+        return [n for n in unknown if n not in rule_names]
 
     def _parameter_values(self) -> dict[str, Any]:
-        return {name: _plain(self.get_parameter(name).value) for name in NODE_PARAMETERS}
+        values = {name: _plain(self.get_parameter(name).value)
+                  for name in NODE_PARAMETERS if self.has_parameter(name)}
+        values.update(self._rule_values)
+        return values
 
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
@@ -183,9 +257,20 @@ class MapperNode(Node):
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole: open ranges and constraints between parameters."""
+        if self._declaring:
+            return SetParametersResult(successful=True)
         changes = {p.name: _plain(p.value) for p in parameters if p.name in NODE_PARAMETERS}
         cloud = {p.name: _plain(p.value) for p in parameters if p.name in CLOUD_NODE_PARAMETERS}
-        self._pending_cloud = None
+        self._pending = self._pending_cloud = self._pending_rule = None
+        rule = changes.get('rule', self.get_parameter('rule').value)
+        if rule != self.get_parameter('rule').value and rule in RULES:
+            try:
+                self._pending_rule = self._rule_parameters(rule)
+            except ParamError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        if self.config is None:
+            # Not configured (a managed node): configure checks them.
+            return SetParametersResult(successful=True)
         if cloud:
             values = dict(self._cloud_values, **cloud)
             try:
@@ -205,9 +290,42 @@ class MapperNode(Node):
         self._pending = config
         return SetParametersResult(successful=True)
 
+    def _rule_parameters(self, rule: str) -> dict[str, Any]:
+        """Give the values of ``rule``'s own parameters: as given or last set, else defaults."""
+        params = rule_class(rule).Params
+        values = params.from_mapping({n: self._rule_values[params.qualified(n)]
+                                      for n in params.specs()
+                                      if params.qualified(n) in self._rule_values})
+        return {params.qualified(n): v for n, v in values.as_dict().items()}
+
+    def _declare_rule(self, values: dict[str, Any]) -> None:
+        """Declare the parameters of the rule now selected (``values``), undeclare the others'."""
+        self._declaring = True
+        try:
+            for names in RULE_PARAMETERS.values():
+                for name in names:
+                    if self.has_parameter(name) and name not in values:
+                        self._rule_values[name] = _plain(self.get_parameter(name).value)
+                        self.undeclare_parameter(name)
+            for name, value in values.items():
+                self._rule_values.pop(name, None)
+                info = NODE_PARAMETERS[name]
+                descriptor = describe(name, info.kind, info.default, info.spec)
+                self.declare_parameter(name, ros_value(descriptor.type, value), descriptor,
+                                       ignore_override=True)
+        finally:
+            self._declaring = False
+
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         """Put an accepted change into effect (the side effects of a parameter change)."""
-        cloud, self._pending_cloud = getattr(self, '_pending_cloud', None), None
+        if self._declaring:
+            return
+        rule, self._pending_rule = self._pending_rule, None
+        if rule is not None and any(p.name == 'rule' for p in parameters):
+            self._declare_rule(rule)
+        if self.config is None:
+            return
+        cloud, self._pending_cloud = self._pending_cloud, None
         if cloud is not None and any(p.name in CLOUD_NODE_PARAMETERS for p in parameters):
             old, self._cloud_values = self._cloud_values, cloud
             self._rebuild_converter()
@@ -277,10 +395,14 @@ class MapperNode(Node):
     # -- plumbing ---------------------------------------------------------
 
     def _subscribe(self) -> None:
+        """Subscribe to the ring and the odometry anew if active; only unsubscribe if not."""
         for sub in self._sonar_subs:
             self.destroy_subscription(sub)
         if self._odom_sub is not None:
             self.destroy_subscription(self._odom_sub)
+        self._sonar_subs, self._odom_sub = [], None
+        if not self._active:
+            return
         # Odometry first: the executor serves ready subscriptions in the order they
         # were created, so a reading that arrives with the odometry of its stamp
         # (RosAria publishes both at once) is applied after that odometry.
@@ -306,9 +428,13 @@ class MapperNode(Node):
         self._started = time.monotonic()
 
     def _start_timers(self) -> None:
+        """Start the publication and forgetting timers anew if active; only stop them if not."""
         for timer in (self._publish_timer, self._forget_timer):
             if timer is not None:
                 self.destroy_timer(timer)
+        self._publish_timer = self._forget_timer = None
+        if not self._active:
+            return
         self._publish_timer = self.create_timer(1.0 / self.config.publish_rate, self._publish)
         self._forget_timer = self.create_timer(self.config.forgetting_period, self._forget)
 
@@ -555,13 +681,97 @@ class MapperNode(Node):
         self._period_start = time.monotonic()
 
 
-def usage() -> str:
+class ManagedMapperNode(MapperNode, LifecycleNode):
+    """
+    The ``dyngrid_mapper`` node as a managed (lifecycle) node, for nav2's lifecycle manager.
+
+    It starts unconfigured, with its parameters declared. ``configure`` checks
+    them and builds the grid, ``local_map``, ``/diagnostics`` and ``~/clear``
+    (a bad value fails the transition with the reason in the log);
+    ``activate`` subscribes to the ring and the odometry and publishes;
+    ``deactivate`` unsubscribes and stops publishing, keeping the grid;
+    ``cleanup`` frees the grid and the outputs.
+    """
+
+    starts_active = False
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            kernels_s = self._configure()
+        except ParamError as error:
+            self.get_logger().error(f'cannot configure: {error}')
+            self._cleanup()
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(
+            f'configured: rule {self.config.rule}, {self._grid_words()}, '
+            f'{len(self.config.sensors)} sonars (rule kernels {kernels.describe()}, ready in '
+            f'{kernels_s * 1000:.0f} ms); activate to map')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        self.get_logger().info(
+            f'active: mapping, publishing local_map at {self.config.publish_rate:g} Hz')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self.get_logger().info('inactive: not reading nor publishing, the grid kept')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        self.get_logger().info('cleaned up: the grid freed')
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def node_parameters(rule: str) -> dict[str, tuple[Any, Any, ParamSpec]]:
+    """
+    Give what the node declares while ``rule`` is selected: name -> (kind, default, spec).
+
+    The pipeline's (:func:`~dyngrid_ros.core.config.declared_parameters`), the
+    sonar model's described as such, and the cloud ones.
+    """
+    declared: dict[str, tuple[Any, Any, ParamSpec]] = {}
+    for name, info in declared_parameters(rule).items():
+        spec = info.spec
+        if name in SONAR_MODEL:
+            spec = replace(spec, description=f'sonar model, read-only (set as a whole from a '
+                           f'params file): {spec.description}')
+        declared[name] = (info.kind, info.default, spec)
+        if name == 'sensor_yaw':
+            declared.update(CLOUD_NODE_PARAMETERS)
+    return declared
+
+
+def usage(executable: str = 'mapper') -> str:
     """Say what the node does, its interface and every parameter with its default."""
+    managed = executable.endswith('_managed')
     lines = [
-        'usage: mapper [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
+        f'usage: {executable} [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
         '',
         'The dyngrid_ros mapper node: a robot-centred local occupancy grid from a sonar ring.',
         '',
+    ]
+    if managed:
+        lines += [
+            'A managed (lifecycle) node, for nav2\'s lifecycle manager (node_names: '
+            f'[{NODE_NAME}]): it starts',
+            'unconfigured; configure checks the parameters and builds the grid, activate maps '
+            'and publishes,',
+            'deactivate stops (the grid kept), cleanup frees the grid. `mapper` starts ready to '
+            'map.',
+            '',
+        ]
+    lines += [
         'subscribes  sonar_0 ... sonar_15 (sonar_topics)  sensor_msgs/Range, sensor data QoS',
         '            odom (odom_topic)                   nav_msgs/Odometry, sensor data QoS',
         '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle)',
@@ -569,27 +779,39 @@ def usage() -> str:
         'transient local',
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
-        '',
-        'parameters (name, default: description; config/pioneer16.yaml lists all but the '
-        'sonar cloud ones):',
     ]
-    declared = {name: (info.kind, info.default, info.spec) for name, info in
-                NODE_PARAMETERS.items()}
-    declared.update(CLOUD_NODE_PARAMETERS)
-    lines += parameter_lines(declared)
+    if managed:
+        lines.append('            ~/change_state, ~/get_state, ...    lifecycle_msgs: the '
+                     'transitions')
+    lines += [
+        '',
+        'parameters (name = default: description; config/pioneer16.yaml lists all but the '
+        "sonar cloud ones and the sonar model's):",
+    ]
+    for heading, names in PARAMETER_GROUPS:
+        group: dict[str, Any] = {n: NODE_PARAMETERS[n] for n in names}
+        if 'sensor_yaw' in names:
+            group.update(CLOUD_NODE_PARAMETERS)
+        lines += [f' {heading}:'] + parameter_lines(group)
     lines += ['', 'environment:',
               '  DYNGRID_KERNELS  auto (default): the kernels compiled ahead of time with the '
               'package if current, else numba JIT; aot: only those; jit: numba JIT',
               f'                   (this installation: {kernels.describe()})',
               '  NUMBA_CACHE_DIR  where numba JIT keeps what it compiles (default '
               '~/.cache/dyngrid_ros/numba)']
-    lines += ['', 'example: mapper --ros-args -p rule:=majority -p majority.memory:=12']
+    lines += ['', f'example: {executable} --ros-args -p rule:=majority -p majority.memory:=12 '
+              '--params-file config/sonar_paper.yaml']
     return '\n'.join(lines)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node; a bad parameter ends it with one line on stderr and status 2."""
     return run_node(NODE_NAME, MapperNode, usage, args)
+
+
+def main_managed(args: Sequence[str] | None = None) -> int:
+    """Run the managed node (``mapper_managed``): unconfigured until a lifecycle manager says."""
+    return run_node(NODE_NAME, ManagedMapperNode, lambda: usage('mapper_managed'), args)
 
 
 if __name__ == '__main__':

@@ -16,7 +16,7 @@ import re
 import sys
 import time
 import typing
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Collection, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from dyngrid_ros.core.params import close_name, ParamError, ParamSpec, RCLPY_PARAMETERS
@@ -140,8 +140,8 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
     return f'{name}={value!r} is not allowed: {error}'
 
 
-def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]
-                       ) -> list[str]:
+def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]], *,
+                       read_only: Collection[str] = ()) -> list[str]:
     """
     Declare a node's parameters ``name -> (kind, default, spec)`` with their descriptors.
 
@@ -151,7 +151,8 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given value and checks its type and range), the rest is undeclared. An
     array whose default is empty is declared by its type alone, unset until
     given (rclpy would take ``[]`` for a byte array): reading it unset raises
-    rclpy's ``ParameterUninitializedException``.
+    rclpy's ``ParameterUninitializedException``. The names in ``read_only`` take
+    their value at start-up only.
 
     :returns: The names given that are none of ``declared`` nor rclpy's own
         (``qos_overrides.*`` left out), to warn about.
@@ -160,6 +161,7 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given = node.get_parameters_by_prefix('')
     for name, (kind, default, spec) in declared.items():
         descriptor = describe(name, kind, default, spec)
+        descriptor.read_only = name in read_only
         if name in given:
             node.undeclare_parameter(name)
         initial = ros_value(descriptor.type, default)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from dyngrid_ros.core.config import (dump_params_yaml, FLOAT_LIST, load_params_file, MapperConfig,
-                                     NODE_PARAMETERS, STRING_LIST)
+from dyngrid_ros.core.config import (declared_parameters, dump_params_yaml, FLOAT_LIST,
+                                     load_params_file, MapperConfig, NODE_PARAMETERS,
+                                     PARAMETER_GROUPS, RULE_PARAMETERS, SONAR_MODEL, STRING_LIST)
 from dyngrid_ros.core.mapper import Mapper
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.ring import PIONEER_16
@@ -17,10 +18,21 @@ import pytest
 import yaml
 
 PIONEER_YAML = Path(__file__).resolve().parents[2] / 'config' / 'pioneer16.yaml'
+SONAR_YAML = Path(__file__).resolve().parents[2] / 'config' / 'sonar_default.yaml'
+
+
+def _shipped() -> dict:
+    """The robot's file and the sonar model's, as the node reads them one after the other."""
+    return load_params_file(PIONEER_YAML) | load_params_file(SONAR_YAML)
+
+
+def test_the_robot_file_and_the_sonar_model_file_share_no_parameter():
+    assert set(load_params_file(SONAR_YAML)) == set(SONAR_MODEL)
+    assert set(load_params_file(PIONEER_YAML)) == set(NODE_PARAMETERS) - set(SONAR_MODEL)
 
 
 def test_pioneer16_yaml_holds_every_default():
-    values = load_params_file(PIONEER_YAML)
+    values = _shipped()
     assert set(values) == set(NODE_PARAMETERS)
     assert MapperConfig.from_parameters(values) == MapperConfig()
     assert values == MapperConfig().to_parameters()
@@ -31,7 +43,7 @@ def test_pioneer16_yaml_holds_every_default():
 
 def test_pioneer16_yaml_writes_doubles_as_doubles():
     # ROS refuses an integer for a double parameter: 5.0, not 5.
-    values = load_params_file(PIONEER_YAML)
+    values = _shipped()
     for name, info in NODE_PARAMETERS.items():
         value = values[name]
         if info.kind is float:
@@ -47,7 +59,7 @@ def test_pioneer16_yaml_writes_doubles_as_doubles():
 
 
 def test_pioneer16_yaml_drives_the_pipeline_without_ros():
-    mapper = Mapper(MapperConfig.from_parameters(load_params_file(PIONEER_YAML)))
+    mapper = Mapper(MapperConfig.from_parameters(_shipped()))
     mapper.add_odometry(0.0, 0.0, 0.0, 0.0)
     assert mapper.add_range(0.0, 3, 1.5, field_of_view=0.5, min_range=0.1,
                             max_range=5.0) == 'echo'
@@ -80,6 +92,20 @@ def test_parameters_round_trip_and_cover_every_name():
         assert info.spec.description, name
         if not info.is_list:
             assert info.spec.check(name, info.default, info.kind) == info.default
+
+
+def test_the_groups_hold_every_parameter_once_and_a_rule_declares_its_own_only():
+    grouped = [n for _, names in PARAMETER_GROUPS for n in names]
+    assert sorted(grouped) == sorted(NODE_PARAMETERS)
+    for rule, names in RULE_PARAMETERS.items():
+        declared = declared_parameters(rule)
+        assert set(names) <= set(declared)
+        others = {n for other, ns in RULE_PARAMETERS.items() if other != rule for n in ns}
+        assert not others & set(declared)
+        assert set(declared) | others == set(NODE_PARAMETERS)
+    # An unknown rule (refused by the configuration) declares no rule's parameters.
+    assert not set(declared_parameters('bogus')) & {n for ns in RULE_PARAMETERS.values()
+                                                    for n in ns}
 
 
 def test_rule_params_of_other_rules_are_kept_for_a_later_switch():

@@ -698,8 +698,10 @@ def test_set_parameters_in_process(context):
         assert result.successful, result.reason
         assert (node.config.rule_params.memory, node.config.rule_params.saturation_th) == (5, 4)
         assert node.mapper.config is node.config
-        result = node.set_parameters([Parameter('sonar.beam', value='pencil')])[0]
-        assert not result.successful and "sonar.beam='pencil'" in result.reason
+        # The sonar model comes as a whole from a params file, not one value at a time.
+        result = node.set_parameters([Parameter('sonar.beam', value='axis')])[0]
+        assert not result.successful and 'read-only' in result.reason
+        assert node.config.sonar.beam == 'cone'
         result = node.set_parameters([Parameter('sensor_x', value=[0.0, 0.1])])[0]
         assert not result.successful and 'sensor_x' in result.reason
         assert node.set_parameters([Parameter('publish_rate', value=2.5)])[0].successful

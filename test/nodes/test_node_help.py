@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 import subprocess
 
-from dyngrid_ros.core.config import NODE_PARAMETERS
+from dyngrid_ros.core.config import NODE_PARAMETERS, PARAMETER_GROUPS, SONAR_MODEL
 import pytest
 
 pytest.importorskip('rclpy')
@@ -29,8 +29,25 @@ def test_help_lists_the_interface_and_every_parameter(capsys):
     from dyngrid_ros.data_io.rosaria import CLOUD_NODE_PARAMETERS
     listed = set(load_params_file(Path(__file__).resolve().parents[2] / 'config' /
                                   'pioneer16.yaml'))
-    assert 'lists all but the sonar cloud ones' in out
-    assert listed == set(NODE_PARAMETERS) and not listed & set(CLOUD_NODE_PARAMETERS)
+    assert "lists all but the sonar cloud ones and the sonar model's" in out
+    assert listed == set(NODE_PARAMETERS) - set(SONAR_MODEL)
+    assert not listed & set(CLOUD_NODE_PARAMETERS)
+
+
+def test_help_groups_the_parameters_as_a_user_meets_them(capsys):
+    assert main(['--help']) == 0
+    out = capsys.readouterr().out.splitlines()
+    headings = [line for line in out if line.startswith(' ') and not line.startswith('  ')
+                and line.endswith(':')]
+    assert [h.strip() for h in headings] == [f'{h}:' for h, _ in PARAMETER_GROUPS]
+    # Every parameter under its own group's heading, the sonar model's last.
+    for heading, names in PARAMETER_GROUPS:
+        start = out.index(f' {heading}:')
+        end = next((i for i in range(start + 1, len(out)) if out[i] in headings or not out[i]),
+                   len(out))
+        shown = {line.split(' = ')[0].strip() for line in out[start + 1:end]}
+        assert set(names) <= shown, heading
+    assert "sonar model's" in headings[-1] and 'read-only' in headings[-1]
 
 
 def test_help_of_the_console_script_exits_at_once(ros_env):
