@@ -81,6 +81,9 @@ setup(
         'console_scripts': [
             'mapper = dyngrid_ros.nodes.mapper:main',
             'avoider = dyngrid_ros.nodes.avoider:main',
+            # The same nodes managed (lifecycle), for nav2's lifecycle manager.
+            'mapper_managed = dyngrid_ros.nodes.mapper:main_managed',
+            'avoider_managed = dyngrid_ros.nodes.avoider:main_managed',
             'dyngrid = dyngrid_ros.tools.cli:main',
         ],
     },

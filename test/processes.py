@@ -19,9 +19,14 @@ def command(name: str) -> list[str]:
     script = BIN / name
     if script.exists():
         return [str(script)]
-    module = {'mapper': 'dyngrid_ros.nodes.mapper', 'avoider': 'dyngrid_ros.nodes.avoider',
-              'dyngrid': 'dyngrid_ros.tools.cli'}[name]
-    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
+    module, function = {
+        'mapper': ('dyngrid_ros.nodes.mapper', 'main'),
+        'avoider': ('dyngrid_ros.nodes.avoider', 'main'),
+        'mapper_managed': ('dyngrid_ros.nodes.mapper', 'main_managed'),
+        'avoider_managed': ('dyngrid_ros.nodes.avoider', 'main_managed'),
+        'dyngrid': ('dyngrid_ros.tools.cli', 'main')}[name]
+    return [sys.executable, '-c',
+            f'import sys; from {module} import {function}; sys.exit({function}())']
 
 
 def stop(proc: subprocess.Popen) -> None:

@@ -20,7 +20,7 @@ velocity until a new goal comes.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import sys
 from typing import Any, NamedTuple, Sequence
@@ -38,14 +38,15 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from std_msgs.msg import Bool
 
-__all__ = ['AVOIDER_PARAMETERS', 'AvoiderNode', 'AvoiderParams', 'LATCHED_QOS', 'NODE_NAME',
-           'main', 'usage']
+__all__ = ['AVOIDER_GROUPS', 'AVOIDER_PARAMETERS', 'AvoiderNode', 'AvoiderParams', 'LATCHED_QOS',
+           'ManagedAvoiderNode', 'NODE_NAME', 'main', 'main_managed', 'usage']
 
 NODE_NAME = 'dyngrid_avoider'
 
@@ -85,12 +86,54 @@ GOAL = ParamInfo(FLOAT_LIST, [], ParamSpec(
     'goal [x, y] in map_frame (m); unset for none, [] clears it at run time (goal_pose sets '
     'one too)'))
 
-#: Every node parameter: name -> (type, default, spec), in declaration order.
-AVOIDER_PARAMETERS: dict[str, ParamInfo] = {
-    **{cls.qualified(name): ParamInfo(*info)
-       for cls in (AvoiderParams, VFHParams) for name, info in cls.specs().items()},
-    'goal': GOAL,
-}
+#: The node's parameters as a user meets them: (heading, what the extras are for, names).
+#: VFH+'s own first, then the extras, each group saying what it is for in its heading and,
+#: as a prefix, in the description of each of its parameters (``ros2 param describe``); the
+#: node's own last.
+AVOIDER_GROUPS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("VFH+'s own (Ulrich and Borenstein 1998): the robot, the polar histogram and its "
+     'thresholds, the valleys, the cost of a direction', '', (
+         'vfh.robot_radius', 'vfh.safety_distance', 'vfh.sector_width', 'vfh.window_radius',
+         'vfh.threshold_low', 'vfh.threshold_high', 'vfh.wide_valley', 'vfh.goal_weight',
+         'vfh.heading_weight', 'vfh.previous_weight')),
+    ('driving: the command from the chosen direction and the clearance ahead', '', (
+        'vfh.max_speed', 'vfh.max_turn_rate', 'vfh.turn_gain', 'vfh.stop_distance',
+        'vfh.slowdown_distance', 'vfh.goal_tolerance')),
+    ('extra, for a sonar grid: which cells are obstacles', 'for a sonar grid', (
+        'vfh.unknown_certainty', 'vfh.obstacle_certainty')),
+    ('extra, for people and other moving things: seen farther, and coming before the map is '
+     'sure of them', 'for moving things', (
+         'vfh.moving_window', 'vfh.moving_memory', 'vfh.rise_value', 'vfh.rise_from',
+         'vfh.rise_memory', 'vfh.rise_certainty')),
+    ('extra, for a thin obstacle that a sonar map loses as the robot comes near: held for the '
+     'clearance ahead', 'for obstacles a sonar map loses near the robot', ('vfh.hold_time',)),
+    ('extra, for passing something moving on the side away from it (off by default)',
+     'for passing something moving', ('vfh.pass_band', 'vfh.pass_window', 'vfh.pass_memory')),
+    ('extra, for what the map does not show: a stall (driving on while the odometry stands '
+     'still)', 'for what the map does not show', ('vfh.stall_time', 'vfh.stall_memory')),
+    ('the node: its rate, its inputs, its frames and the goal', '', (
+        'control_rate', 'input_timeout', 'map_frame', 'cmd_vel_stamped', 'base_frame', 'goal')),
+)
+
+
+def _avoider_parameters() -> dict[str, ParamInfo]:
+    own = {cls.qualified(name): ParamInfo(*info)
+           for cls in (AvoiderParams, VFHParams) for name, info in cls.specs().items()}
+    own['goal'] = GOAL
+    out = {}
+    for _, purpose, names in AVOIDER_GROUPS:
+        for name in names:
+            info = own.pop(name)
+            if purpose:
+                info = info._replace(spec=replace(
+                    info.spec, description=f'{purpose}: {info.spec.description}'))
+            out[name] = info
+    out.update(own)             # in no group yet: still declared (a test says to group it)
+    return out
+
+
+#: Every node parameter: name -> (type, default, spec), in the order of :data:`AVOIDER_GROUPS`.
+AVOIDER_PARAMETERS: dict[str, ParamInfo] = _avoider_parameters()
 
 
 def _goal_from(value: Any) -> tuple[float, float] | None:
@@ -160,20 +203,22 @@ class AvoiderNode(Node):
 
     """
 
+    #: Whether the node drives from its start; the managed node waits for its transitions.
+    starts_active = True
+
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         # Every given parameter declared as given, to be read and checked (ros_params).
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
             self._declare_parameters()
-            self.params, vfh, goal = self._read_parameters(self._parameter_values())
-        except ParamError as error:
-            self.destroy_node()
-            raise StartupError(str(error)) from None
         except StartupError:
             self.destroy_node()
             raise
-        self.planner = VFHPlanner(vfh)
+        # What configure builds (the planner and the outputs) and activate starts.
+        self.params: AvoiderParams | None = None
+        self.planner: VFHPlanner | None = None
+        self._active = False
         self._pending: tuple[AvoiderParams, VFHParams, tuple[float, float] | None] | None = None
         self._map: MapView | None = None
         self._map_problem: str | None = None
@@ -185,26 +230,81 @@ class AvoiderNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warn = WarningThrottle(WARN_PERIOD)
         self.counts: Counter[str] = Counter()
-
         self._cmd_pub: Any = None
-        self._make_cmd_publisher()
-        self._reached_pub = self.create_publisher(Bool, 'goal_reached', LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(OccupancyGrid, 'local_map', self._on_map, LATCHED_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odometry, qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)
+        self._reached_pub: Any = None
+        self._diag_pub: Any = None
+        self._subs: list[Any] = []
         self._control_timer: Any = None
-        self._start_timer()
-        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=self._steady)
+        self._diag_timer: Any = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.set_goal(goal, 'the goal parameter')
-        self._reached_pub.publish(Bool(data=False))
+        if not self.starts_active:
+            return
+        try:
+            self._configure()
+        except ParamError as error:
+            self.destroy_node()
+            raise StartupError(str(error)) from None
+        self._activate()
         self.get_logger().info(
             f'VFH+ on local_map in {self.params.map_frame!r}, cmd_vel '
             f'({"TwistStamped" if self.params.cmd_vel_stamped else "Twist"}) at '
             f'{self.params.control_rate:g} Hz, '
             + ('no goal yet' if self.goal is None else f'goal {self._goal_words()}'))
+
+    # -- states: configured (planner and outputs), active (inputs and control) --
+
+    def _configure(self) -> None:
+        """
+        Check the parameters, build the planner and the outputs.
+
+        :raises ParamError: naming the first bad parameter; nothing is built then.
+        """
+        self.params, vfh, goal = self._read_parameters(self._parameter_values())
+        self.planner = VFHPlanner(vfh)
+        self._make_cmd_publisher()
+        self._reached_pub = self.create_publisher(Bool, 'goal_reached', LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.set_goal(goal, 'the goal parameter')
+        self._reached_pub.publish(Bool(data=False))
+
+    def _activate(self) -> None:
+        """Subscribe to the map, the odometry and the goal; start the control."""
+        self._active = True
+        self._subs = [
+            self.create_subscription(OccupancyGrid, 'local_map', self._on_map, LATCHED_QOS),
+            self.create_subscription(Odometry, 'odom', self._on_odometry,
+                                     qos_profile_sensor_data),
+            self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)]
+        self._start_timer()
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics,
+                                             clock=self._steady)
+
+    def _deactivate(self) -> None:
+        """Stop the robot (one zero command), the control and the inputs; the goal stays."""
+        if self._active:
+            self._publish(0.0, 0.0)
+        self._active = False
+        self._start_timer()
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._subs = []
+        if self._diag_timer is not None:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = None
+        # What was received is stale by the next activation.
+        self._map = self._odom = self._map_problem = None
+
+    def _cleanup(self) -> None:
+        """Free the planner and the outputs (after :meth:`_deactivate`)."""
+        if self._active:
+            self._deactivate()
+        for publisher in (self._cmd_pub, self._reached_pub, self._diag_pub):
+            if publisher is not None:
+                self.destroy_publisher(publisher)
+        self._cmd_pub = self._reached_pub = self._diag_pub = None
+        self.params = self.planner = None
+        self.goal, self.reached = None, False
 
     # -- parameters -------------------------------------------------------
 
@@ -238,7 +338,8 @@ class AvoiderNode(Node):
         """Validate a change as a whole: open ranges and constraints between parameters."""
         changes = {p.name: plain(p.value) for p in parameters if p.name in AVOIDER_PARAMETERS}
         self._pending = None
-        if not changes:
+        if not changes or self.params is None:
+            # Not configured (a managed node): configure checks them.
             return SetParametersResult(successful=True)
         values = self._parameter_values()
         values.update(changes)
@@ -252,7 +353,7 @@ class AvoiderNode(Node):
         """Put an accepted change into effect."""
         pending, self._pending = self._pending, None
         names = {p.name for p in parameters}
-        if pending is None or not names & AVOIDER_PARAMETERS.keys():
+        if pending is None or self.params is None or not names & AVOIDER_PARAMETERS.keys():
             return
         old, (self.params, vfh, goal) = self.params, pending
         if vfh != self.planner.params:
@@ -398,8 +499,12 @@ class AvoiderNode(Node):
         self._cmd_pub = self.create_publisher(kind, 'cmd_vel', 10)
 
     def _start_timer(self) -> None:
+        """Start the control timer anew if active; only stop it if not."""
         if self._control_timer is not None:
             self.destroy_timer(self._control_timer)
+        self._control_timer = None
+        if not self._active:
+            return
         self._control_timer = self.create_timer(1.0 / self.params.control_rate, self._control)
 
     def _publish(self, v: float, w: float) -> None:
@@ -462,33 +567,107 @@ class AvoiderNode(Node):
         self._diag_pub.publish(self.diagnostics())
 
 
-def usage() -> str:
+class ManagedAvoiderNode(AvoiderNode, LifecycleNode):
+    """
+    The ``dyngrid_avoider`` node as a managed (lifecycle) node, for nav2's lifecycle manager.
+
+    It starts unconfigured, with its parameters declared. ``configure`` checks
+    them and builds the planner, ``cmd_vel``, ``goal_reached`` and
+    ``/diagnostics``; ``activate`` subscribes to ``local_map``, ``odom`` and
+    ``goal_pose`` and drives; ``deactivate`` publishes one zero command and
+    stops (the goal kept); ``cleanup`` frees the planner and the outputs.
+    """
+
+    starts_active = False
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except ParamError as error:
+            self.get_logger().error(f'cannot configure: {error}')
+            self._cleanup()
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(
+            f'configured: VFH+ on local_map in {self.params.map_frame!r}, goal '
+            f'{self._goal_words()}; activate to drive')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        self.get_logger().info(f'active: cmd_vel at {self.params.control_rate:g} Hz')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        self.get_logger().info('inactive: zero velocity published once, no more commands')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._cleanup()
+        return TransitionCallbackReturn.SUCCESS
+
+
+def usage(executable: str = 'avoider') -> str:
     """Say what the node does, its interface and every parameter with its default."""
+    managed = executable.endswith('_managed')
     lines = [
-        'usage: avoider [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
+        f'usage: {executable} [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE ...]',
         '',
         'The dyngrid_ros avoider node: VFH+ obstacle avoidance on the local occupancy grid.',
         '',
+    ]
+    if managed:
+        lines += [
+            'A managed (lifecycle) node, for nav2\'s lifecycle manager (node_names: '
+            f'[{NODE_NAME}]): it starts',
+            'unconfigured; configure checks the parameters, activate drives, deactivate '
+            'publishes zero velocity once',
+            'and stops, cleanup frees the planner. `avoider` starts driving.',
+            '',
+        ]
+    lines += [
         'subscribes  local_map     nav_msgs/OccupancyGrid, reliable, transient local',
         '            odom          nav_msgs/Odometry, sensor data QoS',
         '            goal_pose     geometry_msgs/PoseStamped in map_frame: a new goal',
         'publishes   cmd_vel       geometry_msgs/Twist (TwistStamped if cmd_vel_stamped)',
         '            goal_reached  std_msgs/Bool, reliable, transient local',
         '            /diagnostics  diagnostic_msgs/DiagnosticArray, 1 Hz',
+    ]
+    if managed:
+        lines.append('service     ~/change_state, ~/get_state, ...  lifecycle_msgs: the '
+                     'transitions')
+    lines += [
         '',
         'Zero velocity without a goal, after the goal is reached, and while local_map or',
         'odom is missing, older than input_timeout or not in map_frame.',
         '',
-        'parameters (name, default: description):',
+        'parameters (name = default: description): VFH+\'s own first, then the extras, each '
+        'group saying what it is for, then the node\'s own:',
     ]
-    lines += parameter_lines(AVOIDER_PARAMETERS)
-    lines += ['', 'example: avoider --ros-args -p goal:="[3.0, 0.5]" -p vfh.max_speed:=0.3']
+    for heading, _, names in AVOIDER_GROUPS:
+        lines += [f' {heading}:'] + parameter_lines(
+            {n: AVOIDER_PARAMETERS[n] for n in names})
+    lines += ['', f'example: {executable} --ros-args -p goal:="[3.0, 0.5]" '
+              '-p vfh.max_speed:=0.3']
     return '\n'.join(lines)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node; a bad parameter ends it with one line on stderr and status 2."""
     return run_node(NODE_NAME, AvoiderNode, usage, args)
+
+
+def main_managed(args: Sequence[str] | None = None) -> int:
+    """Run the managed node (``avoider_managed``): unconfigured until a lifecycle manager says."""
+    return run_node(NODE_NAME, ManagedAvoiderNode, lambda: usage('avoider_managed'), args)
 
 
 if __name__ == '__main__':
