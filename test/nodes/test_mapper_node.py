@@ -19,7 +19,8 @@ import sys
 import time
 from typing import Any, Callable, Iterator, NamedTuple
 
-from dyngrid_ros.core.config import NODE_PARAMETERS
+from dyngrid_ros.core.config import load_params_file
+from dyngrid_ros.core.params import RCLPY_PARAMETERS
 from dyngrid_ros.core.ring import PIONEER_16
 from dyngrid_ros.core.rules import make_rule
 import numpy as np
@@ -34,6 +35,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType  # noqa:
 from rcl_interfaces.msg import ParameterValue  # noqa: E402
 from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,  # noqa: E402
                                 SetParameters)
+from dyngrid_ros.nodes.mapper import node_parameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy)  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -42,6 +44,7 @@ pytestmark = [pytest.mark.ros]
 slow = pytest.mark.slow
 
 HERE = Path(__file__).resolve().parents[1]
+CONFIG = HERE.parent / 'config'
 PLAYER = HERE / 'scene_player.py'
 NODE = 'dyngrid_mapper'
 #: The mapper node's command line.
@@ -450,7 +453,8 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
         assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
 
         refused = {
-            'majority.noise_th': (20, 'majority.noise_th=20'),
+            # Another rule's parameters are declared only while it is the rule.
+            'majority.memory': (12, 'undeclared'),
             'differential.speed': (0.0, 'differential.speed=0.0 is out of range'),
             'rule': ('bogus', "rule='bogus' is not allowed"),
             'size': (-1.0, 'size'),
@@ -477,6 +481,11 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
         assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
         assert listener.set_parameter('majority.memory', 12).successful
         assert listener.get_parameter('majority.memory') == 12
+        result = listener.set_parameter('majority.noise_th', 20)
+        assert not result.successful and 'majority.noise_th=20' in result.reason
+        listed = set(listener.call(ListParameters, f'/{NODE}/list_parameters',
+                                   ListParameters.Request()).result.names)
+        assert 'majority.memory' in listed and 'differential.speed' not in listed
 
         # New grid geometry: a fresh grid of the new size.
         assert listener.set_parameter('size', 6.0).successful
@@ -550,8 +559,11 @@ def test_namespace(ros_env, tmp_path):
     log = tmp_path / 'node.log'
     try:
         with open(log, 'w') as out:
+            # The robot's file lists every rule's parameters: taken without a warning.
             proc = subprocess.Popen(
-                [*MAPPER, '--ros-args', '-r', '__ns:=/robot1'],
+                [*MAPPER, '--ros-args', '-r', '__ns:=/robot1', '--params-file',
+                 str(CONFIG / 'pioneer16.yaml'), '--params-file',
+                 str(CONFIG / 'sonar_default.yaml')],
                 env=ros_env,
                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
         try:
@@ -563,18 +575,22 @@ def test_namespace(ros_env, tmp_path):
             assert names['/robot1/local_map'] == ['nav_msgs/msg/OccupancyGrid']
             assert names['/robot1/odom'] == ['nav_msgs/msg/Odometry']
             assert names['/robot1/sonar_0'] == ['sensor_msgs/msg/Range']
-            # Every parameter is declared, with a description and its range.
+            # What a user of the rule needs is declared (its own rule's parameters, not the
+            # seven others'), each with a description and its range.
             listed = listener.call(ListParameters, '/robot1/dyngrid_mapper/list_parameters',
                                    ListParameters.Request()).result.names
-            assert set(NODE_PARAMETERS) <= set(listed)
-            names = list(NODE_PARAMETERS)
+            names = list(node_parameters('differential'))
+            assert set(listed) == set(names) | set(RCLPY_PARAMETERS)
             described = listener.call(
                 DescribeParameters, '/robot1/dyngrid_mapper/describe_parameters',
                 DescribeParameters.Request(names=names)).descriptors
             by_name = dict(zip(names, described))
             assert all(d.description for d in described)
-            memory = by_name['majority.memory'].integer_range[0]
-            assert (memory.from_value, memory.to_value) == (1, 1000)
+            run = by_name['differential.seq_length'].integer_range[0]
+            assert (run.from_value, run.to_value) == (1, 1000)
+            # The sonar model's: read-only, and saying so.
+            beam = by_name['sonar.beam']
+            assert beam.read_only and beam.description.startswith('sonar model, read-only')
             speed = by_name['differential.speed']
             assert speed.floating_point_range[0].to_value == 1.0
             assert '(0.0, 1.0]' in speed.additional_constraints
@@ -588,6 +604,7 @@ def test_namespace(ros_env, tmp_path):
             stop(proc)
     finally:
         listener.close()
+    assert '[WARN]' not in log.read_text()
 
 
 @slow
@@ -708,6 +725,44 @@ def test_set_parameters_in_process(context):
         assert node.config.publish_rate == 2.5
     finally:
         node.destroy_node()
+
+
+def test_a_robot_file_of_every_rule_declares_the_selected_rules_and_keeps_the_others(
+        context, capfd):
+    from dyngrid_ros.nodes.mapper import MapperNode
+    from rclpy.parameter import Parameter
+
+    given = load_params_file(CONFIG / 'pioneer16.yaml') | load_params_file(
+        CONFIG / 'sonar_default.yaml') | {'majority.memory': 12, 'differential.speed': 0.5}
+    node = MapperNode(context=context,
+                      parameter_overrides=[Parameter(n, value=v) for n, v in given.items()])
+    try:
+        assert '[WARN]' not in capfd.readouterr().err
+        declared = set(node.get_parameters_by_prefix(''))
+        assert declared == set(node_parameters('differential')) | set(RCLPY_PARAMETERS)
+        assert node.config.rule_params.speed == 0.5
+        # A new rule: its parameters declared, as the file gave them; the old rule's not.
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.get_parameter('majority.memory').value == 12
+        assert node.config.rule_params.memory == 12
+        assert not node.has_parameter('differential.speed')
+        assert node.set_parameters([Parameter('majority.memory', value=14)])[0].successful
+        # Back again: each rule's values as they were last set.
+        assert node.set_parameters([Parameter('rule', value='differential')])[0].successful
+        assert node.get_parameter('differential.speed').value == 0.5
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.config.rule_params.memory == 14
+    finally:
+        node.destroy_node()
+
+
+def test_another_rules_bad_value_in_a_file_is_refused_at_start_up(context):
+    from dyngrid_ros.nodes.mapper import MapperNode, StartupError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(StartupError, match='majority.noise_th=20, majority.saturation_th=8'):
+        MapperNode(context=context, parameter_overrides=[Parameter('majority.noise_th',
+                                                                   value=20)])
 
 
 @pytest.mark.parametrize('override, words', [
