@@ -4,10 +4,11 @@ The launch files (``launch/*.launch.xml``) start what exists, with parameters th
 ``ros2 launch`` is not on this machine (launch is not on PyPI), so the files
 are read here as launch XML is read: every ``$(var NAME)`` is an argument
 the file declares, every ``<node>`` an executable of this package with a
-parameter file whose top key is the node's name, every parameter one the
-node declares, every ``$(find-pkg-share dyngrid_ros)/...`` path a file that
-``setup.py`` installs there, and every ``<include>`` passes only arguments
-that the included file declares.
+parameter file whose top key is the node's name (or nav2's lifecycle manager
+of this file's managed nodes), every parameter one the node declares, every
+``$(find-pkg-share dyngrid_ros)/...`` path a file that ``setup.py`` installs
+there, and every ``<include>`` passes only arguments that the included file
+declares.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ REPO = Path(__file__).resolve().parent.parent
 LAUNCH_FILES = sorted((REPO / 'launch').glob('*.launch.xml'))
 SHARE = '$(find-pkg-share dyngrid_ros)/'
 VAR = re.compile(r'\$\(var ([A-Za-z0-9_]+)\)')
+#: The one node of another package a launch file may start: nav2's lifecycle manager.
+LIFECYCLE_MANAGER = 'nav2_lifecycle_manager'
 
 
 def _node_parameters() -> dict[str, set[str]]:
@@ -34,6 +37,14 @@ def _node_parameters() -> dict[str, set[str]]:
     from dyngrid_ros.data_io.rosaria import CLOUD_NODE_PARAMETERS
     return {MAPPER: set(NODE_PARAMETERS) | set(CLOUD_NODE_PARAMETERS) | set(RCLPY_PARAMETERS),
             AVOIDER: set(AVOIDER_PARAMETERS) | set(RCLPY_PARAMETERS)}
+
+
+def _scripts() -> set[str]:
+    """The console scripts ``setup.py`` installs, each checked to name a function that exists."""
+    found = re.findall(r"'(\w+) = (dyngrid_ros[\w.]*):(\w+)'", (REPO / 'setup.py').read_text())
+    for name, module, function in found:
+        assert callable(getattr(importlib.import_module(module), function, None)), name
+    return {name for name, _, _ in found}
 
 
 def _installed(value: str) -> Path:
@@ -82,12 +93,13 @@ def test_every_variable_is_a_declared_argument_with_a_description(path):
 
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
 def test_nodes_are_this_packages_executables_with_parameters_they_declare(path):
-    scripts = {e.name for e in importlib.metadata.entry_points(group='console_scripts')
-               if e.value.startswith('dyngrid_ros.')}
+    scripts = _scripts()
     declared = _node_parameters()
     root = ET.parse(path).getroot()
     args = _args(root)
     for node in root.iter('node'):
+        if node.get('pkg') == LIFECYCLE_MANAGER:
+            continue                # test_a_lifecycle_manager_manages_this_files_managed_nodes
         assert node.get('pkg') == 'dyngrid_ros'
         assert node.get('exec') in scripts, f'{path.name}: no executable {node.get("exec")}'
         name = node.get('name')
@@ -123,3 +135,31 @@ def test_the_mapper_launch_gives_the_rule_after_the_file_so_that_it_wins():
     order = [p.get('from') and 'file' or p.get('name') for p in node.findall('param')]
     assert order.index('file') < order.index('rule')
     assert _args(root)['rule'] == 'differential'
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
+def test_a_lifecycle_manager_manages_this_files_managed_nodes(path):
+    root = ET.parse(path).getroot()
+    managers = [n for n in root.iter('node') if n.get('pkg') == LIFECYCLE_MANAGER]
+    ours = {n.get('name'): n.get('exec') for n in root.iter('node')
+            if n.get('pkg') == 'dyngrid_ros'}
+    for manager in managers:
+        assert manager.get('exec') == 'lifecycle_manager'
+        # Optional: without nav2, lifecycle_manager:=false leaves it out.
+        assert VAR.fullmatch(manager.get('if') or '')
+        params = {p.get('name'): p.get('value') for p in manager.findall('param')}
+        names = yaml.safe_load(params['node_names'])
+        assert names and set(names) <= set(ours), f'{path.name}: it manages {names}'
+        assert all(ours[name].endswith('_managed') for name in names), ours
+        # The nodes keep no bond (nav2's heartbeat): with a bond timeout it would fail them.
+        assert float(params['bond_timeout']) == 0.0
+    if any(e.endswith('_managed') for e in ours.values()):
+        assert path.name == 'managed.launch.xml' and managers
+
+
+def test_the_managed_launch_file_exists_and_gives_the_rule_after_the_files():
+    root = ET.parse(REPO / 'launch' / 'managed.launch.xml').getroot()
+    mapper = next(n for n in root.iter('node') if n.get('name') == 'dyngrid_mapper')
+    assert mapper.get('exec') == 'mapper_managed'
+    order = [p.get('from') and 'file' or p.get('name') for p in mapper.findall('param')]
+    assert order.count('file') == 2 and order.index('rule') > 1
