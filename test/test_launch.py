@@ -40,7 +40,7 @@ def _node_parameters() -> dict[str, set[str]]:
 
 
 def _scripts() -> set[str]:
-    """The console scripts ``setup.py`` installs, each checked to name a function that exists."""
+    """Give the console scripts of ``setup.py``, each checked to name a function that exists."""
     found = re.findall(r"'(\w+) = (dyngrid_ros[\w.]*):(\w+)'", (REPO / 'setup.py').read_text())
     for name, module, function in found:
         assert callable(getattr(importlib.import_module(module), function, None)), name

@@ -132,7 +132,7 @@ PARAMETER_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     *((f"the {name} rule's own (declared while rule is {name})", names)
       for name, names in RULE_PARAMETERS.items()),
     ("the sonar model's (read-only: set as a whole from a params file, the shipped default "
-     "if none; docs/parameters.md)", SONAR_MODEL),
+     'if none; docs/parameters.md)', SONAR_MODEL),
 )
 
 

@@ -626,7 +626,7 @@ def usage(executable: str = 'avoider') -> str:
     ]
     if managed:
         lines += [
-            'A managed (lifecycle) node, for nav2\'s lifecycle manager (node_names: '
+            "A managed (lifecycle) node, for nav2's lifecycle manager (node_names: "
             f'[{NODE_NAME}]): it starts',
             'unconfigured; configure checks the parameters, activate drives, deactivate '
             'publishes zero velocity once',
@@ -649,8 +649,8 @@ def usage(executable: str = 'avoider') -> str:
         'Zero velocity without a goal, after the goal is reached, and while local_map or',
         'odom is missing, older than input_timeout or not in map_frame.',
         '',
-        'parameters (name = default: description): VFH+\'s own first, then the extras, each '
-        'group saying what it is for, then the node\'s own:',
+        "parameters (name = default: description): VFH+'s own first, then the extras, each "
+        "group saying what it is for, then the node's own:",
     ]
     for heading, _, names in AVOIDER_GROUPS:
         lines += [f' {heading}:'] + parameter_lines(

@@ -763,7 +763,7 @@ def usage(executable: str = 'mapper') -> str:
     ]
     if managed:
         lines += [
-            'A managed (lifecycle) node, for nav2\'s lifecycle manager (node_names: '
+            "A managed (lifecycle) node, for nav2's lifecycle manager (node_names: "
             f'[{NODE_NAME}]): it starts',
             'unconfigured; configure checks the parameters and builds the grid, activate maps '
             'and publishes,',

@@ -22,7 +22,7 @@ SONAR_YAML = Path(__file__).resolve().parents[2] / 'config' / 'sonar_default.yam
 
 
 def _shipped() -> dict:
-    """The robot's file and the sonar model's, as the node reads them one after the other."""
+    """Read the robot's file and the sonar model's, as the node does: one after the other."""
     return load_params_file(PIONEER_YAML) | load_params_file(SONAR_YAML)
 
 

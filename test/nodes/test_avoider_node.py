@@ -54,6 +54,29 @@ def test_help_lists_the_interface_and_every_parameter(capsys):
     assert '  vfh.robot_radius = 0.27:' in out and '  input_timeout = 1.0:' in out
 
 
+def test_parameters_in_groups_vfh_first_each_extra_saying_what_it_is_for(capsys):
+    from dyngrid_ros.core.vfh import VFHParams
+    from dyngrid_ros.nodes.avoider import AVOIDER_GROUPS, AvoiderParams
+
+    grouped = [n for _, _, names in AVOIDER_GROUPS for n in names]
+    every = [VFHParams.qualified(n) for n in VFHParams.specs()] + list(AvoiderParams.specs())
+    assert sorted(grouped) == sorted(every + ['goal'])
+    assert list(AVOIDER_PARAMETERS) == grouped
+    assert AVOIDER_GROUPS[0][0].startswith("VFH+'s own")
+    own = {VFHParams.qualified(n): spec for n, (_, _, spec) in VFHParams.specs().items()}
+    for heading, purpose, names in AVOIDER_GROUPS:
+        assert heading.startswith('extra, ') == bool(purpose), heading
+        for name in names:
+            if purpose:
+                assert AVOIDER_PARAMETERS[name].spec.description == (
+                    f'{purpose}: {own[name].description}')
+    assert main(['--help']) == 0
+    out = capsys.readouterr().out.splitlines()
+    headings = [line.strip()[:-1] for line in out if line.startswith(' ') and not
+                line.startswith('  ') and line.endswith(':')]
+    assert headings == [h for h, _, _ in AVOIDER_GROUPS]
+
+
 def test_parameters_declared_with_ranges(context):
     node = AvoiderNode(context=context)
     try:

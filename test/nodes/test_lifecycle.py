@@ -1,5 +1,5 @@
 """
-The managed nodes (``mapper_managed``, ``avoider_managed``) driven as nav2's lifecycle manager does.
+The managed nodes (``mapper_managed``, ``avoider_managed``), driven as a lifecycle manager does.
 
 Each test starts the node as a process of its own and, from this process,
 calls its lifecycle services (``~/change_state``, ``~/get_state``) over DDS
@@ -144,7 +144,7 @@ class Manager:
     # -- the graph ----------------------------------------------------------
 
     def subscriptions(self) -> list[str]:
-        """The topics the node subscribes to (a graph query)."""
+        """Give the topics the node subscribes to (a graph query)."""
         name = self.target.rpartition('/')[2]
         return sorted(topic for topic, _ in
                       self.node.get_subscriber_names_and_types_by_node(name, '/'))
@@ -160,7 +160,7 @@ class Manager:
 
 
 def free_map() -> OccupancyGrid:
-    """A 6 m square grid around the origin, seen empty."""
+    """Give a 6 m square grid around the origin, seen empty."""
     n, res = 120, 0.05
     msg = OccupancyGrid()
     _stamp(msg.header)
@@ -173,7 +173,7 @@ def free_map() -> OccupancyGrid:
 
 
 def echo_value(grid: OccupancyGrid) -> int:
-    """The published value of the cell where the echo of the fed sonar is."""
+    """Give the published value of the cell where the echo of the fed sonar is."""
     pose = PIONEER_16[SONAR]
     x = pose.x + (RANGE + 0.02) * math.cos(pose.yaw)
     y = pose.y + (RANGE + 0.02) * math.sin(pose.yaw)
