@@ -76,8 +76,12 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
     assert Path(module).is_relative_to(install), 'the sourced env does not use the install'
     executable = Path(prefix) / 'lib' / 'dyngrid_ros' / 'mapper'
     assert os.access(executable, os.X_OK)
+    # The managed forms, for a lifecycle manager (ros2 run dyngrid_ros mapper_managed).
+    for managed in ('mapper_managed', 'avoider_managed'):
+        assert os.access(executable.parent / managed, os.X_OK), managed
     params = Path(prefix) / 'share' / 'dyngrid_ros' / 'config' / 'pioneer16.yaml'
     assert params.is_file()
+    assert (params.parent / 'sonar_default.yaml').is_file()
     launch = Path(prefix) / 'share' / 'dyngrid_ros' / 'launch'
     assert {p.name for p in launch.glob('*.launch.xml')} == {
         p.name for p in (REPO / 'launch').glob('*.launch.xml')}
