@@ -756,6 +756,27 @@ def test_a_robot_file_of_every_rule_declares_the_selected_rules_and_keeps_the_ot
         node.destroy_node()
 
 
+def test_the_managed_node_takes_parameters_before_configure_and_checks_them_then(context):
+    from dyngrid_ros.nodes.mapper import ManagedMapperNode
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    node = ManagedMapperNode(context=context)
+    try:
+        assert node.config is None and node.mapper is None
+        assert node.get_parameters_by_prefix('majority') == {}
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.set_parameters([Parameter('majority.memory', value=5)])[0].successful
+        # Accepted unconfigured, refused by configure: memory 5 < saturation_th 8.
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node.config is None and node.mapper is None
+        assert node.set_parameters([Parameter('majority.saturation_th', value=4)])[0].successful
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.config.rule_params.memory == 5 and node.mapper is not None
+    finally:
+        node.destroy_node()
+
+
 def test_another_rules_bad_value_in_a_file_is_refused_at_start_up(context):
     from dyngrid_ros.nodes.mapper import MapperNode, StartupError
     from rclpy.parameter import Parameter

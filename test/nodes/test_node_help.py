@@ -81,3 +81,17 @@ def test_ros_arguments_rcl_refuses_are_one_line_of_ours(ros_args, words, ros_env
     ours = [line for line in done.stderr.splitlines() if line.startswith('dyngrid_mapper:')]
     assert len(ours) == 1 and all(w in ours[0] for w in words), done.stderr
     assert '.c:' not in ours[0]         # no source locations of rcl
+
+
+def test_help_of_the_managed_mapper_says_how_a_lifecycle_manager_drives_it(capsys):
+    from dyngrid_ros.nodes.mapper import main_managed
+
+    assert main_managed(['--help']) == 0
+    out = capsys.readouterr().out
+    assert out.startswith('usage: mapper_managed')
+    assert 'node_names: [dyngrid_mapper]' in out and '~/change_state' in out
+    for words in ('configure checks the parameters', 'deactivate stops (the grid kept)',
+                  'cleanup frees the grid'):
+        assert words in out
+    assert main(['--help']) == 0
+    assert 'lifecycle' not in capsys.readouterr().out
