@@ -799,8 +799,9 @@ def usage(executable: str = 'mapper') -> str:
               f'                   (this installation: {kernels.describe()})',
               '  NUMBA_CACHE_DIR  where numba JIT keeps what it compiles (default '
               '~/.cache/dyngrid_ros/numba)']
-    lines += ['', f'example: {executable} --ros-args -p rule:=majority -p majority.memory:=12 '
-              '--params-file config/sonar_paper.yaml']
+    lines += ['', f'example: {executable} --ros-args -p rule:=majority -p majority.memory:=12',
+              f'         {executable} --ros-args --params-file config/pioneer16.yaml '
+              "--params-file my_calibration.yaml   (a sonar model: after the robot's file)"]
     return '\n'.join(lines)
 
 
