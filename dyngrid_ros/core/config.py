@@ -123,12 +123,16 @@ RULE_PARAMETERS: dict[str, tuple[str, ...]] = {
 #: The sonar model's parameters (``sonar.*``): set as a whole from a file, read-only in the node.
 SONAR_MODEL: tuple[str, ...] = tuple(SonarParams.qualified(n) for n in SonarParams.specs())
 
-#: The node's parameters as a user meets them: (heading, names), in order.
+_GRID_GROUP = ('rule', 'resolution', 'size', 'map_frame')
+_RATES_GROUP = ('publish_rate', 'forgetting_period')
+
+#: The node's parameters as a user meets them: (heading, names), in order. The mapper's
+#: own that are neither the grid's nor rates are its inputs': topics and ring.
 PARAMETER_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ('the rule and the grid', ('rule', 'resolution', 'size', 'map_frame')),
-    ('rates', ('publish_rate', 'forgetting_period')),
-    ('topics and ring', ('odom_topic', 'odom_tolerance', 'sonar_topics', 'sensor_x',
-                         'sensor_y', 'sensor_yaw')),
+    ('the rule and the grid', _GRID_GROUP),
+    ('rates', _RATES_GROUP),
+    ('topics and ring', tuple(n for n in (*GridParams.specs(), *_LIST_PARAMETERS)
+                              if n not in _GRID_GROUP + _RATES_GROUP)),
     *((f"the {name} rule's own (declared while rule is {name})", names)
       for name, names in RULE_PARAMETERS.items()),
     ("the sonar model's (read-only: set as a whole from a params file, the shipped default "
@@ -138,14 +142,13 @@ PARAMETER_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 def declared_parameters(rule: str) -> dict[str, ParamInfo]:
     """
-    Give the parameters the node declares while ``rule`` is selected, in the order of the groups.
+    Give the parameters the node declares while ``rule`` is selected.
 
     The parameters of the other rules are accepted (from a params file) but not
     declared; an unknown ``rule`` declares no rule's.
     """
     others = {n for name, names in RULE_PARAMETERS.items() if name != rule for n in names}
-    return {n: NODE_PARAMETERS[n] for _, names in PARAMETER_GROUPS for n in names
-            if n not in others}
+    return {n: info for n, info in NODE_PARAMETERS.items() if n not in others}
 
 
 @dataclass(frozen=True)

@@ -747,8 +747,7 @@ def node_parameters(rule: str) -> dict[str, tuple[Any, Any, ParamSpec]]:
             spec = replace(spec, description=f'sonar model, read-only (set as a whole from a '
                            f'params file): {spec.description}')
         declared[name] = (info.kind, info.default, spec)
-        if name == 'sensor_yaw':
-            declared.update(CLOUD_NODE_PARAMETERS)
+    declared.update(CLOUD_NODE_PARAMETERS)
     return declared
 
 
@@ -790,7 +789,7 @@ def usage(executable: str = 'mapper') -> str:
     ]
     for heading, names in PARAMETER_GROUPS:
         group: dict[str, Any] = {n: NODE_PARAMETERS[n] for n in names}
-        if 'sensor_yaw' in names:
+        if heading == 'topics and ring':
             group.update(CLOUD_NODE_PARAMETERS)
         lines += [f' {heading}:'] + parameter_lines(group)
     lines += ['', 'environment:',
