@@ -32,19 +32,20 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
-from dyngrid_ros.core.config import (declared_parameters, GridParams, MapperConfig, NODE_NAME,
-                                     NODE_PARAMETERS, PARAMETER_GROUPS, RULE_PARAMETERS,
-                                     SONAR_MODEL)
+from dyngrid_ros.core.config import (declared_parameters, GridParams, listed_in, MapperConfig,
+                                     NODE_NAME, NODE_PARAMETERS, PARAMETER_GROUPS,
+                                     RULE_PARAMETERS, shipped_path, SONAR_MODEL)
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
-from dyngrid_ros.core.params import ParamError, ParamSpec
+from dyngrid_ros.core.params import ParamError, ParamSpec, unknown_names
 from dyngrid_ros.core.rules import rule_class, RULES, warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
 from dyngrid_ros.nodes.ros_params import (declare_parameters, describe, parameter_lines,
                                           plain as _plain, ros_value, run_node,
                                           stamp_seconds as _stamp_seconds, StartupError,
-                                          WarningThrottle, with_guesses)
+                                          WarningThrottle)
+from dyngrid_ros.nodes.watch import InputWatch
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -118,11 +119,13 @@ class MapperNode(Node):
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
-            unknown = self._declare_parameters()
+            self._refuse_unknown(self._declare_parameters())
+        except ParamError as error:
+            self.destroy_node()
+            raise StartupError(str(error)) from None
         except StartupError:
             self.destroy_node()
             raise
-        self._warn_unknown(unknown)
         # What configure builds (the grid and the outputs) and activate starts.
         self.config: MapperConfig | None = None
         self.mapper: Mapper | None = None
@@ -135,6 +138,7 @@ class MapperNode(Node):
         self._publish_timer: Any = None
         self._forget_timer: Any = None
         self._diag_timer: Any = None
+        self._watch: InputWatch | None = None
         self._pending: MapperConfig | None = None
         self._pending_cloud: dict[str, Any] | None = None
         self._pending_rule: dict[str, Any] | None = None
@@ -152,8 +156,9 @@ class MapperNode(Node):
         self._activate()
         self.get_logger().info(
             f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
-            f'publishing local_map at {self.config.publish_rate:g} Hz '
+            f'publishing {self._map_pub.topic_name} at {self.config.publish_rate:g} Hz '
             f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+        self._watch.started()
 
     # -- states: configured (grid and outputs), active (inputs and timers) ---
 
@@ -193,6 +198,7 @@ class MapperNode(Node):
     def _activate(self) -> None:
         """Subscribe to the ring and the odometry and start publishing."""
         self._active = True
+        self._watch = InputWatch(self, self._steady)
         self._subscribe()
         self._start_timers()
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics,
@@ -203,6 +209,9 @@ class MapperNode(Node):
         self._active = False
         self._subscribe()
         self._start_timers()
+        if self._watch is not None:
+            self._watch.stop()
+            self._watch = None
         if self._diag_timer is not None:
             self.destroy_timer(self._diag_timer)
             self._diag_timer = None
@@ -248,12 +257,11 @@ class MapperNode(Node):
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
 
-    def _warn_unknown(self, unknown: list[str]) -> None:
+    @staticmethod
+    def _refuse_unknown(unknown: list[str]) -> None:
+        """Refuse unknown names as the tools do (``dyngrid process --params-file``)."""
         if unknown:
-            known = [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS]
-            self.get_logger().warning(
-                'ignoring unknown parameter(s): ' + ', '.join(with_guesses(unknown, known))
-                + ' (see config/pioneer16.yaml for the known ones)')
+            raise unknown_names(unknown, [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS], listed_in())
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole: open ranges and constraints between parameters."""
@@ -420,6 +428,8 @@ class MapperNode(Node):
                                          qos_profile_sensor_data)
                 for i, topic in enumerate(self.config.sonar_topics)]
         self._reset_sensor_bookkeeping()
+        self._watch.subscribed(self._sonar_subs, self._odom_sub,
+                               [self._map_pub, self._diag_pub])
 
     def _reset_sensor_bookkeeping(self) -> None:
         n = len(self.config.sonar_topics)
@@ -450,6 +460,7 @@ class MapperNode(Node):
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
         stamp = msg.header.stamp
+        self._watch.reading(sensor, _stamp_seconds(stamp))
         start = time.perf_counter()
         try:
             outcome = self.mapper.add_range(
@@ -568,6 +579,7 @@ class MapperNode(Node):
         msg.data = array.array('b', grid.data.tobytes())
         self._map_pub.publish(msg)
         self._published += 1
+        self._watch.published(self.mapper.applied)
         self._publish_stats.add(time.perf_counter() - start)
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
@@ -784,7 +796,7 @@ def usage(executable: str = 'mapper') -> str:
                      'transitions')
     lines += [
         '',
-        'parameters (name = default: description; config/pioneer16.yaml lists all but the '
+        f'parameters (name = default: description; {shipped_path()} lists all but the '
         "sonar cloud ones and the sonar model's):",
     ]
     for heading, names in PARAMETER_GROUPS:

@@ -7,7 +7,7 @@ against the ground truth where the bag has it, else the path metrics:
 obstacles shown under the robot, occupied among known cells) and a picture
 (PNG: the final map beside the ground truth; GIF: the whole run). The sonar
 comes as Range topics or, in ROS 1 Pioneer logs, as RosAria's sonar cloud
-(``--sonar-format``, ``--sonar-topic``; detected from the bag by default). Every output
+(``--sonar-format``, ``--cloud-topic``; detected from the bag by default). Every output
 is complete or absent: the bag is written under a temporary name and renamed
 at the end, the metrics and picture are renamed into place only after it; an
 error or Ctrl-C leaves nothing behind.
@@ -64,7 +64,7 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 
 #: What the tools take instead of the node's sonar cloud parameters.
-CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --sonar-topic gives it',
+CLOUD_OPTIONS = {'sonar_cloud_topic': 'the option --cloud-topic gives it',
                  'sonar_cloud_type': 'the bag gives it',
                  'sonar_max_range': 'the option --max-range gives it',
                  'sonar_cloud_tolerance': 'the option --axis-tolerance gives it (in degrees)',
@@ -122,11 +122,14 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
                                  'differential)')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a node parameter, e.g. majority.memory=12 or resolution=0.1 '
-                             '(repeatable; names as in config/pioneer16.yaml)')
+                             "(repeatable; names as in the package's config/pioneer16.yaml, "
+                             'listed by mapper --help)')
     parser.add_argument('--params-file', metavar='FILE',
                         help='a ros__parameters YAML file, as for the node')
     parser.add_argument('--sonar-topics', nargs='+', metavar='TOPIC',
-                        help='the sonar topics in sensor order (default sonar_0 ... sonar_15)')
+                        help='the sensor_msgs/Range topics in ring order (default sonar_0 ... '
+                             'sonar_15)')
+    argtypes.add_any_order_argument(parser)
     parser.add_argument('--odom-topic', metavar='TOPIC', help='the odometry topic (odom)')
     parser.add_argument('--truth-topic', default='/ground_truth', metavar='TOPIC',
                         help='the ground-truth grid topic for metrics (default /ground_truth)')
@@ -137,17 +140,23 @@ def add_config_arguments(parser: argparse.ArgumentParser, *, with_rule: bool = T
         'to '
         f'{DEFAULT_ODOM_TOPIC} when the bag lacks --odom-topic.')
     group.add_argument('--sonar-format', choices=SONAR_FORMATS, default='auto',
-                       help='range (the sonar topics), pointcloud (--sonar-topic) or auto '
+                       help='range (the sonar topics), pointcloud (--cloud-topic) or auto '
                             '(the sonar topics if present, else the cloud; default)')
-    group.add_argument('--sonar-topic', '--cloud-topic', dest='cloud_topic',
-                       default=DEFAULT_CLOUD_TOPIC, metavar='TOPIC',
-                       help=f'the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    add_cloud_topic_argument(group)
     group.add_argument('--max-range', type=float, default=5.0, metavar='M',
                        help='the driver\'s maximum range: a point at it is "no echo" (default 5)')
     group.add_argument('--axis-tolerance', type=float, default=math.degrees(AXIS_TOLERANCE),
                        metavar='DEG', help="largest angle of a point off its transducer's "
                                            'axis (default 10)')
     add_repeat_arguments(group)
+
+
+def add_cloud_topic_argument(parser: Any, *, when: str = '') -> None:
+    """Add ``--cloud-topic`` (the RosAria cloud; ``--sonar-topic``, its old name, still works)."""
+    parser.add_argument('--cloud-topic', dest='cloud_topic', default=DEFAULT_CLOUD_TOPIC,
+                        metavar='TOPIC',
+                        help=f'{when}the sonar cloud topic (default {DEFAULT_CLOUD_TOPIC})')
+    parser.add_argument('--sonar-topic', dest='cloud_topic', help=argparse.SUPPRESS)
 
 
 def add_repeat_arguments(parser: Any) -> None:
@@ -214,8 +223,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('bag', help='input rosbag2 directory (MCAP or sqlite3) or ROS 1 bag')
     add_config_arguments(parser)
     parser.add_argument('--out', metavar='OUTBAG',
-                        help='output rosbag2 directory (MCAP) with /local_map (required '
-                             'unless --bench)')
+                        help='output rosbag2 directory (MCAP) with /local_map (needed '
+                             'unless --metrics, --render or --bench is given)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace existing outputs (only once the new ones are complete)')
     parser.add_argument('--metrics', metavar='FILE.json',
@@ -417,13 +426,15 @@ def make_output_directory(option: str, path: str | os.PathLike[str]) -> None:
 
 
 def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
-            out: str | os.PathLike[str], *, metrics: str | os.PathLike[str] | None = None,
+            out: str | os.PathLike[str] | None, *, metrics: str | os.PathLike[str] | None = None,
             render: str | os.PathLike[str] | None = None, overwrite: bool = False,
             truth_topic: str | None = '/ground_truth', gif_interval: float = 0.5,
             progress: Callable[[int], None] | None = None,
             sonar: CloudOptions | None = None, timer: Any = None) -> dict[str, Any]:
     """
     Replay ``bag`` (a path, or a :class:`~.data_io.bagio.Bag` open already) into ``out``.
+
+    With ``out`` None no bag is written: only the metrics and the picture, if asked for.
 
     See the module docstring.
 
@@ -442,8 +453,8 @@ def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
                                  '--metrics', overwrite)
     render_path = _check_output(None if render is None else str(render), ('.png', '.gif'),
                                 '--render', overwrite)
-    out = Path(out)
-    if out.exists() and not overwrite:
+    out = None if out is None else Path(out)
+    if out is not None and out.exists() and not overwrite:
         raise BagError(f'output {out} exists already (use --overwrite)')
     source = open_bag(bag)
     try:
@@ -455,7 +466,7 @@ def process(bag: str | os.PathLike[str] | Bag, config: MapperConfig,
             source.close()
 
 
-def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path | None,
+def _process(source: Bag, config: MapperConfig, out: Path | None, *, metrics_path: Path | None,
              render_path: Path | None, overwrite: bool, truth_topic: str | None,
              gif_interval: float, progress: Callable[[int], None] | None,
              sonar: CloudOptions | None, timer: Any) -> dict[str, Any]:
@@ -491,11 +502,15 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
     temps: list[tuple[Path, Path]] = []
     try:
         with ExitStack() as stack:
-            writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
-            writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
+            writer = None
+            if out is not None:
+                writer = stack.enter_context(BagWriter(out, overwrite=overwrite))
+                writer.add_topic(MAP_TOPIC, OCCUPANCY_GRID)
             frame_id = config.map_frame
 
             def write(frame: MapFrame) -> None:
+                if writer is None:
+                    return
                 g = frame.grid
                 writer.write(MAP_TOPIC, frame.stamp_ns, occupancy_grid_msg(
                     frame.header_ns, frame_id, g.origin_x, g.origin_y, g.resolution, g.width,
@@ -557,7 +572,8 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
         for tmp, _ in temps:
             with suppress(OSError):  # never written, or cannot be
                 tmp.unlink()
-    return {'frames': frames, 'counts': dict(mapper.counts), 'out': str(out),
+    return {'frames': frames, 'counts': dict(mapper.counts),
+            'out': None if out is None else str(out),
             'odometry': {k: mapper.counts[k] for k in ODOM_OUTCOMES if mapper.counts[k]},
             'applied': mapper.applied, 'dropped': mapper.dropped_by_reason(),
             'metrics': result, 'clouds': clouds,
@@ -569,6 +585,7 @@ def _process(source: Bag, config: MapperConfig, out: Path, *, metrics_path: Path
 
 
 def run(args: argparse.Namespace) -> int:
+    argtypes.check_ring_order(args.sonar_topics, args.any_order)
     if args.bench:
         if args.repeat < 1:
             raise ParamError(f'--repeat={args.repeat} is out of range: expected at least 1')
@@ -587,8 +604,9 @@ def run(args: argparse.Namespace) -> int:
             _print_bench(results)
             _print_stages(results)
         return 0
-    if not args.out:
-        raise ParamError('--out OUTBAG is required (unless --bench)')
+    if not (args.out or args.metrics or args.render):
+        raise ParamError('nothing to write: give --out OUTBAG (the maps as a bag), --metrics '
+                         'FILE.json or --render FILE.png|.gif (or --bench)')
     config = build_config(rule=args.rule, params=args.param, params_file=args.params_file,
                           sonar_topics=args.sonar_topics, odom_topic=args.odom_topic)
     progress = None
@@ -608,7 +626,7 @@ def run(args: argparse.Namespace) -> int:
     progress.close()
     dropped = summary['dropped']
     words = ', '.join(f'{k} {n}' for k, n in dropped.items()) or 'none'
-    print(f'{args.out}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
+    print(f'{args.out or args.bag}: {summary["frames"]} maps over {summary["duration"]:.1f} s, '
           f'rule {config.rule}; readings applied {summary["applied"]}, dropped '
           f'{sum(dropped.values())} ({words})')
     odometry = summary['odometry']

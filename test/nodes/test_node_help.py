@@ -6,12 +6,9 @@ from pathlib import Path
 import subprocess
 
 from dyngrid_ros.core.config import NODE_PARAMETERS, PARAMETER_GROUPS, SONAR_MODEL
+from dyngrid_ros.nodes.mapper import main
+from processes import command
 import pytest
-
-pytest.importorskip('rclpy')
-
-from dyngrid_ros.nodes.mapper import main  # noqa: E402, I100
-from processes import command  # noqa: E402
 
 
 def test_help_lists_the_interface_and_every_parameter(capsys):
@@ -94,4 +91,4 @@ def test_help_of_the_managed_mapper_says_how_a_lifecycle_manager_drives_it(capsy
                   'cleanup frees the grid'):
         assert words in out
     assert main(['--help']) == 0
-    assert 'lifecycle' not in capsys.readouterr().out
+    assert '~/change_state' not in capsys.readouterr().out
