@@ -723,7 +723,9 @@ class ManagedMapperNode(MapperNode, LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._activate()
         self.get_logger().info(
-            f'active: mapping, publishing local_map at {self.config.publish_rate:g} Hz')
+            f'active: mapping, publishing {self._map_pub.topic_name} at '
+            f'{self.config.publish_rate:g} Hz')
+        self._watch.started()
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
