@@ -8,6 +8,12 @@ and turned back into them with :meth:`MapperConfig.to_parameters`.
 :data:`NODE_PARAMETERS` gives every name's type, default and range, so that the
 node declares each parameter with a description, and :func:`load_params_file`
 reads a ``ros__parameters`` YAML file without ROS.
+
+Not every accepted name is a parameter a user sets one by one
+(``docs/parameters.md``): :data:`PARAMETER_GROUPS` puts them in the order a
+user meets them, :func:`declared_parameters` names the ones the node declares
+for a rule (its own rule's, not the seven others'), and :data:`SONAR_MODEL`
+the sonar model's, which come as a whole from a file.
 """
 
 from __future__ import annotations
@@ -23,7 +29,8 @@ from dyngrid_ros.core.rules import rule_class, RULES
 from dyngrid_ros.core.sonar import SonarParams
 
 __all__ = ['FLOAT_LIST', 'GridParams', 'MapperConfig', 'NODE_NAME', 'NODE_PARAMETERS',
-           'PARAMS_FILE', 'ParamInfo', 'STRING_LIST', 'dump_params_yaml', 'listed_in',
+           'PARAMETER_GROUPS', 'PARAMS_FILE', 'ParamInfo', 'RULE_PARAMETERS', 'SONAR_MODEL',
+           'STRING_LIST', 'declared_parameters', 'dump_params_yaml', 'listed_in',
            'load_params_file', 'shipped_path']
 
 NODE_NAME = 'dyngrid_mapper'
@@ -108,6 +115,41 @@ def _node_parameters() -> dict[str, ParamInfo]:
 
 #: Every node parameter: name -> (type, default, spec), in declaration order.
 NODE_PARAMETERS: dict[str, ParamInfo] = _node_parameters()
+
+#: Each rule's own parameters (``majority.memory``, ...), by rule name.
+RULE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    name: tuple(rule.Params.qualified(n) for n in rule.Params.specs())
+    for name, rule in RULES.items()}
+
+#: The sonar model's parameters (``sonar.*``): set as a whole from a file, read-only in the node.
+SONAR_MODEL: tuple[str, ...] = tuple(SonarParams.qualified(n) for n in SonarParams.specs())
+
+_GRID_GROUP = ('rule', 'resolution', 'size', 'map_frame')
+_RATES_GROUP = ('publish_rate', 'forgetting_period')
+
+#: The node's parameters as a user meets them: (heading, names), in order. The mapper's
+#: own that are neither the grid's nor rates are its inputs': topics and ring.
+PARAMETER_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ('the rule and the grid', _GRID_GROUP),
+    ('rates', _RATES_GROUP),
+    ('topics and ring', tuple(n for n in (*GridParams.specs(), *_LIST_PARAMETERS)
+                              if n not in _GRID_GROUP + _RATES_GROUP)),
+    *((f"the {name} rule's own (declared while rule is {name})", names)
+      for name, names in RULE_PARAMETERS.items()),
+    ("the sonar model's (read-only: set as a whole from a params file, the shipped default "
+     'if none; docs/parameters.md)', SONAR_MODEL),
+)
+
+
+def declared_parameters(rule: str) -> dict[str, ParamInfo]:
+    """
+    Give the parameters the node declares while ``rule`` is selected.
+
+    The parameters of the other rules are accepted (from a params file) but not
+    declared; an unknown ``rule`` declares no rule's.
+    """
+    others = {n for name, names in RULE_PARAMETERS.items() if name != rule for n in names}
+    return {n: info for n, info in NODE_PARAMETERS.items() if n not in others}
 
 
 @dataclass(frozen=True)

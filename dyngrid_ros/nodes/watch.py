@@ -113,6 +113,10 @@ class InputWatch:
         else:
             self._clock_said = True
 
+    def stop(self) -> None:
+        """Stop the checks: the node reads no more (a managed node deactivated)."""
+        self._node.destroy_timer(self._timer)
+
     # -- what the node tells it ----------------------------------------------
 
     def subscribed(self, sonar: Sequence[Any], odometry: Any, published: Sequence[Any]) -> None:

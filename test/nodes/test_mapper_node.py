@@ -17,7 +17,9 @@ import subprocess
 import sys
 import time
 
-from dyngrid_ros.core.config import NODE_PARAMETERS
+from dyngrid_ros.core.config import load_params_file
+from dyngrid_ros.core.params import RCLPY_PARAMETERS
+from dyngrid_ros.nodes.mapper import node_parameters
 import numpy as np
 from processes import stop
 import pytest
@@ -30,6 +32,7 @@ from std_srvs.srv import Trigger
 pytestmark = [pytest.mark.ros]
 slow = pytest.mark.slow
 
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
 # -- expectations ----------------------------------------------------------------
 
@@ -237,7 +240,8 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
         assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
 
         refused = {
-            'majority.noise_th': (20, 'majority.noise_th=20'),
+            # Another rule's parameters are declared only while it is the rule.
+            'majority.memory': (12, 'undeclared'),
             'differential.speed': (0.0, 'differential.speed=0.0 is out of range'),
             'rule': ('bogus', "rule='bogus' is not allowed"),
             'size': (-1.0, 'size'),
@@ -264,6 +268,11 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
         assert listener.wait_grids().value_at(*echo) > OCCUPIED_VALUE
         assert listener.set_parameter('majority.memory', 12).successful
         assert listener.get_parameter('majority.memory') == 12
+        result = listener.set_parameter('majority.noise_th', 20)
+        assert not result.successful and 'majority.noise_th=20' in result.reason
+        listed = set(listener.call(ListParameters, f'/{NODE}/list_parameters',
+                                   ListParameters.Request()).result.names)
+        assert 'majority.memory' in listed and 'differential.speed' not in listed
 
         # New grid geometry: a fresh grid of the new size.
         assert listener.set_parameter('size', 6.0).successful
@@ -344,8 +353,11 @@ def test_namespace(ros_env, tmp_path):
     log = tmp_path / 'node.log'
     try:
         with open(log, 'w') as out:
+            # The robot's file lists every rule's parameters: taken without a warning.
             proc = subprocess.Popen(
-                [*MAPPER, '--ros-args', '-r', '__ns:=/robot1'],
+                [*MAPPER, '--ros-args', '-r', '__ns:=/robot1', '--params-file',
+                 str(CONFIG / 'pioneer16.yaml'), '--params-file',
+                 str(CONFIG / 'sonar_default.yaml')],
                 env=ros_env,
                 stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
         try:
@@ -357,18 +369,22 @@ def test_namespace(ros_env, tmp_path):
             assert names['/robot1/local_map'] == ['nav_msgs/msg/OccupancyGrid']
             assert names['/robot1/odom'] == ['nav_msgs/msg/Odometry']
             assert names['/robot1/sonar_0'] == ['sensor_msgs/msg/Range']
-            # Every parameter is declared, with a description and its range.
+            # What a user of the rule needs is declared (its own rule's parameters, not the
+            # seven others'), each with a description and its range.
             listed = listener.call(ListParameters, '/robot1/dyngrid_mapper/list_parameters',
                                    ListParameters.Request()).result.names
-            assert set(NODE_PARAMETERS) <= set(listed)
-            names = list(NODE_PARAMETERS)
+            names = list(node_parameters('differential'))
+            assert set(listed) == set(names) | set(RCLPY_PARAMETERS)
             described = listener.call(
                 DescribeParameters, '/robot1/dyngrid_mapper/describe_parameters',
                 DescribeParameters.Request(names=names)).descriptors
             by_name = dict(zip(names, described))
             assert all(d.description for d in described)
-            memory = by_name['majority.memory'].integer_range[0]
-            assert (memory.from_value, memory.to_value) == (1, 1000)
+            run = by_name['differential.seq_length'].integer_range[0]
+            assert (run.from_value, run.to_value) == (1, 1000)
+            # The sonar model's: read-only, and saying so.
+            beam = by_name['sonar.beam']
+            assert beam.read_only and beam.description.startswith('sonar model, read-only')
             speed = by_name['differential.speed']
             assert speed.floating_point_range[0].to_value == 1.0
             assert '(0.0, 1.0]' in speed.additional_constraints
@@ -382,6 +398,7 @@ def test_namespace(ros_env, tmp_path):
             stop(proc)
     finally:
         listener.close()
+    assert '[WARN]' not in log.read_text()
 
 
 @slow
@@ -492,14 +509,75 @@ def test_set_parameters_in_process(context):
         assert result.successful, result.reason
         assert (node.config.rule_params.memory, node.config.rule_params.saturation_th) == (5, 4)
         assert node.mapper.config is node.config
-        result = node.set_parameters([Parameter('sonar.beam', value='pencil')])[0]
-        assert not result.successful and "sonar.beam='pencil'" in result.reason
+        # The sonar model comes as a whole from a params file, not one value at a time.
+        result = node.set_parameters([Parameter('sonar.beam', value='axis')])[0]
+        assert not result.successful and 'read-only' in result.reason
+        assert node.config.sonar.beam == 'cone'
         result = node.set_parameters([Parameter('sensor_x', value=[0.0, 0.1])])[0]
         assert not result.successful and 'sensor_x' in result.reason
         assert node.set_parameters([Parameter('publish_rate', value=2.5)])[0].successful
         assert node.config.publish_rate == 2.5
     finally:
         node.destroy_node()
+
+
+def test_a_robot_file_of_every_rule_declares_the_selected_rules_and_keeps_the_others(
+        context, capfd):
+    from dyngrid_ros.nodes.mapper import MapperNode
+    from rclpy.parameter import Parameter
+
+    given = load_params_file(CONFIG / 'pioneer16.yaml') | load_params_file(
+        CONFIG / 'sonar_default.yaml') | {'majority.memory': 12, 'differential.speed': 0.5}
+    node = MapperNode(context=context,
+                      parameter_overrides=[Parameter(n, value=v) for n, v in given.items()])
+    try:
+        assert '[WARN]' not in capfd.readouterr().err
+        declared = set(node.get_parameters_by_prefix(''))
+        assert declared == set(node_parameters('differential')) | set(RCLPY_PARAMETERS)
+        assert node.config.rule_params.speed == 0.5
+        # A new rule: its parameters declared, as the file gave them; the old rule's not.
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.get_parameter('majority.memory').value == 12
+        assert node.config.rule_params.memory == 12
+        assert not node.has_parameter('differential.speed')
+        assert node.set_parameters([Parameter('majority.memory', value=14)])[0].successful
+        # Back again: each rule's values as they were last set.
+        assert node.set_parameters([Parameter('rule', value='differential')])[0].successful
+        assert node.get_parameter('differential.speed').value == 0.5
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.config.rule_params.memory == 14
+    finally:
+        node.destroy_node()
+
+
+def test_the_managed_node_takes_parameters_before_configure_and_checks_them_then(context):
+    from dyngrid_ros.nodes.mapper import ManagedMapperNode
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    node = ManagedMapperNode(context=context)
+    try:
+        assert node.config is None and node.mapper is None
+        assert node.get_parameters_by_prefix('majority') == {}
+        assert node.set_parameters([Parameter('rule', value='majority')])[0].successful
+        assert node.set_parameters([Parameter('majority.memory', value=5)])[0].successful
+        # Accepted unconfigured, refused by configure: memory 5 < saturation_th 8.
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node.config is None and node.mapper is None
+        assert node.set_parameters([Parameter('majority.saturation_th', value=4)])[0].successful
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.config.rule_params.memory == 5 and node.mapper is not None
+    finally:
+        node.destroy_node()
+
+
+def test_another_rules_bad_value_in_a_file_is_refused_at_start_up(context):
+    from dyngrid_ros.nodes.mapper import MapperNode, StartupError
+    from rclpy.parameter import Parameter
+
+    with pytest.raises(StartupError, match='majority.noise_th=20, majority.saturation_th=8'):
+        MapperNode(context=context, parameter_overrides=[Parameter('majority.noise_th',
+                                                                   value=20)])
 
 
 @pytest.mark.parametrize('override, words', [
