@@ -16,7 +16,7 @@ import re
 import sys
 import time
 import typing
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Collection, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from dyngrid_ros.core.params import guess_words, ParamError, ParamSpec, RCLPY_PARAMETERS
@@ -31,7 +31,7 @@ from rclpy.parameter import Parameter
 import yaml
 
 __all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'as_declared', 'declare_parameters',
-           'describe',
+           'describe', 'integers_as_doubles',
            'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
            'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
            'stamp_seconds', 'WarningThrottle', 'with_guesses']
@@ -141,8 +141,28 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
     return f'{name}={value!r} is not allowed: {error}'
 
 
-def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]
-                       ) -> list[str]:
+def integers_as_doubles(node: Any) -> Callable[[list[Parameter]], list[Parameter]]:
+    """
+    Give a pre-set callback that takes an integer where ``node`` declares a double.
+
+    For changes at run time (``ros2 param set /dyngrid_mapper resolution 1``),
+    as :func:`declare_parameters` takes them at start-up: rclpy would refuse
+    the integer as the wrong type before the node's checks see it.
+    """
+    def widen(parameters: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in parameters:
+            if node.has_parameter(p.name):
+                value = as_declared(plain(p.value), node.describe_parameter(p.name).type)
+                if value is not None:
+                    p = Parameter(p.name, value=value)
+            out.append(p)
+        return out
+    return widen
+
+
+def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]], *,
+                       read_only: Collection[str] = ()) -> list[str]:
     """
     Declare a node's parameters ``name -> (kind, default, spec)`` with their descriptors.
 
@@ -152,7 +172,8 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given value and checks its type and range), the rest is undeclared. An
     array whose default is empty is declared by its type alone, unset until
     given (rclpy would take ``[]`` for a byte array): reading it unset raises
-    rclpy's ``ParameterUninitializedException``.
+    rclpy's ``ParameterUninitializedException``. The names in ``read_only`` take
+    their value at start-up only.
 
     :returns: The names given that are none of ``declared`` nor rclpy's own
         (``qos_overrides.*`` left out), to warn about.
@@ -161,6 +182,7 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given = node.get_parameters_by_prefix('')
     for name, (kind, default, spec) in declared.items():
         descriptor = describe(name, kind, default, spec)
+        descriptor.read_only = name in read_only
         if name in given:
             node.undeclare_parameter(name)
         initial = ros_value(descriptor.type, default)
