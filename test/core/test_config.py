@@ -28,7 +28,9 @@ def _shipped() -> dict:
 
 def test_the_robot_file_and_the_sonar_model_file_share_no_parameter():
     assert set(load_params_file(SONAR_YAML)) == set(SONAR_MODEL)
-    assert set(load_params_file(PIONEER_YAML)) == set(NODE_PARAMETERS) - set(SONAR_MODEL)
+    # sonar_frames: an empty list by default, which has no type in a ROS parameter file.
+    assert (set(load_params_file(PIONEER_YAML))
+            == set(NODE_PARAMETERS) - set(SONAR_MODEL) - {'sonar_frames'})
 
 
 def test_pioneer16_yaml_holds_every_default():
