@@ -58,7 +58,9 @@ class BuildKernels(build_ext):
         if result.returncode != 0 or missing:
             lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
             errors = [line for line in lines
-                      if line.split(':')[0].endswith(('Error', 'Exception'))]
+                      if line.split(':')[0].endswith(('Error', 'Exception'))] + [
+                line.split(': error: ', 1)[1] for line in lines
+                if line.startswith('dyngrid_ros: error: ')]
             sys.stderr.write('\n'.join(lines[-20:]) + '\n')
             raise CompileError(
                 f'dyngrid_ros: the kernels did not compile ahead of time '

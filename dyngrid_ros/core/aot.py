@@ -24,7 +24,11 @@ import warnings
 
 from dyngrid_ros.core import cpu, kernels
 
-__all__ = ['build']
+__all__ = ['BuildError', 'build']
+
+
+class BuildError(RuntimeError):
+    """The kernels cannot be compiled here: one line that says why and what to do."""
 
 
 def build(paths: dict[str, str]) -> None:
@@ -33,15 +37,16 @@ def build(paths: dict[str, str]) -> None:
 
     ``paths`` gives the file of each one, by the suffix of its
     :func:`cpu.targets` ('' the architecture's baseline). Each module also
-    gives :func:`kernels.build_digest` back at import. Raises RuntimeError,
-    one line, when numba has no numba.pycc.
+    gives :func:`kernels.build_digest` back at import. Raises BuildError
+    when numba has no numba.pycc or ``paths`` names another architecture's
+    instruction set; numba's own errors (no C compiler) as numba raises them.
     """
     if kernels.MODE != 'jit' or 'dyngrid_ros.core.sonar' in sys.modules:
-        raise RuntimeError(f'build() needs {kernels.ENV}=jit, before any kernel is defined')
+        raise BuildError(f'build() needs {kernels.ENV}=jit, before any kernel is defined')
     by_suffix = {target.suffix: target for target in cpu.targets()}
     unknown = sorted(set(paths) - set(by_suffix))
     if unknown:
-        raise ValueError(f'no instruction set {unknown[0]!r} on this architecture: expected '
+        raise BuildError(f'no instruction set {unknown[0]!r} on this architecture: expected '
                          f'one of {sorted(by_suffix)}')
     import numba
     try:
@@ -49,7 +54,7 @@ def build(paths: dict[str, str]) -> None:
             warnings.simplefilter('ignore')     # numba's notice that pycc will go
             from numba.pycc import CC
     except ImportError as error:
-        raise RuntimeError(
+        raise BuildError(
             f'numba {numba.__version__} has no numba.pycc ({error}) to compile the kernels '
             'ahead of time: install a numba that has it (pyproject.toml), or build with '
             f'{kernels.ENV}=jit') from None
@@ -84,5 +89,5 @@ def _forward(dispatcher: Any, n_args: int) -> Callable[..., Any]:
 if __name__ == '__main__':
     try:
         build(json.loads(sys.argv[1]))
-    except (RuntimeError, ValueError) as error:
+    except BuildError as error:
         raise SystemExit(f'dyngrid_ros: error: {error}') from None
