@@ -102,8 +102,8 @@ setup(
     extras_require={
         # The node's tests need pytest and hypothesis; the tools' tests the rest.
         'test': ['pytest', 'hypothesis', 'rosbags>=0.11', 'matplotlib', 'mcap',
-                 'mcap-ros2-support'],
-        'tools': ['rosbags>=0.11', 'matplotlib'],
+                 'mcap-ros2-support', 'tqdm'],
+        'tools': ['rosbags>=0.11', 'matplotlib', 'tqdm'],
     },
     # The kernels compiled ahead of time (dyngrid_ros/core/kernels.py), one per instruction set.
     ext_modules=kernel_extensions(),
@@ -111,8 +111,9 @@ setup(
     zip_safe=False,
     maintainer='dyngrid_ros developers',
     maintainer_email='dyngrid-ros@example.com',
-    description='Dynamic local occupancy grids from a sonar ring: six update rules, '
-                'a ROS 2 mapper node and the tools to compare them.',
+    description='Dynamic local occupancy grids from a sonar ring: seven update rules and '
+                "nav2's model as a baseline, a ROS 2 mapper node and the tools to compare "
+                'them.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -31,16 +31,18 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
-from dyngrid_ros.core.config import MapperConfig, NODE_NAME, NODE_PARAMETERS
+from dyngrid_ros.core.config import (listed_in, MapperConfig, NODE_NAME, NODE_PARAMETERS,
+                                     shipped_path)
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
-from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.params import ParamError, unknown_names
 from dyngrid_ros.core.rules import warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
 from dyngrid_ros.nodes.ros_params import (declare_parameters, parameter_lines, plain as _plain,
                                           run_node, stamp_seconds as _stamp_seconds, StartupError,
-                                          WarningThrottle, with_guesses)
+                                          WarningThrottle)
+from dyngrid_ros.nodes.watch import InputWatch
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -110,7 +112,7 @@ class MapperNode(Node):
         kwargs.setdefault('automatically_declare_parameters_from_overrides', True)
         super().__init__(node_name, **kwargs)
         try:
-            unknown = self._declare_parameters()
+            self._refuse_unknown(self._declare_parameters())
             self.config = MapperConfig.from_parameters(self._parameter_values())
             self._cloud_values = self._cloud_parameter_values()
             self._converter = cloud_converter_from_parameters(
@@ -121,7 +123,6 @@ class MapperNode(Node):
         except StartupError:
             self.destroy_node()
             raise
-        self._warn_unknown(unknown)
         self.mapper = Mapper(self.config, on_warning=self._pipeline_warning)
         # The rule's compiled kernels, before the first reading.
         kernels_s = warm_up(self.config.rule, self.config.rule_params)
@@ -145,6 +146,7 @@ class MapperNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._sonar_subs: list[Any] = []
         self._odom_sub: Any = None
+        self._watch = InputWatch(self, self._steady)
         self._subscribe()
         self._publish_timer: Any = None
         self._forget_timer: Any = None
@@ -157,8 +159,9 @@ class MapperNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
             f'rule {self.config.rule}, {self._grid_words()}, {len(self.config.sensors)} sonars, '
-            f'publishing local_map at {self.config.publish_rate:g} Hz '
+            f'publishing {self._map_pub.topic_name} at {self.config.publish_rate:g} Hz '
             f'(rule kernels {kernels.describe()}, ready in {kernels_s * 1000:.0f} ms)')
+        self._watch.started()
 
     # -- parameters -------------------------------------------------------
 
@@ -174,12 +177,11 @@ class MapperNode(Node):
     def _cloud_parameter_values(self) -> dict[str, Any]:
         return {name: _plain(self.get_parameter(name).value) for name in CLOUD_NODE_PARAMETERS}
 
-    def _warn_unknown(self, unknown: list[str]) -> None:
+    @staticmethod
+    def _refuse_unknown(unknown: list[str]) -> None:
+        """Refuse unknown names as the tools do (``dyngrid process --params-file``)."""
         if unknown:
-            known = [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS]
-            self.get_logger().warning(
-                'ignoring unknown parameter(s): ' + ', '.join(with_guesses(unknown, known))
-                + ' (see config/pioneer16.yaml for the known ones)')
+            raise unknown_names(unknown, [*NODE_PARAMETERS, *CLOUD_NODE_PARAMETERS], listed_in())
 
     def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a change as a whole: open ranges and constraints between parameters."""
@@ -298,6 +300,8 @@ class MapperNode(Node):
                                          qos_profile_sensor_data)
                 for i, topic in enumerate(self.config.sonar_topics)]
         self._reset_sensor_bookkeeping()
+        self._watch.subscribed(self._sonar_subs, self._odom_sub,
+                               [self._map_pub, self._diag_pub])
 
     def _reset_sensor_bookkeeping(self) -> None:
         n = len(self.config.sonar_topics)
@@ -324,6 +328,7 @@ class MapperNode(Node):
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
         stamp = msg.header.stamp
+        self._watch.reading(sensor, _stamp_seconds(stamp))
         start = time.perf_counter()
         try:
             outcome = self.mapper.add_range(
@@ -442,6 +447,7 @@ class MapperNode(Node):
         msg.data = array.array('b', grid.data.tobytes())
         self._map_pub.publish(msg)
         self._published += 1
+        self._watch.published(self.mapper.applied)
         self._publish_stats.add(time.perf_counter() - start)
 
     def _on_clear(self, request: Trigger.Request, response: Trigger.Response) -> Any:
@@ -570,7 +576,7 @@ def usage() -> str:
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',
         'service     ~/clear                             std_srvs/Trigger: a fresh grid',
         '',
-        'parameters (name, default: description; config/pioneer16.yaml lists all but the '
+        f'parameters (name, default: description; {shipped_path()} lists all but the '
         'sonar cloud ones):',
     ]
     declared = {name: (info.kind, info.default, info.spec) for name, info in
