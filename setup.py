@@ -1,6 +1,6 @@
 from glob import glob
-import importlib.util
 from importlib.metadata import PackageNotFoundError, version
+import importlib.util
 import json
 import os
 import subprocess
@@ -51,9 +51,9 @@ class BuildKernels(build_ext):
         env = dict(os.environ, DYNGRID_KERNELS='jit',
                    PYTHONPATH=os.pathsep.join([HERE, os.environ.get('PYTHONPATH', '')]))
         print(f'dyngrid_ros: compiling the kernels for {len(paths)} instruction sets '
-              '(about 30 s each)', flush=True)
-        result = subprocess.run([sys.executable, '-m', 'dyngrid_ros.core.aot', json.dumps(paths)], cwd=HERE,
-                                env=env, capture_output=True, text=True)
+              '(a minute or two)', flush=True)
+        result = subprocess.run([sys.executable, '-m', 'dyngrid_ros.core.aot', json.dumps(paths)],
+                                cwd=HERE, env=env, capture_output=True, text=True)
         missing = [path for path in paths.values() if not os.path.exists(path)]
         if result.returncode != 0 or missing:
             lines = (result.stderr or result.stdout).strip().splitlines() or ['no output']
@@ -70,7 +70,7 @@ class BuildKernels(build_ext):
 
 
 def kernel_extensions():
-    """Give the extensions of the compiled kernels: one per instruction set of this architecture."""
+    """Give the extensions of the compiled kernels: one per instruction set of the architecture."""
     try:
         numpy_major = version('numpy').split('.')[0]
     except PackageNotFoundError:

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import ast
 import json
-import re
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -165,8 +165,8 @@ def test_a_node_loads_none_of_the_lab(node):
 #: What names the making of the product rather than the product: a tracker's
 #: numbers, numbered sessions or rounds of work, and what was tried and dropped.
 HISTORY = re.compile(r'\bissues? (?:no\. )?#?\d+|(?<![\w&/#])#\d+\b|\bsessions? \d+|'
-                     r'\brounds? \d+|\bcommits? [0-9a-f]{7,40}\b|\bmeasured and not (?:kept|adopted)\b',
-                     re.IGNORECASE)
+                     r'\brounds? \d+|\bcommits? [0-9a-f]{7,40}\b|'
+                     r'\bmeasured and not (?:kept|adopted)\b', re.IGNORECASE)
 #: A commit named in prose (hex of 7 to 12 digits, letters and figures both).
 COMMIT = re.compile(r'\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,12}\b')
 

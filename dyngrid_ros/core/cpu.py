@@ -56,7 +56,7 @@ class Target(NamedTuple):
 
 
 def targets(machine: str | None = None) -> list[Target]:
-    """Give the instruction sets compiled for an architecture (``platform.machine()``), best first."""
+    """Give the instruction sets compiled for an architecture (``platform.machine()``)."""
     machine = (machine or platform.machine()).lower()
     levels = [Target(*level) for level in LEVELS] if machine in _X86_64 else []
     return levels + [Target('', '', frozenset())]

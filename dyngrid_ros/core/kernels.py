@@ -8,8 +8,8 @@ calls (a rule's equations) are decorated with :func:`njit`. One source, two
 ways to compile it:
 
 - **ahead of time**: ``setup.py`` compiles every kernel with ``numba.pycc``
-  (:mod:`dyngrid_ros.core.aot`) when the package is built (``pip install``, ``colcon build``, ``make
-  setup``), once per instruction set of the architecture
+  (:mod:`dyngrid_ros.core.aot`) when the package is built (``pip install``,
+  ``colcon build``, ``make setup``), once per instruction set of the architecture
   (:mod:`dyngrid_ros.core.cpu`: on x86-64, x86-64-v4, x86-64-v3 and the
   baseline), into the extension modules ``dyngrid_ros.core._kernels_np<N>``
   (the baseline) and ``_kernels_np<N>_<level>`` (N the major version of the
@@ -91,7 +91,7 @@ def build_digest() -> int:
 
 
 def extension_name(numpy_version: str = np.__version__, suffix: str = '') -> str:
-    """Give the name of the extension module built against numpy ``numpy_version`` for ``suffix``."""
+    """Give the name of the extension built against numpy ``numpy_version`` for ``suffix``."""
     return cpu.module_name(numpy_version.split('.')[0], suffix)
 
 

@@ -155,7 +155,8 @@ def test_a_processor_of_unknown_features_takes_the_baseline(monkeypatch, tmp_pat
     monkeypatch.setattr(cpu, 'CPUINFO', str(tmp_path / 'no-such-file'))
     assert cpu.cpu_flags() is None
     assert cpu.runnable() == [cpu.targets()[-1]]
-    assert cpu.runnable('aarch64', frozenset(V4_FLAGS.split())) == [cpu.Target('', '', frozenset())]
+    baseline = cpu.Target('', '', frozenset())
+    assert cpu.runnable('aarch64', frozenset(V4_FLAGS.split())) == [baseline]
 
 
 def test_the_digest_is_of_the_source_alone(monkeypatch, tmp_path):
@@ -271,27 +272,43 @@ for values in json.loads(sys.argv[2]):
             digest.update(g.data.tobytes())
             n += 1
     digests.append([n, digest.hexdigest()])
-print(json.dumps([kernels.MODE, 'numba' in sys.modules, digests]))
+print(json.dumps([kernels.MODE, 'numba' in sys.modules, digests,
+                  kernels.describe().split()[-1]]))
 """
 
 
 @pytest.mark.slow
-def test_a_replay_gives_the_same_maps_with_either_kernels(tmp_path_factory):
+def test_a_replay_gives_the_same_maps_with_every_kernels(tmp_path_factory):
     from scene_bags import scene_bag
 
     bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    cpuinfo = tmp_path_factory.mktemp('cpuinfo')
     results = {}
-    for mode in ('aot', 'jit'):
-        env = dict(os.environ, DYNGRID_KERNELS=mode)
-        result = subprocess.run([sys.executable, '-c', REPLAY, str(bag), json.dumps(CONFIGS)],
-                                env=env, capture_output=True, text=True, timeout=600)
+    # This processor's best, then the other instruction sets as a processor without
+    # AVX-512, and one without AVX, would take them.
+    ways = {'aot': None, 'jit': None}
+    if [t.suffix for t in cpu.targets()] == ['x86_64_v4', 'x86_64_v3', '']:
+        ways.update({'aot x86_64_v3': V3_FLAGS, 'aot baseline': BASELINE_FLAGS})
+    for way, flags in ways.items():
+        env = dict(os.environ, DYNGRID_KERNELS=way.split()[0])
+        command = [sys.executable, '-c', REPLAY, str(bag), json.dumps(CONFIGS)]
+        if flags is not None:
+            (cpuinfo / way).write_text(f'flags\t\t: {flags}\n')
+            command = [sys.executable, '-c', OTHER_PROCESSOR + REPLAY, str(cpuinfo / way),
+                       str(bag), json.dumps(CONFIGS)]
+        result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
         assert result.returncode == 0, result.stderr
-        results[mode] = json.loads(result.stdout)
+        results[way] = json.loads(result.stdout)
     assert results['aot'][:2] == ['aot', False]
     assert results['jit'][:2] == ['jit', True]
-    for values, aot, jit in zip(CONFIGS, results['aot'][2], results['jit'][2], strict=True):
-        assert aot[0] > 100, values
-        assert aot == jit, values
+    for way in ways:
+        if way.startswith('aot '):
+            assert results[way][:2] == ['aot', False]
+            assert results[way][3] == f'(dyngrid_ros.core.{kernels.extension_name()}' + (
+                '' if way.endswith('baseline') else '_' + way.split()[1]) + ')'
+        for values, aot, jit in zip(CONFIGS, results[way][2], results['jit'][2], strict=True):
+            assert aot[0] > 100, values
+            assert aot == jit, (way, values)
     # Different options, different maps: the digests see what the kernels do.
     assert len({d for _, d in results['aot'][2]}) == len(CONFIGS)
 
