@@ -23,9 +23,12 @@
   <depend>rcl_interfaces</depend>
   <depend>builtin_interfaces</depend>
   <depend>rosgraph_msgs</depend>
-  <!-- setup.py compiles the kernels ahead of time with numba.pycc and the C compiler
-       (without them the package builds all the same and runs them with numba's JIT). -->
+  <!-- setup.py compiles the kernels ahead of time with numba.pycc, Python's headers and
+       the C compiler (Ubuntu's build-essential, which ros-dev-tools brings); a compile
+       that fails fails the build, and DYNGRID_KERNELS=jit builds without them (the
+       kernels then run with numba's JIT). -->
   <build_depend>python3-numba</build_depend>
+  <build_depend>python3-dev</build_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>

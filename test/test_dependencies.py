@@ -39,6 +39,7 @@ KEYS = {
     'python3-numpy': ({'numpy'}, 'numpy'),
     'python3-yaml': ({'yaml'}, 'pyyaml'),
     'python3-numba': ({'numba', 'llvmlite'}, 'numba'),
+    'python3-dev': (set(), None),       # Python's headers, for the build's C compiler
     'python3-pytest': ({'pytest'}, 'pytest'),
     'python3-hypothesis': ({'hypothesis'}, 'hypothesis'),
 }
@@ -145,3 +146,29 @@ def test_setup_py_requires_what_package_xml_declares():
     assert set(required) - {'setuptools'} == run
     test = {KEYS[d][1] for d in xml['test_depend'] if d.startswith('python3-')}
     assert test <= extras['test']
+
+
+#: Run a node's module as ``python -m`` would with the tools' packages uninstallable.
+WITHOUT_TOOLS = """
+import runpy, sys
+module, absent = sys.argv[1], set(sys.argv[2].split(','))
+class NotInstalled:
+    def find_spec(self, name, path=None, target=None):
+        if name.partition('.')[0] in absent:
+            raise ModuleNotFoundError(f'No module named {name!r}', name=name)
+sys.meta_path.insert(0, NotInstalled())
+sys.argv[1:] = ['--help']
+runpy.run_module(module, run_name='__main__')
+"""
+
+
+@pytest.mark.parametrize('module', NODE_MODULES)
+def test_a_node_helps_without_the_tools_packages(module):
+    # What a robot with only package.xml's keys installed runs: the node's --help
+    # (and its start-up, which --help goes through) needs none of the lab's packages.
+    result = subprocess.run(
+        [sys.executable, '-c', WITHOUT_TOOLS, module, ','.join(sorted(TOOLS_ONLY | {'optuna'}))],
+        cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'usage:' in result.stdout.lower() or '--ros-args' in result.stdout, result.stdout
+    assert 'No module named' not in result.stderr

@@ -32,11 +32,11 @@ Beside these, :data:`RANDOM` names the seeded worlds of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 import math
-from typing import Callable, NamedTuple
+from typing import Callable
 
-from dyngrid_ros.sim.scenes import CORRIDOR_ROUGHNESS
+from dyngrid_ros.sim.drive_scene import DriveScene, ROUGH, Trigger
 from dyngrid_ros.sim.world import Box, closed_polyline, Door, Person, Rect, Wall, World
 import numpy as np
 
@@ -44,34 +44,6 @@ __all__ = ['DRIVE_SCENES', 'DriveScene', 'RANDOM', 'SceneInfo', 'Trigger', 'buil
 
 #: The name of the generated worlds (:mod:`~dyngrid_ros.sim.random_worlds`).
 RANDOM = 'random'
-#: Default length of a closed-loop run (s).
-DURATION = 60.0
-#: Every wall, box and door is painted plaster, as the calibrated corridor's.
-ROUGH = CORRIDOR_ROUGHNESS
-
-
-class Trigger(NamedTuple):
-    """A change of the world once the robot comes within ``radius`` of (x, y)."""
-
-    name: str
-    x: float
-    y: float
-    radius: float
-    apply: Callable[[World, float], World]
-
-
-@dataclass
-class DriveScene:
-    """A scene to drive through: the world, the start pose, the goal and the triggers."""
-
-    name: str
-    world: World
-    start: tuple[float, float, float]
-    goal: tuple[float, float]
-    duration: float = DURATION
-    goal_tolerance: float = 0.3
-    triggers: list[Trigger] = field(default_factory=list)
-    events: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from dyngrid_ros.sim.drive_scenes import DriveScene, DURATION, ROUGH
+from dyngrid_ros.sim.drive_scene import DriveScene, DURATION, ROUGH
 from dyngrid_ros.sim.freepath import free_cells, shortest_path
 from dyngrid_ros.sim.world import Box, closed_polyline, Door, Person, Rect, Wall, World
 import numpy as np
