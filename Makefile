@@ -5,7 +5,8 @@
 #   make demo    the main job; writes into out/
 #   make bench   print the speed figures
 #   make kernels compile the kernels ahead of time again after a change of their source
-#                (dyngrid_ros/core/kernels.py; until then they run with numba JIT)
+#                (dyngrid_ros/core/kernels.py, aot.py, cpu.py, sonar.py, rules/; until then
+#                they run with numba JIT)
 #   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
 #                (out/drive_table.txt and .json; about 15 min on one core)
 
@@ -42,7 +43,9 @@ setup-stock: $(STOCK_STAMP)
 
 # Install the package editable into the venv whose bin is $(1), built with that venv's own
 # numba and numpy (--no-build-isolation): its kernels are compiled ahead of time against
-# them (setup.py; about 30 s). The last line says which kernels the package runs.
+# them, once per instruction set of the architecture (setup.py, dyngrid_ros/core/cpu.py;
+# about 40 s of CPU). A compile that fails fails the install. The last line says which
+# kernels the package runs.
 install_package = $(1)/pip install --quiet --no-build-isolation --no-deps -e . && \
 	$(1)/python -m dyngrid_ros.core.kernels
 
@@ -54,14 +57,14 @@ $(STAMP): requirements.txt requirements-ros.txt setup.py pyproject.toml package.
 		'dependencies (requirements.txt: numpy, numba, rosbags, mcap, matplotlib, tqdm,' \
 		'pytest, flake8, colcon)'
 	$(BIN)/pip install --quiet -r requirements-ros.txt -r requirements.txt
-	@echo '== installing dyngrid_ros editable and compiling its kernels ahead of time (about 30 s)'
+	@echo '== installing dyngrid_ros editable and compiling its kernels ahead of time (about a minute)'
 	$(call install_package,$(BIN))
 	touch $(STAMP)
 	@echo '== done: $(BIN)/dyngrid, $(BIN)/mapper and $(BIN)/avoider are ready'
 
 # pip check: the ROS wheels and setup.py's install_requires accept these versions.
-# Its kernels compiled with numba 0.58's pycc against numpy 1.26 (_kernels_np1, beside the
-# main profile's _kernels_np2 in the same source tree).
+# Its kernels compiled with numba 0.58's pycc against numpy 1.26 (_kernels_np1*, beside the
+# main profile's _kernels_np2* in the same source tree).
 $(STOCK_STAMP): requirements-stock.txt requirements-ros.txt setup.py pyproject.toml package.xml
 	@echo '== the stock profile: a venv in $(STOCK_VENV) with Ubuntu 24.04'"'"'s versions' \
 		'(requirements-stock.txt), no tools'"'"' dependencies'

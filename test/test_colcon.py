@@ -48,7 +48,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     env.pop('AMENT_PREFIX_PATH', None)
     result = subprocess.run(
         [str(COLCON), 'build', '--base-paths', 'src', '--event-handlers', 'console_direct-'],
-        cwd=ws, env=env, capture_output=True, text=True, timeout=300)
+        cwd=ws, env=env, capture_output=True, text=True, timeout=900)   # 3 instruction sets
     assert result.returncode == 0, result.stdout + result.stderr
     return ws
 
