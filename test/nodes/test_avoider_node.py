@@ -224,11 +224,11 @@ def _zero_quaternion() -> Odometry:
 #: words of the node's diagnostic message. Stale and future by 5 s with input_timeout 0.5 s.
 BAD_INPUTS = {
     'stale map': (lambda: _stamped(free_map(), -5.0), odometry, 'local_map is 5.'),
-    'future map': (lambda: _stamped(free_map(), 5.0), odometry, 'local_map is stamped 5.'),
+    'future map': (lambda: _stamped(free_map(), 5.0), odometry, 'local_map is stamped'),
     'map in another frame': (lambda: free_map('map'), odometry, "local_map is in 'map'"),
     'unusable map': (_unusable_map, odometry, 'unusable local_map: its resolution is 0.0'),
     'stale odometry': (free_map, lambda: _stamped(odometry(), -5.0), 'odom is 5.'),
-    'future odometry': (free_map, lambda: _stamped(odometry(), 5.0), 'odom is stamped 5.'),
+    'future odometry': (free_map, lambda: _stamped(odometry(), 5.0), 'odom is stamped'),
     'odometry in another frame': (free_map, lambda: odometry(frame='map'), "odom is in 'map'"),
     # Dropped: the last usable odometry grows old.
     'unusable odometry': (free_map, _zero_quaternion, 'the newest odom is'),

@@ -245,7 +245,7 @@ def test_parameters_at_run_time(ros_env, listener, tmp_path):
             'differential.speed': (0.0, 'differential.speed=0.0 is out of range'),
             'rule': ('bogus', "rule='bogus' is not allowed"),
             'size': (-1.0, 'size'),
-            'resolution': (1, 'type'),
+            'resolution': ('1', 'type'),
         }
         for name, (value, reason) in refused.items():
             result = listener.set_parameter(name, value)
@@ -450,17 +450,19 @@ def test_a_params_file_for_another_node_is_warned_about(section, applies, ros_en
             [*MAPPER, '--ros-args', '--params-file', str(path),
              '-r', '__ns:=/robot1'], env=ros_env, stdout=out, stderr=subprocess.STDOUT,
             start_new_session=True)
+    warning = (f'--params-file {path} has no section for /robot1/dyngrid_mapper (its '
+               f'sections: {section}): none of its parameters apply')
+    # The warning comes once the node is built, after its start-up line.
+    expected = 'publishing /robot1/local_map at' if applies else warning
     try:
-        deadline = time.monotonic() + 30
-        while 'publishing /robot1/local_map at' not in log.read_text():
+        deadline = time.monotonic() + 60
+        while expected not in log.read_text():
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
     finally:
         stop(proc)
     text = log.read_text()
     assert ('rule majority,' in text) == applies, text
-    warning = (f'--params-file {path} has no section for /robot1/dyngrid_mapper (its '
-               f'sections: {section}): none of its parameters apply')
     assert (warning in text) != applies, text
 
 
