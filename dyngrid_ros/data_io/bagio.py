@@ -27,6 +27,7 @@ import math
 import os
 from pathlib import Path
 import shutil
+import struct
 from typing import Any, Callable, Iterator, Mapping, Sequence
 import uuid
 
@@ -42,10 +43,10 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import get_typestore, Stores
 
 __all__ = [
-    'Bag', 'BagError', 'BagWriter', 'MAP_QOS', 'OCCUPANCY_GRID', 'ODOMETRY', 'RANGE',
+    'Bag', 'BagError', 'BagWriter', 'FIELDS', 'MAP_QOS', 'OCCUPANCY_GRID', 'ODOMETRY', 'RANGE',
     'SENSOR_QOS', 'TYPESTORE', 'bag_info', 'grid_data_array', 'normalize_topic',
-    'normalize_type', 'ns_to_stamp', 'occupancy_grid_msg', 'odometry_msg',
-    'open_bag', 'range_msg', 'read_messages', 'stamp_to_ns',
+    'normalize_type', 'ns_to_stamp', 'occupancy_grid_msg', 'odometry_fields', 'odometry_msg',
+    'open_bag', 'range_fields', 'range_msg', 'read_messages', 'stamp_to_ns',
 ]
 
 #: The typestore every message of this package is built with and read into.
@@ -254,12 +255,80 @@ def _convert(msg: Any, msgtype: str) -> Any:
     return cls(**values)
 
 
-# Reading goes through rosbags' own deserialisers only. A decoder of our own for
-# the two types the mapper reads (Range, Odometry: the few fields straight from
-# the CDR bytes) was measured on the whole `dyngrid process` of the 10-minute
-# corridor (differential; farm-bench, 5 runs each in turn, medians): 2.88 s of
-# CPU with it, 3.22 s without, 1.19x; far from the 2x that would pay for a
-# second CDR reader to keep in step with rosbags (docs/drivers.md).
+# --------------------------------------------------------------------------- fields
+# The few fields the mapper needs, straight from the CDR bytes (plain CDR, either
+# byte order, as rosbags deserialises them); None for anything unusual, so that
+# the caller falls back to the whole message. Kept for its measured gain on the
+# whole `dyngrid process`: rosbags' deserialize_cdr takes far longer for an
+# Odometry message (nested types, two covariance arrays) and for a Range. On the
+# 10-minute corridor (`--rule differential`, 5 runs of each in turn, medians of
+# the CPU time) the process without them is MEASURED (docs/drivers.md).
+# Held to rosbags' deserialisation by test_bagio.
+
+_STAMP = {b'\x00\x01': struct.Struct('<iiI'), b'\x00\x00': struct.Struct('>iiI')}
+_RANGE_TAIL = {b'\x00\x01': struct.Struct('<ffff'), b'\x00\x00': struct.Struct('>ffff')}
+_U32 = {b'\x00\x01': struct.Struct('<I'), b'\x00\x00': struct.Struct('>I')}
+_POSE = {b'\x00\x01': struct.Struct('<ddddddd'), b'\x00\x00': struct.Struct('>ddddddd')}
+
+
+def range_fields(cdr: bytes | memoryview) -> tuple[int, float, float, float, float] | None:
+    """
+    Read ``(stamp_ns, range, field_of_view, min_range, max_range)`` of a ``sensor_msgs/msg/Range``.
+
+    These are a :class:`~dyngrid_ros.core.reading.Reading` without its sensor
+    (``Reading(sensor, *fields)``); the frame id is not read.
+
+    :param cdr: The serialised message (ROS 2 CDR, with its 4-byte encapsulation header).
+    :returns: The fields, or None when the bytes are not plain CDR of that layout.
+    """
+    kind = cdr[:2]
+    stamp = _STAMP.get(kind)
+    if stamp is None:
+        return None
+    try:
+        sec, nanosec, length = stamp.unpack_from(cdr, 4)
+        # frame_id: its characters and NUL end at 16 + length, then radiation_type
+        # (1 byte); the float32 fields start at the next multiple of 4 after it.
+        start = 16 + length + 1
+        start += -(start - 4) % 4
+        fov, min_range, max_range, range_ = _RANGE_TAIL[kind].unpack_from(cdr, start)
+    except struct.error:
+        return None
+    if len(cdr) < start + 20:                   # the variance too: the whole message
+        return None
+    return sec * 1_000_000_000 + nanosec, range_, fov, min_range, max_range
+
+
+def odometry_fields(cdr: bytes | memoryview
+                    ) -> tuple[int, float, float, float, float, float, float] | None:
+    """
+    Read ``(stamp_ns, x, y, qx, qy, qz, qw)`` of a ``nav_msgs/msg/Odometry`` (its pose).
+
+    :param cdr: The serialised message (ROS 2 CDR, with its 4-byte encapsulation header).
+    :returns: The fields, or None when the bytes are not plain CDR of that layout.
+    """
+    kind = cdr[:2]
+    stamp = _STAMP.get(kind)
+    if stamp is None:
+        return None
+    try:
+        sec, nanosec, length = stamp.unpack_from(cdr, 4)
+        child = 16 + length
+        child += -(child - 4) % 4
+        (length,) = _U32[kind].unpack_from(cdr, child)
+        start = child + 4 + length
+        start += -(start - 4) % 8
+        x, y, _, qx, qy, qz, qw = _POSE[kind].unpack_from(cdr, start)
+    except struct.error:
+        return None
+    # The rest: 36 + 36 covariances and the twist (6 float64).
+    if len(cdr) < start + 8 * (7 + 36 + 6 + 36):
+        return None
+    return sec * 1_000_000_000 + nanosec, x, y, qx, qy, qz, qw
+
+
+#: The field readers by message type, for :func:`read_messages` ``fields=``.
+FIELDS = {RANGE: range_fields, ODOMETRY: odometry_fields}
 
 
 class _Decoder:
@@ -274,6 +343,17 @@ class _Decoder:
         self.direct = (known and reader.is2
                        and connection.digest in ('', None, TYPESTORE.hash_rihs01(self.msgtype)))
         self.convert = known and not self.direct
+
+    def fields(self, reader: Callable[[Any], Any]) -> Callable[[Any], Any]:
+        """Return a decoder giving ``reader``'s fields, else (unusual bytes) the message."""
+        if not self.direct:
+            return self.message
+        message = self.message
+
+        def decode(rawdata: Any) -> Any:
+            values = reader(rawdata)
+            return message(rawdata) if values is None else values
+        return decode
 
     def message(self, rawdata: bytes) -> Any:
         if self.direct:
@@ -334,8 +414,8 @@ class Bag:
                 'duration': (end - start) * 1e-9, 'custom_data': custom}
 
     def messages(self, topics: Mapping[str, str] | None = None, *,
-                 optional: Mapping[str, str] | None = None, raw: bool = False
-                 ) -> Iterator[tuple]:
+                 optional: Mapping[str, str] | None = None, raw: bool = False,
+                 fields: Mapping[str, Callable[[Any], Any]] | None = None) -> Iterator[tuple]:
         """
         Give the bag's messages in log-time order (see :func:`read_messages`).
 
@@ -349,7 +429,12 @@ class Bag:
             raise BagError(f'bag {path} is empty (no messages)')
         connections = _select(reader, path, topics, optional)
         decoders = {id(c): _Decoder(reader, c) for c in connections}
-        decode = {key: d.cdr if raw else d.message for key, d in decoders.items()}
+        if raw:
+            decode = {key: d.cdr for key, d in decoders.items()}
+        else:
+            chosen = {normalize_type(k): v for k, v in (fields or {}).items()}
+            decode = {key: (d.fields(chosen[d.msgtype]) if d.msgtype in chosen else d.message)
+                      for key, d in decoders.items()}
         return _iterate(reader, path, connections, decoders, decode, raw)
 
     def close(self) -> None:
@@ -377,7 +462,8 @@ def open_bag(path: str | os.PathLike[str] | Bag) -> Bag:
 
 @contextmanager
 def read_messages(path: str | os.PathLike[str] | Bag, topics: Mapping[str, str] | None = None,
-                  *, optional: Mapping[str, str] | None = None, raw: bool = False
+                  *, optional: Mapping[str, str] | None = None, raw: bool = False,
+                  fields: Mapping[str, Callable[[Any], Any]] | None = None
                   ) -> Iterator[Iterator[tuple]]:
     """
     Open a bag and yield an iterator over its messages in log-time order.
@@ -387,7 +473,10 @@ def read_messages(path: str | os.PathLike[str] | Bag, topics: Mapping[str, str] 
     With neither, every topic is read. Types are checked before the first
     message. The iterator gives ``(topic, log_time_ns, msg)``, or with
     ``raw=True`` ``(topic, log_time_ns, msgtype, cdr_bytes)`` (ROS 1 bags are
-    converted to ROS 2 CDR). ``path`` may be a :class:`Bag`
+    converted to ROS 2 CDR). ``fields`` maps message types to readers of the
+    CDR bytes (such as :data:`FIELDS`): messages of those types that the bag
+    stores as Jazzy CDR come as what the reader returns (a tuple), unless it
+    returns None; the others as messages. ``path`` may be a :class:`Bag`
     already open (left open).
 
     :raises BagError: for a missing, empty, truncated or corrupt bag, a missing
@@ -395,7 +484,7 @@ def read_messages(path: str | os.PathLike[str] | Bag, topics: Mapping[str, str] 
     """
     bag = open_bag(path)
     try:
-        yield bag.messages(topics, optional=optional, raw=raw)
+        yield bag.messages(topics, optional=optional, raw=raw, fields=fields)
     finally:
         if bag is not path:
             bag.close()

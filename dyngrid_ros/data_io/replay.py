@@ -57,7 +57,8 @@ from dyngrid_ros.core.mapper import APPLIED, Mapper
 from dyngrid_ros.core.odometry import yaw_from_quaternion
 from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.ring import ring_sorted
-from dyngrid_ros.data_io.bagio import bag_info, BagError, normalize_type, read_messages
+from dyngrid_ros.data_io.bagio import (bag_info, BagError, FIELDS, normalize_type, ODOMETRY,
+                                       read_messages)
 from dyngrid_ros.data_io.rosaria import CLOUD_TYPES, CloudConverter, detect_sonar_format
 from dyngrid_ros.data_io.rosaria_log import expand_clouds
 import numpy as np
@@ -367,7 +368,11 @@ def _open(path: Any, plan: TopicPlan, info: dict[str, Any] | None = None) -> Any
         optional = {t: RANGE_TYPE for t in plan.sonars}
     if plan.truth:
         optional[plan.truth] = GRID_TYPE
-    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional)
+    # Ranges and odometry come as the few fields the mapper takes, read from the
+    # bytes (see replay_messages); a ring told apart by frame id reads its Range
+    # messages whole (the frame id is not among the fields).
+    fields = {ODOMETRY: FIELDS[ODOMETRY]} if plan.frames else FIELDS
+    return read_messages(path, {plan.odom: ODOMETRY_TYPE}, optional=optional, fields=fields)
 
 
 def range_reading(sensor: int, msg: Any) -> Reading:
@@ -377,6 +382,7 @@ def range_reading(sensor: int, msg: Any) -> Reading:
 
 
 def _odometry_fields(msg: Any) -> tuple[int, float, float, float, float, float, float]:
+    # As bagio.odometry_fields reads them from the bytes.
     p = msg.pose.pose
     q = p.orientation
     return (_stamp_ns(msg.header), float(p.position.x), float(p.position.y), float(q.x),
@@ -440,10 +446,16 @@ def _settle_clock(messages: Iterable[tuple[str, int, Any]], odom_topic: str,
     for item in messages:
         ahead.append(item)
         topic, log_ns, msg = item
-        if topic != odom_topic or not hasattr(msg, 'header'):
+        if topic != odom_topic:
+            continue
+        if msg.__class__ is tuple:                          # bagio.odometry_fields
+            stamp_ns = msg[0]
+        elif hasattr(msg, 'header'):
+            stamp_ns = _stamp_ns(msg.header)
+        else:
             continue
         seen += 1
-        clock.observe(_stamp_ns(msg.header) * 1e-9, log_ns * 1e-9)
+        clock.observe(stamp_ns * 1e-9, log_ns * 1e-9)
         if clock.settled or seen >= SETTLE_LOOKAHEAD:
             break
     yield from ahead
@@ -494,7 +506,10 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
     """
     Replay ``(topic, log_time_ns, msg)`` tuples in their order; see the module docstring.
 
-    ``msg`` is a message, or on the cloud topic a
+    ``msg`` is a message, or for a range or odometry what
+    :func:`~dyngrid_ros.data_io.bagio.range_fields` or
+    :func:`~dyngrid_ros.data_io.bagio.odometry_fields` read from its bytes, or
+    on the cloud topic a
     :class:`~dyngrid_ros.core.reading.Reading` (a cloud read already, as
     :func:`load_messages` gives them).
 
@@ -563,7 +578,9 @@ def replay_messages(messages: Iterable[tuple[str, int, Any]], config: MapperConf
         last_ns = log_ns
         sensor = sonars.get(topic)
         if sensor is not None or msg.__class__ is Reading:
-            if msg.__class__ is Reading:
+            if msg.__class__ is tuple:                      # bagio.range_fields
+                reading = Reading(sensor, *msg)
+            elif msg.__class__ is Reading:
                 reading = msg
             else:
                 if sensor == BY_FRAME:

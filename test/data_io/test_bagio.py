@@ -7,10 +7,11 @@ from pathlib import Path
 import re
 import shutil
 
-from dyngrid_ros.data_io.bagio import (bag_info, BagError, BagWriter, MAP_QOS, normalize_topic,
-                                       normalize_type, OCCUPANCY_GRID, occupancy_grid_msg,
-                                       ODOMETRY, odometry_msg, open_bag, RANGE, range_msg,
-                                       read_messages, SENSOR_QOS, stamp_to_ns, TYPESTORE)
+from dyngrid_ros.data_io.bagio import (bag_info, BagError, BagWriter, FIELDS, MAP_QOS,
+                                       normalize_topic, normalize_type, OCCUPANCY_GRID,
+                                       occupancy_grid_msg, ODOMETRY, odometry_fields, odometry_msg,
+                                       open_bag, RANGE, range_fields, range_msg, read_messages,
+                                       SENSOR_QOS, stamp_to_ns, TYPESTORE)
 from hypothesis import given, settings, strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -448,6 +449,50 @@ frame_ids = st.text(st.characters(min_codepoint=32, max_codepoint=0x2FF), max_si
 numbers = st.floats(allow_nan=False, width=32)
 
 
+@given(frame=frame_ids, child=frame_ids, little=st.booleans(),
+       stamp=st.integers(0, 2**31 * 10**9 - 1), values=st.lists(numbers, min_size=8, max_size=8))
+@settings(max_examples=200, deadline=None)
+def test_fields_read_from_the_bytes_are_the_deserialised_ones(frame, child, little, stamp,
+                                                              values):
+    rng, fov, lo, hi, x, y, z, w = values
+    msg = range_msg(stamp, frame, rng, fov, lo, hi, variance=0.25)
+    cdr = bytes(TYPESTORE.serialize_cdr(msg, RANGE, little_endian=little))
+    back = TYPESTORE.deserialize_cdr(cdr, RANGE)
+    assert range_fields(cdr) == (stamp, back.range, back.field_of_view, back.min_range,
+                                 back.max_range)
+    assert range_fields(cdr[:-1]) is None                  # truncated: not read
+    odom = odometry_msg(stamp, x, y, 0.0, 0.5, 0.1, frame=frame, child=child)
+    odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = z, w
+    cdr = bytes(TYPESTORE.serialize_cdr(odom, ODOMETRY, little_endian=little))
+    back = TYPESTORE.deserialize_cdr(cdr, ODOMETRY)
+    p = back.pose.pose
+    assert odometry_fields(cdr) == (stamp, p.position.x, p.position.y, p.orientation.x,
+                                    p.orientation.y, p.orientation.z, p.orientation.w)
+    assert odometry_fields(cdr[:-1]) is None
+    assert range_fields(b'\x00\x07' + cdr[2:]) is None          # not plain CDR
+    assert odometry_fields(b'\x00\x07' + cdr[2:]) is None
+
+
+def test_read_messages_with_fields_gives_the_same_values(tmp_path):
+    path = tmp_path / 'bag'
+    _write(path, _messages())
+    with read_messages(path) as whole, read_messages(path, fields=FIELDS) as fields:
+        pairs = list(zip(whole, fields, strict=True))
+    assert {type(b[2]) for _, b in pairs if b[0] != '/ground_truth'} == {tuple}
+    for (topic, t, msg), (topic_b, t_b, values) in pairs:
+        assert (topic, t) == (topic_b, t_b)
+        if topic.startswith('/sonar'):
+            assert values == (stamp_to_ns(msg.header.stamp), msg.range, msg.field_of_view,
+                              msg.min_range, msg.max_range)
+        elif topic == '/odom':
+            p = msg.pose.pose
+            q = p.orientation
+            assert values == (stamp_to_ns(msg.header.stamp), p.position.x, p.position.y,
+                              q.x, q.y, q.z, q.w)
+        else:
+            assert values.__msgtype__ == msg.__msgtype__
+
+
 @given(frame=frame_ids, width=st.integers(0, 9), height=st.integers(0, 7),
        stamp=st.integers(0, 2**31 * 10**9 - 1), load=st.integers(0, 2**31 * 10**9 - 1),
        origin=st.tuples(numbers, numbers), resolution=st.floats(0.0625, 10.0, width=32))
@@ -506,5 +551,5 @@ def test_messages_come_in_log_time_order(tmp_path, order):
     elif order == 'reversed':
         messages = messages[::-1]
     _write(tmp_path / 'bag', messages)
-    with read_messages(tmp_path / 'bag') as read:
+    with read_messages(tmp_path / 'bag', fields=FIELDS) as read:
         assert [t for _, t, _ in read] == sorted(t for _, t, _ in messages)

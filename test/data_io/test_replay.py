@@ -178,3 +178,17 @@ def test_replay_is_deterministic(tmp_path_factory):
     one = [f.grid.data.copy() for f in replay(bag, config) if isinstance(f, MapFrame)]
     two = [f.grid.data.copy() for f in replay(bag, config) if isinstance(f, MapFrame)]
     assert len(one) == len(two) and all(np.array_equal(a, b) for a, b in zip(one, two))
+
+
+def test_replay_of_the_fields_read_from_the_bytes_is_that_of_the_messages(tmp_path_factory):
+    # replay() reads ranges and odometry as bagio.FIELDS gives them; the same
+    # bag read as whole messages (rosbags' deserialisation) gives the same maps.
+    bag = scene_bag(tmp_path_factory, 'arrive_leave')
+    config = MapperConfig.from_parameters({'rule': 'differential'})
+    fast = [f for f in replay(bag, config) if isinstance(f, MapFrame)]
+    with read_messages(bag) as messages:
+        whole = [f for f in replay_messages(messages, config) if isinstance(f, MapFrame)]
+    assert len(fast) == len(whole) > 0
+    for a, b in zip(fast, whole):
+        assert (a.stamp_ns, a.header_ns, a.pose) == (b.stamp_ns, b.header_ns, b.pose)
+        assert np.array_equal(a.grid.data, b.grid.data)
