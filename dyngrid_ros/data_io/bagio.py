@@ -259,11 +259,14 @@ def _convert(msg: Any, msgtype: str) -> Any:
 # The few fields the mapper needs, straight from the CDR bytes (plain CDR, either
 # byte order, as rosbags deserialises them); None for anything unusual, so that
 # the caller falls back to the whole message. Kept for its measured gain on the
-# whole `dyngrid process`: rosbags' deserialize_cdr takes far longer for an
-# Odometry message (nested types, two covariance arrays) and for a Range. On the
-# 10-minute corridor (`--rule differential`, 5 runs of each in turn, medians of
-# the CPU time) the process without them is MEASURED (docs/drivers.md).
-# Held to rosbags' deserialisation by test_bagio.
+# whole `dyngrid process`, which without them takes 1.07-1.15x as long: rosbags'
+# deserialize_cdr builds every nested message of an Odometry (two covariance
+# arrays, the twist) and of a Range for the few numbers read here. On the
+# 10-minute corridor (`--rule differential`, compiled kernels, runs of the two in
+# turn, medians of the CPU time): 2.20 s with them against 2.56 s without over 5
+# pairs (0.87x pair by pair), 2.50 s against 2.81 s over 10 (0.94x); the maps
+# are the same bit for bit (docs/drivers.md). Held to rosbags' deserialisation
+# by test_bagio.
 
 _STAMP = {b'\x00\x01': struct.Struct('<iiI'), b'\x00\x00': struct.Struct('>iiI')}
 _RANGE_TAIL = {b'\x00\x01': struct.Struct('<ffff'), b'\x00\x00': struct.Struct('>ffff')}
