@@ -528,7 +528,8 @@ class BagWriter:
     ``custom_data``, as ``ros2 bag record --custom-data`` puts it there.
     Messages go into a temporary sibling directory that is renamed to ``path``
     only when the ``with`` block ends cleanly; an exception (or Ctrl-C) removes
-    it and leaves no output. An existing ``path`` is refused unless
+    it and leaves no output. A write the disk refuses (full, read-only, over a
+    size limit) is a :class:`BagError` of one line, and leaves no output either. An existing ``path`` is refused unless
     ``overwrite=True``, in which case it is replaced only at the end.
 
     .. code-block:: python
@@ -613,14 +614,24 @@ class BagWriter:
     def write(self, topic: str, stamp_ns: int, msg: Any) -> None:
         """Serialise ``msg`` (a :data:`TYPESTORE` message), write it at log time ``stamp_ns``."""
         connection, msgtype = self._connection(topic)
-        self._writer.write(connection, int(stamp_ns), TYPESTORE.serialize_cdr(msg, msgtype))
-        self.counts[connection.topic] += 1
+        self._write(connection, stamp_ns, TYPESTORE.serialize_cdr(msg, msgtype))
 
     def write_raw(self, topic: str, stamp_ns: int, data: bytes | memoryview) -> None:
         """Write already serialised CDR bytes at log time ``stamp_ns``."""
         connection, _ = self._connection(topic)
-        self._writer.write(connection, int(stamp_ns), data)
+        self._write(connection, stamp_ns, data)
+
+    def _write(self, connection: Any, stamp_ns: int, data: bytes | memoryview) -> None:
+        try:
+            self._writer.write(connection, int(stamp_ns), data)
+        except (OSError, WriterError) as error:     # a full disk, a file size limit
+            raise self._failed(error) from None
         self.counts[connection.topic] += 1
+
+    def _failed(self, error: BaseException) -> BagError:
+        """Give the one-line error of a write that failed (an OSError: its text, no errno)."""
+        text = getattr(error, 'strerror', None) or _one_line(error)
+        return BagError(f'cannot write bag {self.path}: {text}')
 
     def _open_writer(self) -> Writer:
         if self._writer is None:
@@ -645,6 +656,9 @@ class BagWriter:
                 writer.close()
                 self._commit(tmp)
                 return
+            except (OSError, WriterError) as error:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise self._failed(error) from None
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise

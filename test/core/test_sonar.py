@@ -409,16 +409,32 @@ def test_footprint_arrays_are_new_and_can_be_kept(profile):
 
 
 @njit
+def axis_crosses(dx, dy, ux, uy, far, h):
+    """Whether the segment from the sensor along (ux, uy) to ``far`` meets the square at (dx, dy)."""
+    lo, hi = 0.0, far
+    for c, u in ((dx, ux), (dy, uy)):
+        if u == 0.0:
+            if c - h > 0.0 or c + h < 0.0:
+                return False
+            continue
+        t_a, t_b = (c - h) / u, (c + h) / u
+        if t_a > t_b:
+            t_a, t_b = t_b, t_a
+        lo, hi = max(lo, t_a), min(hi, t_b)
+    return lo <= hi
+
+
+@njit
 def cell_evidence(dx, dy, ux, uy, half, near, far, echo, max_range, resolution, axis_beam,
                   tapered, arc_fraction, clear_fraction, clear_edge):
     """
-    Give one cell's evidence by SPEC §5 (the module's docstring), the kernel's arithmetic.
+    Give one cell's evidence by SPEC §5 (the module's docstring), written from it.
 
-    The cell's centre is at (dx, dy) from the sensor. Compiled as the kernel
-    is, so that the floats are the same bit for bit (plain Python's ``**``
-    and ``atan2`` may differ in the last bit): ``(kind, strength)``, kind 0
-    for none, 1 emptiness, 2 surface, and 3 for a cell of the cone that
-    takes surface evidence only as the axis cell.
+    The cell's centre is at (dx, dy) from the sensor. None of the module's
+    helpers: the kernel's own arctangent is a rational approximation, this
+    one is the C library's, so strengths agree to the last few bits.
+    ``(kind, strength)``: kind 0 for none, 1 emptiness, 2 surface, and 3 for
+    a cell of the cone that takes surface evidence only as the axis cell.
     """
     d = math.sqrt(dx * dx + dy * dy)
     along = dx * ux + dy * uy
@@ -426,15 +442,17 @@ def cell_evidence(dx, dy, ux, uy, half, near, far, echo, max_range, resolution, 
         return 0, 0.0
     if axis_beam:
         half = 0.0
-        if not sonar._on_axis(dx, dy, ux, uy, far, 0.5 * resolution):
+        if not axis_crosses(dx, dy, ux, uy, far, 0.5 * resolution):
             return 0, 0.0
     elif along < d * math.cos(half):
         return 0, 0.0
     angle = 0.0
     if not axis_beam and (tapered or clear_edge < 1.0):
-        if half <= sonar._NEAR_AXIS:
+        if half <= math.atan(0.66):
+            # A narrow cone: the angle off the axis clipped to +-atan(0.66) (a cell
+            # past it is outside the cone and its strength is not used).
             t = (dy * ux - dx * uy) / along if along > 0.0 else 0.0
-            angle = sonar._atan(min(max(t, -0.66), 0.66))
+            angle = math.atan(min(max(t, -0.66), 0.66))
         else:
             angle = math.atan2(dy * ux - dx * uy, along)
     off = (angle * (1.0 / half if half > 0.0 else 0.0)) ** 2
@@ -514,8 +532,8 @@ def random_cones(rng: np.random.Generator, count: int, side: int):
 
 def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
     # The kernel visits only the rows and columns that can hold the cone:
-    # cells, order and observations are those of testing every cell, bit for
-    # bit, on random readings (any angle, range, window, options).
+    # cells and order are those of testing every cell, observations to the last
+    # bits, on random readings (any angle, range, window, options).
     side = 80
     for args in random_cones(np.random.default_rng(12), 400, side):
         cells, obs = np.empty(side * side + 1, np.intp), np.empty(side * side + 1)
@@ -525,7 +543,7 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
         assert np.array_equal(silent, ref_silent)
         assert n_empty == ref_empty
         assert np.array_equal(cells, ref_cells)
-        assert np.array_equal(obs, ref_obs)
+        np.testing.assert_allclose(obs, ref_obs, rtol=1e-12, atol=1e-15)
 
 
 def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time():

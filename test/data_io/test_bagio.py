@@ -6,6 +6,8 @@ import math
 from pathlib import Path
 import re
 import shutil
+import subprocess
+import sys
 
 from dyngrid_ros.data_io.bagio import (bag_info, BagError, BagWriter, FIELDS, MAP_QOS,
                                        normalize_topic, normalize_type, OCCUPANCY_GRID,
@@ -299,6 +301,50 @@ def test_existing_output_is_refused_unless_overwrite(tmp_path, good_bag):
     _write(target, _messages(), overwrite=True)
     assert _leftovers(tmp_path) == ['out']
     assert bag_info(target)['message_count'] == len(_messages())
+
+
+def test_an_output_directory_that_cannot_be_made_is_one_line_and_leaves_nothing(tmp_path):
+    (tmp_path / 'a_file').write_text('mine')
+    with pytest.raises(BagError) as error:
+        _write(tmp_path / 'a_file' / 'sub' / 'out', _messages())
+    assert str(error.value) == (f'cannot create output directory {tmp_path}/a_file/sub: '
+                                'Not a directory')
+    assert _leftovers(tmp_path) == ['a_file'] and (tmp_path / 'a_file').read_text() == 'mine'
+
+
+#: Run ``dyngrid`` with files limited to 20 kB: the disk refuses a bigger write (EFBIG), as
+#: a full disk would (ENOSPC); a root user writes a read-only directory all the same.
+_SMALL_DISK = (
+    'import resource, signal, sys\n'
+    'signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n'
+    'resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n'
+    'from dyngrid_ros.tools.cli import main\n'
+    'sys.exit(main(sys.argv[1:]))\n')
+
+
+def test_a_disk_that_refuses_a_write_is_one_line_and_leaves_nothing(tmp_path):
+    out = tmp_path / 'bags' / 'static'
+    done = subprocess.run([sys.executable, '-c', _SMALL_DISK, 'simulate', '--scene', 'static',
+                           '--duration', '10', '--out', str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode != 0
+    assert done.stderr.strip().splitlines() == [
+        f'dyngrid simulate: error: cannot write bag {out}: File too large'], done.stderr
+    assert _leftovers(tmp_path / 'bags') == []
+
+
+def test_an_output_that_appears_while_writing_is_refused_and_kept(tmp_path):
+    target = tmp_path / 'out'
+    with pytest.raises(BagError) as error:
+        with BagWriter(target) as bag:
+            bag.add_topic('/odom', ODOMETRY)
+            for topic, stamp, msg in _messages():
+                if topic == '/odom':
+                    bag.write(topic, stamp, msg)
+            target.mkdir()
+            (target / 'theirs').write_text('theirs')
+    assert str(error.value) == f'output {target} appeared while writing (not overwriting)'
+    assert _leftovers(tmp_path) == ['out'] and _leftovers(target) == ['theirs']
 
 
 def test_writer_refuses_unknown_topics_and_types(tmp_path):

@@ -16,18 +16,23 @@ from pathlib import Path
 import subprocess
 import sys
 import time
+from typing import Any, Callable
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from dyngrid_ros.core.config import NODE_PARAMETERS
 import numpy as np
 from processes import stop
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters, ListParameters
+from rclpy.qos import qos_profile_sensor_data
 from ros_graph import (FREE_VALUE, Grid, HOLE_VALUE, Listener, MAPPER, mapper_node, NODE,
-                       OCCUPIED_VALUE, run_scene, sonar_point, wait_node_up)
+                       OCCUPIED_VALUE, run_scene, scene, sonar_point, wait_node_up)
+from sensor_msgs.msg import Range
 from std_srvs.srv import Trigger
 
 pytestmark = [pytest.mark.ros]
+OK, WARN = DiagnosticStatus.OK, DiagnosticStatus.WARN
 slow = pytest.mark.slow
 
 
@@ -79,6 +84,52 @@ def test_obstacle_then_hole(rule, ros_env, listener, tmp_path):
     assert hole is not None, 'the hole never appeared'
     needed = sum(1 for s in absent3 if s <= hole.stamp_ns)
     assert abs(needed - tsh) <= 1, f'hole after {needed} readings, {rule} predicts {tsh}'
+
+
+@slow
+def test_frame_diagnostic_levels_and_silent_sensors_over_dds(ros_env, listener, tmp_path):
+    # What a user's rqt_robot_monitor shows: the mapper OK while it applies readings, WARN
+    # when it drops one; a sonar OK while it is heard from, WARN when silent or never
+    # heard from. And the grid in the map_frame asked for.
+    log = tmp_path / 'node.log'
+
+    def sensor(statuses: dict[str, Any], name: str) -> tuple[int, str]:
+        status = statuses[name]
+        return status.level, status.message
+
+    def seen(what: Callable[[dict[str, Any]], bool]) -> bool:
+        return listener.spin_until(lambda: any(what(statuses) for statuses in (
+            _statuses(listener, d) for d in listener.diagnostics[start:])))
+
+    with mapper_node(ros_env, log, 'map_frame:=robot1_odom', 'publish_rate:=10.0') as node:
+        assert wait_node_up(listener, node, log).frame_id == 'robot1_odom'
+        start = len(listener.diagnostics)
+        with scene(ros_env, tmp_path / 'scene.log', 'obstacle', '--present=60', '--absent=0',
+                   '--period=0.1'):
+            assert seen(lambda st: sensor(st, 'sonar_3') == (OK, 'receiving')
+                        and st['mapper'].level == OK
+                        and st['mapper'].message.endswith('readings/s applied')
+                        and sensor(st, 'sonar_0') == (WARN, 'no reading received yet')), (
+                log.read_text())
+            # A reading that cannot be used, sent beside the scene's: the mapper warns.
+            bad = listener.node.create_publisher(Range, 'sonar_3', qos_profile_sensor_data)
+            nan = Range(range=math.nan, field_of_view=0.5, min_range=0.1, max_range=5.0)
+            nan.header.stamp = listener.node.get_clock().now().to_msg()
+            assert listener.spin_until(lambda: bad.get_subscription_count() > 0)
+            bad.publish(nan)
+            assert seen(lambda st: st['mapper'].level == WARN and 'nan 1' in st[
+                'mapper'].message), log.read_text()
+        # The scene is over: sonar 3 falls silent.
+        start = len(listener.diagnostics)
+        assert seen(lambda st: st['sonar_3'].level == WARN
+                    and st['sonar_3'].message.startswith('silent for')), log.read_text()
+        assert listener.grids[-1].frame_id == 'robot1_odom'
+        assert node.poll() is None
+
+
+def _statuses(listener: Listener, array: Any) -> dict[str, Any]:
+    prefix = f'/{NODE}: '
+    return {s.name[len(prefix):]: s for s in array.status if s.name.startswith(prefix)}
 
 
 @slow
