@@ -1,31 +1,11 @@
-"""The kernels the tests hold numba's to: compiled ahead of time, and plain Python."""
+"""The kernels compiled ahead of time, which the tests hold numba's to."""
 
 from __future__ import annotations
 
 import importlib
-import types
 
 from dyngrid_ros.core import kernels
-from numba.core.registry import CPUDispatcher as Dispatcher
 import pytest
-
-
-def plain(kernel, done=None):
-    """
-    Give the Python function behind a numba kernel, calling plain versions of the kernels it calls.
-
-    Nothing of it is compiled: every equation runs as the Python it is written in.
-    """
-    done = {} if done is None else done
-    if kernel not in done:
-        function = kernel.py_func
-        namespace = dict(function.__globals__)
-        done[kernel] = types.FunctionType(function.__code__, namespace, function.__name__,
-                                          function.__defaults__, function.__closure__)
-        for name, value in function.__globals__.items():
-            if isinstance(value, Dispatcher):
-                namespace[name] = plain(value, done)
-    return done[kernel]
 
 
 def ahead_of_time():

@@ -9,9 +9,8 @@ from typing import Any, Iterator
 from hypothesis import settings
 import pytest
 
-# This process runs numba's kernels, so that the kernel tests can hold them to
-# their plain Python (.py_func) and to the kernels compiled ahead of time
-# (test_rules.ahead_of_time). The processes the tests start take the user's
+# This process runs numba's kernels, so that the kernel tests can hold the
+# kernels compiled ahead of time to them (compiled.ahead_of_time). The processes the tests start take the user's
 # setting again: by default the ones compiled ahead of time.
 _USER_KERNELS = os.environ.get('DYNGRID_KERNELS')
 os.environ['DYNGRID_KERNELS'] = 'jit'

@@ -134,11 +134,15 @@ def _run_tests(package: Path, rule: str, timeout: float) -> bool:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[1],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('rules', nargs='*', default=list(RULES), choices=[[], *RULES],
-                        metavar='RULE', help=f'rules to mutate (default: all of {RULES})')
+    parser.add_argument('rules', nargs='*', metavar='RULE',
+                        help=f'rules to mutate (default: all of {", ".join(RULES)})')
     parser.add_argument('--timeout', type=float, default=600.0,
                         help='seconds a mutant may run its tests (default 600)')
     args = parser.parse_args(argv)
+    unknown = sorted(set(args.rules) - set(RULES))
+    if unknown:
+        parser.error(f'unknown rule(s) {", ".join(unknown)}: expected some of {", ".join(RULES)}')
+    args.rules = args.rules or list(RULES)
     with tempfile.TemporaryDirectory(prefix='dyngrid-mutants-') as tmp:
         package = Path(tmp)
         # The package, the tests and their settings: run there, the copy is what they import.

@@ -1,114 +1,41 @@
-"""The rules' compiled kernels against their plain Python and those compiled ahead of time."""
+"""The rules' kernels: compiled ahead of time as numba compiles them, their types, the cache."""
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 import os
 import pathlib
 import subprocess
 import sys
 
-from compiled import ahead_of_time, plain
+from compiled import ahead_of_time
 from dyngrid_ros.core import kernels
 from dyngrid_ros.core.kernels import cache_dir
 from dyngrid_ros.core.params import ParamError
-from dyngrid_ros.core.rules import CELL_RULES, make_rule, Rule, rule_class, warm_up
-from hypothesis import given, strategies as st
-from numba.core.registry import CPUDispatcher as Dispatcher
+from dyngrid_ros.core.rules import CELL_RULES, make_rule, rule_class, warm_up
 import numpy as np
 import pytest
-from rule_cases import apply_events, LIGHT, N_CELLS, random_series, VARIANTS
+from rule_runs import runs
+
+HERE = pathlib.Path(__file__).resolve().parents[1]
 
 
-def exported(kernel) -> str:
-    """Give the name under which ``kernel`` (numba's) is compiled ahead of time."""
-    names = [name for name, (k, _) in kernels.KERNELS.items() if k is kernel]
-    assert len(names) == 1, kernel
-    return names[0]
-
-
-@contextmanager
-def _kernels(rule: Rule, how: str):
-    """Run ``rule``'s kernels as plain Python (``how`` 'plain') or ahead of time ('aot')."""
-    module = sys.modules[type(rule).__module__]
-    with pytest.MonkeyPatch.context() as patch:
-        for name, value in list(vars(module).items()):
-            if how == 'plain' and isinstance(value, Dispatcher):
-                patch.setattr(module, name, plain(value))
-            elif how == 'aot' and isinstance(value, Dispatcher) and any(
-                    k is value for k, _ in kernels.KERNELS.values()):
-                patch.setattr(module, name, getattr(ahead_of_time(), exported(value)))
-        yield
-
-
-def _outputs(rule: Rule) -> list[np.ndarray]:
-    """Give what a rule's belief loops give: its belief, and markov's rates."""
-    return [rule.belief()] + ([rule.rates()] if hasattr(rule, 'rates') else [])
-
-
-def _same_every_way(rule: str, values: dict, events) -> None:
-    """
-    Apply ``events`` to ``rule`` through numba's kernels, plain Python and the compiled ones.
-
-    The same state after every event and the same belief (and rates) at the
-    end, bit for bit.
-    """
-    jit = make_rule(rule, N_CELLS, values)
-    others = {how: make_rule(rule, N_CELLS, values) for how in ('plain', 'aot')}
-    for event in events:
-        apply_events(jit, [event])
-        for how, other in others.items():
-            with _kernels(other, how):
-                apply_events(other, [event])
-            for (a, _), (b, _) in zip(jit.state_arrays(), other.state_arrays()):
-                assert a.dtype == b.dtype
-                np.testing.assert_array_equal(a, b, err_msg=how)
-    for how, other in others.items():
-        with _kernels(other, how):
-            for a, b in zip(_outputs(jit), _outputs(other), strict=True):
-                np.testing.assert_array_equal(a, b, err_msg=how)
-
-
-@pytest.mark.parametrize('rule', list(CELL_RULES))
-@LIGHT
-@given(data=st.data())
-def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time(rule, data):
-    # The same readings and forgetting steps through numba's kernels, through
-    # the same functions uncompiled and through the kernels compiled ahead of
-    # time (numba.pycc, setup.py): the same state, bit for bit.
-    values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
-    _same_every_way(rule, values, data.draw(random_series(), label='events'))
-
-
-@pytest.mark.parametrize('rule', list(CELL_RULES))
-def test_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time_seeded(rule):
-    # The same on seeded random readings, every variant (what the stock
-    # profile, which runs no Hypothesis, checks of its numba and its build).
-    rng = np.random.default_rng(3)
-    for values in VARIANTS[rule]:
-        events = []
-        for _ in range(60):
-            if rng.random() < 0.2:
-                events.append(None)
-                continue
-            cells = rng.permutation(N_CELLS)[:rng.integers(1, N_CELLS + 1)].astype(np.intp)
-            if rng.random() < 0.5:
-                obs = float(rng.choice([-1.0, 1.0]))
-            else:
-                obs = rng.uniform(-1.0, 1.0, len(cells))
-                obs[np.abs(obs) < 1e-3] = 0.5
-            events.append((cells, obs))
-        _same_every_way(rule, values, events)
-
-
-def test_plain_python_is_not_compiled():
-    # What the reference runs: Python functions, down to the per-cell equations.
-    from dyngrid_ros.core.rules import differential
-
-    update = plain(differential.update_cells)
-    assert not isinstance(update, Dispatcher)
-    assert not isinstance(update.__globals__['step'], Dispatcher)
-    assert not isinstance(update.__globals__['published_value'], Dispatcher)
+def test_kernels_compiled_ahead_of_time_give_what_numbas_give(tmp_path):
+    # The same seeded readings and forgetting steps, every rule and parameter set, run
+    # by numba's kernels (this process) and by those compiled ahead of time (numba.pycc,
+    # setup.py) in a process of their own: the same belief and known cells after every
+    # event, bit for bit. (Each rule's equations are held to a plain-Python reference
+    # of SPEC §3 in test_rule_properties.py.)
+    ahead_of_time()                 # a clear failure if they are missing or stale
+    path = tmp_path / 'aot.npz'
+    env = dict(os.environ, DYNGRID_KERNELS='aot')
+    subprocess.run([sys.executable, str(HERE / 'rule_runs.py'), str(path)], env=env,
+                   check=True, timeout=300, cwd=HERE)
+    theirs = np.load(path)
+    assert str(theirs['mode']) == 'aot'
+    ours = runs()
+    assert set(ours) == set(theirs.files) - {'mode'}
+    for key, value in ours.items():
+        np.testing.assert_array_equal(value, theirs[key], err_msg=key)
 
 
 def test_every_kernel_is_compiled_ahead_of_time_for_its_signature():

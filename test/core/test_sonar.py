@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from compiled import ahead_of_time, plain
+from compiled import ahead_of_time
 from dyngrid_ros.core import sonar
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.sonar import cone_cells, SonarModel, SonarParams, TAPER_FLOOR
@@ -410,7 +410,7 @@ def test_footprint_arrays_are_new_and_can_be_kept(profile):
 
 @njit
 def axis_crosses(dx, dy, ux, uy, far, h):
-    """Whether the segment from the sensor along (ux, uy) to ``far`` meets the square at (dx, dy)."""
+    """Whether the axis from the sensor along (ux, uy) to ``far`` meets the cell at (dx, dy)."""
     lo, hi = 0.0, far
     for c, u in ((dx, ux), (dy, uy)):
         if u == 0.0:
@@ -546,15 +546,15 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
         np.testing.assert_allclose(obs, ref_obs, rtol=1e-12, atol=1e-15)
 
 
-def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time():
-    # The cone and the explained arc, numba's, uncompiled and compiled ahead
-    # of time (numba.pycc, setup.py), on the same random readings and maps:
-    # the same cells, observations and counts, bit for bit.
+def test_the_kernels_compiled_ahead_of_time_equal_numbas():
+    # The cone and the explained arc, numba's and compiled ahead of time
+    # (numba.pycc, setup.py), on the same random readings and maps: the same
+    # cells, observations and counts, bit for bit. (The cone is held to a
+    # reference written from SPEC §5 above.)
     module = ahead_of_time()
     side = 80
     rng = np.random.default_rng(7)
     ways = {'jit': (cone_cells, sonar.explain_arc),
-            'plain': (plain(cone_cells), plain(sonar.explain_arc)),
             'aot': (module.sonar__cone_cells, module.sonar__explain_arc)}
     for args in random_cones(rng, 150, side):
         shown = rng.choice(np.array([-1, 0, 50, 70, 100], np.int8), side * side)
@@ -565,7 +565,7 @@ def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time()
             counts = cone(*args, cells, obs)
             explained = explain(cells, obs, *counts, shown, sonar.OCCUPIED_VALUE, weight)
             results[how] = (tuple(counts), bool(explained), cells[:counts[2]], obs[:counts[2]])
-        for how in ('plain', 'aot'):
+        for how in ('aot',):
             assert results[how][:2] == results['jit'][:2], how
             for a, b in zip(results[how][2:], results['jit'][2:]):
                 np.testing.assert_array_equal(a, b, err_msg=how)
