@@ -297,14 +297,14 @@ class Mapper:
                 # The first pose of the fresh odometry, counted once (as out of order).
                 self._start_afresh(stamp)
                 self.odometry.add(stamp, x, y, yaw)
-                self._follow(stamp, x, y)
+                self._accept_pose(stamp, x, y)
                 return None
             return outcome
         self.counts['odom'] += 1
-        self._follow(stamp, x, y)
+        self._accept_pose(stamp, x, y)
         return None
 
-    def _follow(self, stamp: float, x: float, y: float) -> None:
+    def _accept_pose(self, stamp: float, x: float, y: float) -> None:
         # The window follows an accepted pose.
         self._back_in_time.clear()
         if not self._placed:

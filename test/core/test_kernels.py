@@ -1,8 +1,8 @@
 """
 How a process gets its kernels (``dyngrid_ros.core.kernels``): compiled ahead of time, or JIT.
 
-The kernels themselves are held to their plain Python and to each other in
-``test_rules.py`` and ``test_sonar.py``; here, which ones a process takes
+The kernels themselves are held to independent references and to each other
+in ``test_rule_properties.py``, ``test_rule_kernels.py`` and ``test_sonar.py``; here, which ones a process takes
 (``DYNGRID_KERNELS``, a missing or stale extension), and that a replay gives
 the same maps, bit for bit, either way.
 """
