@@ -10,8 +10,9 @@ from hypothesis import settings
 import pytest
 
 # This process runs numba's kernels, so that the kernel tests can hold the
-# kernels compiled ahead of time to them (compiled.ahead_of_time). The processes the tests start take the user's
-# setting again: by default the ones compiled ahead of time.
+# kernels compiled ahead of time to them (compiled.ahead_of_time). The
+# processes the tests start take the user's setting again: by default the ones
+# compiled ahead of time.
 _USER_KERNELS = os.environ.get('DYNGRID_KERNELS')
 os.environ['DYNGRID_KERNELS'] = 'jit'
 from dyngrid_ros.core import kernels  # noqa: E402, F401, I100 (decides this process's kernels)

@@ -7,8 +7,9 @@ functions of ``dyngrid_ros/core/rules/<rule>.py`` decorated ``@njit`` or
 flip the sign of its first operator (``+`` and ``-``, ``*`` and ``/``, a
 unary minus dropped), and drop a term (the outermost operation replaced by
 its left operand; an augmented assignment ``x += t`` left out). Each mutant
-runs the rule tests of that rule (``-k <rule>``: :data:`TESTS`) on a copy of the package whose kernels run as plain
-Python (so that nothing is compiled per mutant); a mutant is *killed* when a
+runs the rule tests of that rule (``-k <rule>``: :data:`TESTS`) on a copy of
+the package whose kernels run as plain Python (so that nothing is compiled
+per mutant); a mutant is *killed* when a
 test fails. It prints every survivor and the share killed per rule::
 
     python test/mutate_rules.py                    # every rule
@@ -39,7 +40,7 @@ TESTS = ['test/core/test_rule_facts.py', 'test/core/test_rule_equations.py',
          'test/core/test_rule_properties.py::test_every_cell_follows_the_specs_equations_seeded']
 FLIP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult}
 #: The kernels as plain Python: both decorators give the function itself.
-PLAIN_KERNELS = '''
+PLAIN_KERNELS = """
 
 def njit(function=None, **options):
     return (lambda f: f) if function is None else function
@@ -50,7 +51,7 @@ def kernel(signature, **options):
         KERNELS[f'{f.__module__.rsplit(".", 1)[-1]}__{f.__name__}'] = (f, signature)
         return f
     return decorate
-'''
+"""
 
 
 def _decorated(function: ast.FunctionDef) -> bool:

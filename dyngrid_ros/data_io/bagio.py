@@ -531,8 +531,9 @@ class BagWriter:
     Messages go into a temporary sibling directory that is renamed to ``path``
     only when the ``with`` block ends cleanly; an exception (or Ctrl-C) removes
     it and leaves no output. A write the disk refuses (full, read-only, over a
-    size limit) is a :class:`BagError` of one line, and leaves no output either. An existing ``path`` is refused unless
-    ``overwrite=True``, in which case it is replaced only at the end.
+    size limit) is a :class:`BagError` of one line, and leaves no output
+    either. An existing ``path`` is refused unless ``overwrite=True``, in
+    which case it is replaced only at the end.
 
     .. code-block:: python
 

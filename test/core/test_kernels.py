@@ -2,9 +2,9 @@
 How a process gets its kernels (``dyngrid_ros.core.kernels``): compiled ahead of time, or JIT.
 
 The kernels themselves are held to independent references and to each other
-in ``test_rule_properties.py``, ``test_rule_kernels.py`` and ``test_sonar.py``; here, which ones a process takes
-(``DYNGRID_KERNELS``, a missing or stale extension), and that a replay gives
-the same maps, bit for bit, either way.
+in ``test_rule_properties.py``, ``test_rule_kernels.py`` and ``test_sonar.py``;
+here, which ones a process takes (``DYNGRID_KERNELS``, a missing or stale
+extension), and that a replay gives the same maps, bit for bit, either way.
 """
 
 from __future__ import annotations

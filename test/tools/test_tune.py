@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 from dyngrid_ros.core.config import load_params_file, MapperConfig
 from dyngrid_ros.core.params import ParamError
