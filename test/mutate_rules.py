@@ -39,6 +39,8 @@ TESTS = ['test/core/test_rule_facts.py', 'test/core/test_rule_equations.py',
          'test/core/test_rule_properties.py::test_every_cell_follows_the_specs_equations',
          'test/core/test_rule_properties.py::test_every_cell_follows_the_specs_equations_seeded']
 FLIP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult}
+#: What imports numba when the kernels module is imported (not needed by plain Python).
+JIT_AT_IMPORT = "if MODE == 'jit':\n    _jit()\n"
 #: The kernels as plain Python: both decorators give the function itself.
 PLAIN_KERNELS = """
 
@@ -153,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
                         ignore=shutil.ignore_patterns('__pycache__'))
         shutil.copy(REPO / 'pytest.ini', package / 'pytest.ini')
         kernels = package / 'dyngrid_ros' / 'core' / 'kernels.py'
-        kernels.write_text(kernels.read_text() + PLAIN_KERNELS)
+        text = kernels.read_text()
+        assert JIT_AT_IMPORT in text, f'{kernels}: no {JIT_AT_IMPORT!r} to leave out'
+        kernels.write_text(text.replace(JIT_AT_IMPORT, '') + PLAIN_KERNELS)
         for rule in args.rules:
             assert not _run_tests(package, rule, args.timeout), \
                 f'the tests of {rule} fail without a mutant'

@@ -49,26 +49,22 @@ def play_into_node(bag: str | Path, env: dict[str, str], log: Path, *,
     :returns: The ``local_map`` messages received after the node came up (not the
         transient-local one of its start), and what the player printed.
     """
-    import rclpy
     from nav_msgs.msg import OccupancyGrid
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from ros_graph import RosGraph
 
     grids: list[OccupancyGrid] = []
-    context = rclpy.Context()
-    rclpy.init(context=context)
+    graph = RosGraph('test_play_listener')
     with open(log, 'w') as out:
         node_proc = subprocess.Popen(
             command('mapper') + ['--ros-args', '-p', 'use_sim_time:=true', *node_args],
             env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     player = None
     try:
-        node = rclpy.create_node('test_play_listener', context=context)
+        node, executor = graph.node, graph.executor
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(OccupancyGrid, '/local_map', grids.append, qos)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
         deadline = time.monotonic() + 30
         while node.count_publishers('/local_map') == 0:
             assert node_proc.poll() is None, log.read_text()
@@ -90,5 +86,5 @@ def play_into_node(bag: str | Path, env: dict[str, str], log: Path, *,
         if player is not None:
             stop(player)
         stop(node_proc)
-        rclpy.try_shutdown(context=context)
+        graph.close()
     return grids[before:], printed
