@@ -197,20 +197,22 @@ def _zero_quaternion() -> Odometry:
     return msg
 
 
-#: What breaks, as (the map, the odometry) the robot side sends from then on, and the
-#: words of the node's diagnostic message. Stale and future by 5 s with input_timeout 0.5 s.
+#: What breaks, as (the map, the odometry) the robot side sends from then on, and words
+#: of the node's diagnostic message. Stale and future by 5 s with input_timeout 0.5 s.
+OLD, AHEAD = ' s old (input_timeout 0.5 s)', ' s after the clock of the node'
 BAD_INPUTS = {
-    'stale map': (lambda: _stamped(free_map(), -5.0), odometry, 'local_map is 5.'),
-    'future map': (lambda: _stamped(free_map(), 5.0), odometry, 'local_map is stamped 5.'),
-    'map in another frame': (lambda: free_map('map'), odometry, "local_map is in 'map'"),
-    'unusable map': (_unusable_map, odometry, 'unusable local_map: its resolution is 0.0'),
-    'stale odometry': (free_map, lambda: _stamped(odometry(), -5.0), 'odom is 5.'),
-    'future odometry': (free_map, lambda: _stamped(odometry(), 5.0), 'odom is stamped 5.'),
-    'odometry in another frame': (free_map, lambda: odometry(frame='map'), "odom is in 'map'"),
+    'stale map': (lambda: _stamped(free_map(), -5.0), odometry, ('local_map is', OLD)),
+    'future map': (lambda: _stamped(free_map(), 5.0), odometry, ('local_map is', AHEAD)),
+    'map in another frame': (lambda: free_map('map'), odometry, ("local_map is in 'map'",)),
+    'unusable map': (_unusable_map, odometry, ('unusable local_map: its resolution is 0.0',)),
+    'stale odometry': (free_map, lambda: _stamped(odometry(), -5.0), ('odom is', OLD)),
+    'future odometry': (free_map, lambda: _stamped(odometry(), 5.0), ('odom is', AHEAD)),
+    'odometry in another frame': (free_map, lambda: odometry(frame='map'),
+                                  ("odom is in 'map'",)),
     # Dropped: the last usable odometry grows old.
-    'unusable odometry': (free_map, _zero_quaternion, 'the newest odom is'),
-    'no more map': (None, odometry, 'the newest local_map is'),
-    'planner raises': (free_map, odometry, 'error'),
+    'unusable odometry': (free_map, _zero_quaternion, ('the newest odom is', OLD)),
+    'no more map': (None, odometry, ('the newest local_map is', OLD)),
+    'planner raises': (free_map, odometry, ('error',)),
 }
 
 
@@ -252,7 +254,7 @@ def test_every_bad_input_gives_zero_velocity(bad, context):
         assert all(c == (0.0, 0.0) for c in commands[start:]), commands[start:]
         status = node.diagnostics().status[0]
         assert status.level == status.WARN
-        assert words in status.message, status.message
+        assert all(w in status.message for w in words), status.message
         assert node.last is None            # the command published is not a planner's
     finally:
         executor.shutdown()
