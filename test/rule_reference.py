@@ -3,10 +3,11 @@ One cell of each rule of SPEC §3, written from its table alone, in plain Python
 
 An independent reference: none of the package's code, one observation at a
 time, the equations as the table states them (and "unknown again" after
-forgetting). ``reference(rule, params)``
-gives an object with ``update(o)``, ``forget()`` and ``belief()``; ``params``
-are the rule's parameters by name, the table's defaults where left out.
-``latencies`` gives the TSO and TSH of a test series by SPEC §4, counted here.
+forgetting). ``reference(rule, params)`` gives a :class:`Cell` with
+``update(o)``, ``forget()``, ``belief()`` and ``published()`` (its value in
+the grid, SPEC §2); ``params`` are the rule's parameters by name, the
+table's defaults where left out. ``latencies`` gives the TSO and TSH of a
+test series by SPEC §4, counted here.
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ class Probabilistic:
     def belief(self) -> float:
         return 2.0 / (1.0 + math.exp(-self.L)) - 1.0
 
+    def at_start(self) -> bool:
+        return self.L == 0.0
+
 
 class Evidence:
     def __init__(self, p: dict[str, Any]) -> None:
@@ -80,6 +84,9 @@ class Evidence:
 
     def belief(self) -> float:
         return self.f - self.e
+
+    def at_start(self) -> bool:
+        return self.e == self.f == 0.0
 
 
 def _union(kind: str, w: float, a: float, b: float) -> float:
@@ -116,6 +123,9 @@ class Fuzzy:
     def belief(self) -> float:
         return self.mu_o - self.mu_e
 
+    def at_start(self) -> bool:
+        return self.mu_e == self.mu_o == 0.0
+
 
 class Histogramic:
     def __init__(self, p: dict[str, Any]) -> None:
@@ -132,6 +142,9 @@ class Histogramic:
 
     def belief(self) -> float:
         return 2.0 * self.cv / self.p['cv_max'] - 1.0
+
+    def at_start(self) -> bool:
+        return self.cv == 0
 
 
 class Differential:
@@ -154,6 +167,9 @@ class Differential:
     def belief(self) -> float:
         return self.e
 
+    def at_start(self) -> bool:
+        return self.e == 0.0 and self.run == 0
+
 
 class Majority:
     def __init__(self, p: dict[str, Any]) -> None:
@@ -171,14 +187,51 @@ class Majority:
             return 0.0
         return math.copysign(min(1.0, (abs(s) - noise) / (full - noise)), s)
 
+    def at_start(self) -> bool:
+        return not any(self.votes)
+
 
 CLASSES = {'probabilistic': Probabilistic, 'evidence': Evidence, 'fuzzy': Fuzzy,
            'histogramic': Histogramic, 'differential': Differential, 'majority': Majority}
 
 
-def reference(rule: str, params: dict[str, Any] | None = None) -> Any:
+class Cell:
+    """
+    One cell of a rule, and whether it is known (SPEC §2).
+
+    Unknown until its first reading, and again once a forgetting step has
+    brought it back to the rule's initial state (SPEC §3).
+    """
+
+    def __init__(self, rule: str, params: dict[str, Any]) -> None:
+        self.state = CLASSES[rule](params)
+        self.known = False
+
+    def update(self, o: float) -> None:
+        self.state.update(o)
+        self.known = True
+
+    def forget(self) -> None:
+        # Differential and majority always forget; the others only with a decay.
+        if self.state.p.get('decay', 0.0) == 1.0:
+            return
+        self.state.forget()
+        if self.state.at_start():
+            self.known = False
+
+    def belief(self) -> float:
+        return self.state.belief()
+
+    def published(self) -> int:
+        """Give the cell's value in the published grid: -1 unknown, else round(50 (b + 1))."""
+        if not self.known:
+            return -1
+        return min(max(round(50.0 * (self.belief() + 1.0)), 0), 100)
+
+
+def reference(rule: str, params: dict[str, Any] | None = None) -> Cell:
     """Give one cell of ``rule`` in its initial state."""
-    return CLASSES[rule](dict(DEFAULTS[rule], **(params or {})))
+    return Cell(rule, dict(DEFAULTS[rule], **(params or {})))
 
 
 def steps(series: str) -> list[float | None]:

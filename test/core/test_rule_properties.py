@@ -193,3 +193,6 @@ def _same_as_the_reference(rule, values, series) -> None:
             cell.update(ONE, o)
             ref.update(o)
         assert cell.belief()[0] == pytest.approx(ref.belief(), abs=1e-9), (k, series[:k + 1])
+        # What the grid publishes: the same value, and unknown at the same steps. (A belief
+        # within 1e-9 of a rounding edge could round apart: none is in these series.)
+        assert cell.published[0] == ref.published(), (k, series[:k + 1])
