@@ -14,6 +14,7 @@ test fails. It prints every survivor and the share killed per rule::
 
     python test/mutate_rules.py                    # every rule
     python test/mutate_rules.py differential majority
+    python test/mutate_rules.py evidence --only published_value
 
 Not a test itself (pytest does not collect it): a figure for the README.
 """
@@ -139,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('rules', nargs='*', metavar='RULE',
                         help=f'rules to mutate (default: all of {", ".join(RULES)})')
+    parser.add_argument('--only', metavar='TEXT', default='',
+                        help='mutate only the statements whose first line holds TEXT')
     parser.add_argument('--timeout', type=float, default=600.0,
                         help='seconds a mutant may run its tests (default 600)')
     args = parser.parse_args(argv)
@@ -167,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
             source = path.read_text()
             killed = total = 0
             for stmt in _statements(ast.parse(source)):
+                if args.only not in source.splitlines()[stmt.lineno - 1]:
+                    continue
                 for what, mutated in _mutants(stmt):
                     path.write_text(_apply(source, stmt, mutated))
                     total += 1
