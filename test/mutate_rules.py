@@ -123,12 +123,15 @@ def _apply(source: str, stmt: ast.stmt, mutated: ast.stmt | None) -> str:
 
 
 def _run_tests(package: Path, rule: str, timeout: float) -> bool:
-    """Run the rule's tests on the copy; True if one failed (the mutant is killed)."""
+    """Run the rule's tests on the copy; True if one failed or they hang (the mutant is killed)."""
     env = dict(os.environ, PYTHONPATH=str(package), CI='true', DYNGRID_KERNELS='jit')
-    done = subprocess.run(
-        [sys.executable, '-m', 'pytest', '-p', 'no:xdist', '-p', 'no:cacheprovider', '-x', '-q',
-         '-k', rule, *TESTS], cwd=package, env=env, capture_output=True, text=True,
-        timeout=timeout)
+    try:
+        done = subprocess.run(
+            [sys.executable, '-m', 'pytest', '-p', 'no:xdist', '-p', 'no:cacheprovider', '-x',
+             '-q', '-k', rule, *TESTS], cwd=package, env=env, capture_output=True, text=True,
+            timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return True                     # the tests hang on it: caught, if not by an assertion
     if done.returncode not in (0, 1):
         raise SystemExit(f'mutate_rules: pytest could not run the tests of {rule}:\n'
                          + done.stdout[-2000:])
