@@ -114,14 +114,19 @@ def test_frame_diagnostic_levels_and_silent_sensors_over_dds(ros_env, listener, 
                         and st['mapper'].message.endswith('readings/s applied')
                         and sensor(st, 'sonar_0') == (WARN, 'no reading received yet')), (
                 log.read_text())
-            # A reading that cannot be used, sent beside the scene's: the mapper warns.
+            # Readings that cannot be used, sent beside the scene's (best effort, so a few
+            # times a second until one arrives): the mapper warns, naming why.
             bad = listener.node.create_publisher(Range, 'sonar_3', qos_profile_sensor_data)
-            nan = Range(range=math.nan, field_of_view=0.5, min_range=0.1, max_range=5.0)
-            nan.header.stamp = listener.node.get_clock().now().to_msg()
-            assert listener.spin_until(lambda: bad.get_subscription_count() > 0)
-            bad.publish(nan)
-            assert seen(lambda st: st['mapper'].level == WARN and 'nan 1' in st[
+
+            def send_nan() -> None:
+                nan = Range(range=math.nan, field_of_view=0.5, min_range=0.1, max_range=5.0)
+                nan.header.stamp = listener.node.get_clock().now().to_msg()
+                bad.publish(nan)
+
+            timer = listener.node.create_timer(0.2, send_nan)
+            assert seen(lambda st: st['mapper'].level == WARN and ' nan ' in st[
                 'mapper'].message), log.read_text()
+            listener.node.destroy_timer(timer)
         # The scene is over: sonar 3 falls silent.
         start = len(listener.diagnostics)
         assert seen(lambda st: st['sonar_3'].level == WARN
