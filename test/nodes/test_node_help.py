@@ -27,7 +27,8 @@ def test_help_lists_the_interface_and_every_parameter(capsys):
     listed = set(load_params_file(Path(__file__).resolve().parents[2] / 'config' /
                                   'pioneer16.yaml'))
     assert "lists all but the sonar cloud ones and the sonar model's" in out
-    assert listed == set(NODE_PARAMETERS) - set(SONAR_MODEL)
+    # sonar_frames: an empty list, which has no type in a ROS parameter file.
+    assert listed == set(NODE_PARAMETERS) - set(SONAR_MODEL) - {'sonar_frames'}
     assert not listed & set(CLOUD_NODE_PARAMETERS)
 
 
