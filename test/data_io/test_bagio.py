@@ -327,8 +327,10 @@ def test_a_disk_that_refuses_a_write_is_one_line_and_leaves_nothing(tmp_path):
                            '--duration', '10', '--out', str(out)],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode != 0
-    assert done.stderr.strip().splitlines() == [
-        f'dyngrid simulate: error: cannot write bag {out}: File too large'], done.stderr
+    # (Besides the kernels' own notice, when the compiled ones are older than the source.)
+    said = [line for line in done.stderr.strip().splitlines()
+            if not line.startswith('dyngrid_ros: the compiled kernels')]
+    assert said == [f'dyngrid simulate: error: cannot write bag {out}: File too large'], said
     assert _leftovers(tmp_path / 'bags') == []
 
 
