@@ -7,7 +7,7 @@ same for rooms a Pioneer drives through: world ``n`` is one of
 
 - ``hall``: one room, 9-13 m by 5-8 m;
 - ``rooms``: the same cut by one or two partitions, each with one or two
-  doorways 0.9-1.4 m wide, a doorway's door open from the start or opening
+  doorways 1.0-1.6 m wide, a doorway's door open from the start or opening
   at a time of the run (a door leaf is a solid the sonar hears);
 - ``corridor``: 12-14 m long and 1.8-2.6 m wide,
 
@@ -17,9 +17,11 @@ cluttered at random with boxes (0.3-1.0 m, any yaw), square pillars
 world along a free path (0.8-1.3 m/s, starting in the first 8 s). The robot
 starts near one end facing the other, the goal near the other end. A world
 is kept only when the robot's disc has a free path from start to goal past
-the static structure (:func:`~dyngrid_ros.sim.freepath.shortest_path`, doors
-left out: they open); otherwise the generator draws again from the same
-stream, so world ``n`` is always the same world. The scene's ``events``
+the static structure with :data:`PASSAGE_MARGIN` to spare on each side (the
+avoider's safety distance and half a cell: a gap the avoider's own rules
+forbid is no test of a map); doors are left out, as they open
+(:func:`~dyngrid_ros.sim.freepath.shortest_path`). Otherwise the generator
+draws again from the same stream, so world ``n`` is always the same world. The scene's ``events``
 hold its layout, the goal's straight-line distance and the shortest free
 path's length (less the goal tolerance). No ROS import.
 """
@@ -33,7 +35,7 @@ from dyngrid_ros.sim.freepath import free_cells, shortest_path
 from dyngrid_ros.sim.world import Box, closed_polyline, Door, Person, Rect, Wall, World
 import numpy as np
 
-__all__ = ['LAYOUTS', 'MAX_ATTEMPTS', 'random_scene']
+__all__ = ['LAYOUTS', 'MAX_ATTEMPTS', 'PASSAGE_MARGIN', 'random_scene']
 
 #: The kinds of world.
 LAYOUTS = ('hall', 'rooms', 'corridor')
@@ -41,6 +43,8 @@ LAYOUTS = ('hall', 'rooms', 'corridor')
 MAX_ATTEMPTS = 100
 #: The robot's footprint for the free path (the Pioneer's swing radius, m).
 ROBOT_RADIUS = 0.267
+#: What a kept world's free path spares on each side of the robot's disc (m).
+PASSAGE_MARGIN = 0.15
 PERSON_RADIUS = 0.2
 
 
@@ -58,7 +62,7 @@ def _partitions(rng: np.random.Generator, x0: float, x1: float, y0: float, y1: f
         xs.append(x)
         gaps = []
         for _ in range(int(rng.integers(1, 3))):
-            width = float(rng.uniform(0.9, 1.4))
+            width = float(rng.uniform(1.0, 1.6))
             low = float(rng.uniform(y0 + 0.3, y1 - 0.3 - width))
             if all(low + width + 0.4 < g0 or low > g1 + 0.4 for g0, g1 in gaps):
                 gaps.append((_snap(low), _snap(low + width)))
@@ -208,6 +212,9 @@ def random_scene(number: int, *, duration: float | None = None) -> DriveScene:
     rng = np.random.default_rng(np.random.SeedSequence([int(number), 23]))
     for attempt in range(MAX_ATTEMPTS):
         scene = _attempt(rng, number, DURATION if duration is None else float(duration))
+        if not math.isfinite(shortest_path(scene.world, scene.start, scene.goal, ROBOT_RADIUS,
+                                           margin=PASSAGE_MARGIN).length):
+            continue
         path = shortest_path(scene.world, scene.start, scene.goal, ROBOT_RADIUS)
         if math.isfinite(path.length):
             scene.events.update({

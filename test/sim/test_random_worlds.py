@@ -6,7 +6,7 @@ import math
 
 from dyngrid_ros.sim.drive_scenes import build_drive_scene
 from dyngrid_ros.sim.freepath import shortest_path
-from dyngrid_ros.sim.random_worlds import LAYOUTS, random_scene, ROBOT_RADIUS
+from dyngrid_ros.sim.random_worlds import LAYOUTS, PASSAGE_MARGIN, random_scene, ROBOT_RADIUS
 from dyngrid_ros.sim.stepper import Obstacles
 from dyngrid_ros.sim.world import Box, closed_polyline, Rect, Wall, World
 import numpy as np
@@ -41,6 +41,12 @@ def _check_free_path(number: int) -> str:
     c = Obstacles(static).clearance(path.points[:, 0], path.points[:, 1],
                                     np.zeros(len(path.points)), ROBOT_RADIUS)
     assert c.min() > 0.0, number
+    # ... and a path with room to spare for the avoider's safety distance.
+    wide = shortest_path(scene.world, scene.start, scene.goal, ROBOT_RADIUS,
+                         margin=PASSAGE_MARGIN)
+    c = Obstacles(static).clearance(wide.points[:, 0], wide.points[:, 1],
+                                    np.zeros(len(wide.points)), ROBOT_RADIUS)
+    assert c.min() > PASSAGE_MARGIN - 0.01, number
     return scene.events['layout']
 
 
