@@ -294,23 +294,33 @@ LEGEND = textwrap.dedent('''\
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the tables of a ``dyngrid drive --json`` output again (``make drive-table``)."""
+    """
+    Print the tables of ``dyngrid drive --json`` outputs again (``make drive-table``).
+
+    Outputs of the same seeds and pedestrians (one rule each, say) are merged
+    into one table per scene, the rules in the order given.
+    """
     parser = argparse.ArgumentParser(prog='python -m dyngrid_ros.tools.drive',
                                      description=main.__doc__)
     parser.add_argument('json', nargs='+', help='outputs of dyngrid drive --json')
     args = parser.parse_args(argv)
     from dyngrid_ros.core.config import MapperConfig
+    groups: dict[tuple[Any, ...], dict[str, dict[str, Any]]] = {}
     for path in args.json:
         try:
             with open(path, encoding='utf-8') as f:
                 data = json.load(f)
-            summaries, seeds = data['summaries'], data['seeds']
-            meta = {'pedestrians': data.get('pedestrians', 'blind'), 'world': data.get('world')}
-            text = report(summaries, seeds, MapperConfig().rule, **meta)
-        except (OSError, ValueError, KeyError, TypeError) as e:
+            summaries, seeds = data['summaries'], list(data['seeds'])
+            key = (tuple(seeds), data.get('pedestrians', 'blind'), data.get('world'))
+            merged = groups.setdefault(key, {})
+            for scene, rows in summaries.items():
+                merged.setdefault(scene, {}).update(rows)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
             print(f'error: cannot read {path}: {e}', file=sys.stderr)
             return 2
-        print(text, end='')
+    for (seeds, pedestrians, world), summaries in groups.items():
+        print(report(summaries, seeds, MapperConfig().rule, pedestrians=pedestrians,
+                     world=world), end='')
     return 0
 
 

@@ -242,3 +242,18 @@ def test_parallel_runs_are_the_serial_runs(capsys) -> None:
                         for r in runs])
     assert outputs[0] == outputs[1]
     assert [r['seed'] for r in outputs[1]] == [0, 1, 2]
+
+
+def test_outputs_of_one_rule_each_are_merged_into_one_table(tmp_path, capsys) -> None:
+    from dyngrid_ros.tools.drive import main as reprint
+    paths = []
+    for rule in ('differential', SONAR_TRUTH):
+        assert main(['drive', '--scene', 'open', '--rule', rule, '--duration', '2',
+                     '--jobs', '1', '--json']) == 0
+        paths.append(tmp_path / f'{rule}.json')
+        paths[-1].write_text(capsys.readouterr().out)
+    assert reprint([str(p) for p in paths]) == 0
+    out = capsys.readouterr().out
+    assert out.count('scene open:') == 1
+    assert 'differential ' in out and 'sonar_truth (ref)' in out
+    assert 'targets for differential (the default rule) against sonar_truth' in out
