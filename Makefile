@@ -6,8 +6,10 @@
 #   make bench   print the speed figures
 #   make kernels compile the kernels ahead of time again after a change of their source
 #                (dyngrid_ros/core/kernels.py; until then they run with numba JIT)
-#   make drive-table  the closed-loop table of the README: every rule, every scene, 20 seeds
-#                (out/drive_table.txt and .json; about 15 min on one core)
+#   make drive-table  the closed-loop table of the README: every rule, every fixed scene,
+#                20 seeds, in parallel on the cores (out/drive_table.txt and .json)
+#   make drive-random the same on 50 generated worlds, blind and reactive people
+#                (out/drive_random*.txt and .json)
 
 PYTHON ?= python3
 VENV := .venv
@@ -32,7 +34,8 @@ STOCK_TESTS := test/test_dependencies.py \
 		node_memory.py)
 STOCK_MARKS := (not slow or stock) and not hypothesis
 
-.PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table lint clean
+.PHONY: setup setup-stock kernels test test-stock test-fast demo bench drive-table drive-random \
+	lint clean
 
 setup: $(STAMP)
 
@@ -84,11 +87,19 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/dyngrid bench
 
-# One process, the runs one after the other (the README's "Closed loop" table).
+# The runs in parallel on every core (the README's "Closed loop" table).
 drive-table: $(STAMP)
 	mkdir -p out
 	$(BIN)/dyngrid drive --scene all --rule all --seeds 20 --json > out/drive_table.json
 	$(BIN)/python -m dyngrid_ros.tools.drive out/drive_table.json | tee out/drive_table.txt
+
+drive-random: $(STAMP)
+	mkdir -p out
+	$(BIN)/dyngrid drive --scene random --rule all --seeds 50 --json > out/drive_random.json
+	$(BIN)/dyngrid drive --scene random --rule all --seeds 50 --pedestrians reactive \
+		--json > out/drive_random_reactive.json
+	$(BIN)/python -m dyngrid_ros.tools.drive out/drive_random.json \
+		out/drive_random_reactive.json | tee out/drive_random.txt
 
 lint: $(STAMP)
 	$(BIN)/python -m pytest test/test_flake8.py test/test_pep257.py

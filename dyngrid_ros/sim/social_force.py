@@ -24,11 +24,12 @@ The paper's walkers are points; here distances are taken between the discs'
 edges (the robot's footprint and the walker's radius), as crowd simulators
 with bodies do, so that the repulsion at contact is the potential's
 strength, not a fraction of it; and the plain distance's potential is added
-to the ellipse's, as the ellipse is flat for a walker met head on. Parameters are the paper's (V0 2.1 m^2/s^2,
-sigma 0.3 m, U0 10 m^2/s^2, R 0.2 m, tau 0.5 s, 200 deg, c 0.5, step 2 s).
-The walkers are stepped at ``step`` seconds, semi-implicit Euler, and
-remember where they were, so that :meth:`Walker.positions` answers for any
-instant already stepped, like a blind person's keyframes. No ROS import.
+to the ellipse's, as the ellipse is flat for a walker met head on.
+Parameters are the paper's (V0 2.1 m^2/s^2, sigma 0.3 m, U0 10 m^2/s^2,
+R 0.2 m, tau 0.5 s, 200 deg, c 0.5, step 2 s). The walkers are stepped at
+``step`` seconds, semi-implicit Euler, and remember where they were, so that
+:meth:`Walker.positions` answers for any instant already stepped, like a
+blind person's keyframes. No ROS import.
 """
 
 from __future__ import annotations
@@ -318,8 +319,8 @@ class Crowd:
         p = self.params
         ax, ay = segments[:, 0], segments[:, 1]
         ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
-        s = np.clip(((pos[0] - ax) * ex + (pos[1] - ay) * ey) / np.maximum(ex * ex + ey * ey,
-                                                                        1e-18), 0.0, 1.0)
+        along = (pos[0] - ax) * ex + (pos[1] - ay) * ey
+        s = np.clip(along / np.maximum(ex * ex + ey * ey, 1e-18), 0.0, 1.0)
         dx, dy = pos[0] - (ax + s * ex), pos[1] - (ay + s * ey)
         d = np.maximum(np.hypot(dx, dy), 1e-6)
         gap = np.maximum(d - walker.radius, -0.1)

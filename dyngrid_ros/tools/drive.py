@@ -283,14 +283,14 @@ def report(summaries: dict[str, dict[str, dict[str, Any]]], seeds: Sequence[int]
 
 
 #: What the table's columns are.
-LEGEND = textwrap.dedent('''\
-    success: goal reached with no static contact and no contact at fault, (95 % Wilson
+LEGEND = textwrap.dedent("""\
+    success: goal reached with no static contact and no contact at fault (95 % Wilson
     interval); time, SPL, BARN, least TTC: mean +- half the 95 % interval (Student's t)
     over the runs (time over those that reached the goal; least TTC capped at 60 s);
     static, at fault, not at fault: contacts in runs (95 % Wilson interval of the share of
     runs with any); at fault: the robot closing on the person or door at > 0.05 m/s at
     touch; min dist: the least clearance of any run (negative: something walked into it).
-    ''')
+    """)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -388,8 +388,8 @@ def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str, *,
         lines.append(f'  success on the random worlds within 5 points of {ref}: '
                      f'{_pct(mine)} against {_pct(theirs)}: {verdict(gap <= 5)}')
     if all('nav2' in s for s in summaries.values()):
-        for what, key, better in (('success', 'success', 1), ('runs with a contact at fault',
-                                                            'runs_at_fault', -1)):
+        kinds = (('success', 'success', 1), ('runs with a contact at fault', 'runs_at_fault', -1))
+        for what, key, better in kinds:
             for scene, s in summaries.items():
                 d, low, high = _difference(s[rule][key], s['nav2'][key])
                 d, low, high = better * d, *sorted((better * low, better * high))
