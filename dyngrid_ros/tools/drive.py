@@ -343,6 +343,11 @@ def _difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float, flo
             d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
 
 
+def _points(share: float) -> str:
+    value = int(round(100 * share))
+    return f'{value:+d}' if value else '0'
+
+
 def _pct(rate: dict[str, Any]) -> str:
     return (f"{100 * _num(rate['rate']):.0f} % ({100 * _num(rate['low']):.0f}-"
             f"{100 * _num(rate['high']):.0f})")
@@ -395,8 +400,7 @@ def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str, *,
                 d, low, high = better * d, *sorted((better * low, better * high))
                 real = 'real' if low > 0 else ('worse, real' if high < 0 else 'not told apart')
                 lines.append(f'  {scene}: {rule} ahead of nav2 on {what}: '
-                             f'{100 * d:+.0f} points ({100 * low:+.0f} to {100 * high:+.0f}): '
-                             f'{real}')
+                             f'{_points(d)} points ({_points(low)} to {_points(high)}): {real}')
     return lines
 
 
