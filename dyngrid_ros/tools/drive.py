@@ -87,6 +87,11 @@ def register(subparsers: Any) -> None:
     scenes = '\n'.join(textwrap.fill(info.description, 79, initial_indent=f'  {name:12s}',
                                      subsequent_indent=' ' * 14)
                        for name, info in DRIVE_SCENES.items())
+    scenes += '\n' + textwrap.fill(
+        'seeded worlds in the manner of BARN: a hall, rooms with doorways and doors, or a '
+        'corridor; boxes, pillars, table legs; 0-3 people; a free path from start to goal '
+        '(--world N, or one per seed)', 79, initial_indent=f'  {RANDOM:12s}',
+        subsequent_indent=' ' * 14)
     parser = subparsers.add_parser(
         'drive', help='closed-loop runs: simulator + mapper + VFH+ avoider, scored by what '
                       'the robot hits',
