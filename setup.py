@@ -65,8 +65,9 @@ setup(
     extras_require={
         # The node's tests need pytest and hypothesis; the tools' tests the rest.
         'test': ['pytest', 'hypothesis', 'rosbags>=0.11', 'matplotlib', 'mcap',
-                 'mcap-ros2-support'],
-        'tools': ['rosbags>=0.11', 'matplotlib'],
+                 'mcap-ros2-support', 'optuna>=4'],
+        # optuna: dyngrid calibrate's search (the node does not import it).
+        'tools': ['rosbags>=0.11', 'matplotlib', 'optuna>=4'],
     },
     # The kernels compiled ahead of time (dyngrid_ros/core/kernels.py), when numba.pycc can.
     ext_modules=kernel_extensions(),

@@ -28,7 +28,10 @@ the map, known in the truth, within ``view_range`` of the robot):
   door) that a straight ray from the robot reaches through the truth. The
   inside of an obstacle that arrives where the map saw free space stays free in
   the map for as long as nothing forgets it, and no reading can say otherwise:
-  the plain rates count it, the face rates do not.
+  the plain rates count it, the face rates do not;
+- face coverage: shown occupied among every visible face, known in the map
+  or not (face recall takes the faces the map knows: a map that leaves them
+  unknown does not lose recall, it loses coverage).
 
 Scene TSO and TSH (seconds): an *event* is a change of a cell's true state
 (free to occupied: TSO; occupied to free: TSH), detected at the ground-truth
@@ -145,6 +148,9 @@ class SceneMetrics:
     false_free_rate: float | None = None
     face_recall: float | None = None
     face_false_free: float | None = None
+    #: Shown occupied among every visible face, known in the map or not (a map
+    #: that leaves the faces unknown scores 0 here, not None).
+    face_coverage: float | None = None
     occupied_fraction: float | None = None
     tso: LatencyStats = field(default_factory=LatencyStats)
     tsh: LatencyStats = field(default_factory=LatencyStats)
@@ -256,6 +262,7 @@ class SceneScorer:
         self._hits = 0
         self._false_free = 0
         self._faces = self._face_hits = self._face_false_free = 0
+        self._all_faces = self._all_face_hits = 0
         self._truth: TruthGrid | None = None
         self._truth_cls: np.ndarray | None = None
         self._truth_faces: np.ndarray | None = None
@@ -319,12 +326,16 @@ class SceneScorer:
         self._true_occ += int(np.count_nonzero(true_occ))
         self._hits += int(np.count_nonzero(shown_occ & true_occ))
         self._false_free += int(np.count_nonzero(shown_free & true_occ))
-        faces = np.flatnonzero(known & self._truth_faces[self._index])
+        # Every visible face, known in the map or not; the face rates take the known ones.
+        faces = np.flatnonzero((truth >= 0) & near & self._truth_faces[self._index])
         if faces.size:
             xy = np.stack([xs[faces % grid.width], ys[faces // grid.width]], axis=1)
             xy += (pose[0], pose[1])
             faces = faces[_unoccluded(self._truth, self._truth_cls, pose[0], pose[1], xy,
                                       clearance=max(grid.resolution, self._truth.resolution))]
+        self._all_faces += faces.size
+        self._all_face_hits += int(np.count_nonzero(shown_occ[faces]))
+        faces = faces[data[faces] >= 0]
         self._faces += faces.size
         self._face_hits += int(np.count_nonzero(shown_occ[faces]))
         self._face_false_free += int(np.count_nonzero(shown_free[faces]))
@@ -490,6 +501,7 @@ class SceneScorer:
             false_free_rate=_ratio(self._false_free, self._true_occ),
             face_recall=_ratio(self._face_hits, self._faces),
             face_false_free=_ratio(self._face_false_free, self._faces),
+            face_coverage=_ratio(self._all_face_hits, self._all_faces),
             occupied_fraction=_ratio(self._true_occ, self._evaluated),
             tso=LatencyStats.from_latencies(tso), tsh=LatencyStats.from_latencies(tsh),
             settings=asdict(self.config),

@@ -1,0 +1,167 @@
+"""The calibration objective: the forward-model likelihood, the search space, the spans."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+from types import SimpleNamespace
+
+from dyngrid_ros.core.config import MapperConfig
+from dyngrid_ros.core.params import ParamError
+from dyngrid_ros.core.rules import RULES
+from dyngrid_ros.core.sonar import SonarParams
+from dyngrid_ros.data_io.bagio import open_bag
+from dyngrid_ros.data_io.replay import load_messages
+from dyngrid_ros.evaluation.calibration import (apply_values, default_space, default_values,
+                                                evaluate_all, ForwardScorer, load_space,
+                                                parse_span, spearman, truth_score)
+from dyngrid_ros.tools.process import sonar_plan
+import numpy as np
+import pytest
+
+from scene_bags import scene_bag
+
+RES, SIDE = 0.05, 200          # a 10 m window, robot at its centre facing +x
+
+
+def _grid(fill: int) -> SimpleNamespace:
+    return SimpleNamespace(origin_x=-5.0, origin_y=-5.0, resolution=RES, width=SIDE,
+                           height=SIDE, data=np.full(SIDE * SIDE, fill, np.int8))
+
+
+def _wall(grid: SimpleNamespace, x: float, value: int = 100) -> SimpleNamespace:
+    data = grid.data.reshape(SIDE, SIDE).copy()
+    col = int((x + 5.0) / RES)
+    data[:, col] = value
+    return replace_grid(grid, data.ravel())
+
+
+def replace_grid(grid: SimpleNamespace, data: np.ndarray) -> SimpleNamespace:
+    return SimpleNamespace(**{**vars(grid), 'data': data})
+
+
+def _score(grid: SimpleNamespace, range_: float) -> float:
+    scorer = ForwardScorer()
+    scorer.add(SimpleNamespace(header_ns=0, grid=grid))
+    scorer.add_reading(1, 0, range_, 0.1, 5.0, (0.0, 0.0, 0.0))
+    return scorer.result().log_likelihood
+
+
+def test_the_likelihood_prefers_the_map_that_predicts_the_echo():
+    free = _grid(0)
+    right = _wall(free, 2.0)
+    wrong = _wall(free, 1.0)
+    assert _score(right, 2.0) > _score(wrong, 2.0)
+    assert _score(right, 2.0) > _score(free, 2.0)       # free where the echo came from
+
+
+def test_the_likelihood_does_not_reward_hiding():
+    # A map that says "unknown" everywhere loses to the one that knows, for an
+    # echo and for a reading without echo.
+    unknown = _grid(-1)
+    known = _wall(_grid(0), 2.0)
+    assert _score(known, 2.0) > _score(unknown, 2.0) + 1.0
+    assert _score(_grid(0), math.inf) > _score(unknown, math.inf) + 1.0
+    # Unknown in front of a known wall costs too.
+    hidden = _wall(_grid(-1), 2.0)
+    assert _score(known, 2.0) > _score(hidden, 2.0) + 1.0
+
+
+def test_repeats_and_readings_before_the_first_map_are_not_scored():
+    scorer = ForwardScorer()
+    scorer.add_reading(1, 0, 2.0, 0.1, 5.0, (0.0, 0.0, 0.0))      # no map yet
+    scorer.add(SimpleNamespace(header_ns=2, grid=_wall(_grid(0), 2.0)))
+    scorer.add_reading(3, 0, 2.0, 0.1, 5.0, (0.0, 0.0, 0.0))      # a repeat of 2.0
+    scorer.add_reading(4, 0, 2.01, 0.1, 5.0, (0.0, 0.0, 0.0))
+    assert scorer.result().readings == 1
+
+
+def test_spearman():
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert spearman([1, 2, 2, 3], [1, 2, 2, 3]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize('text, span', [('0:0.5', (0.0, 0.5)), ('0.25:1', (0.25, 1.0))])
+def test_spans(text, span):
+    assert parse_span(text) == span
+
+
+@pytest.mark.parametrize('text', ['0.5', '0.5:0.5', '0.6:0.2', '-0.1:0.5', '0:1.5', 'a:b'])
+def test_bad_spans_are_one_line_naming_the_option(text):
+    with pytest.raises(ParamError, match='--test'):
+        parse_span(text, '--test')
+
+
+@pytest.mark.parametrize('rule', list(RULES))
+def test_every_point_of_the_default_space_is_a_valid_configuration(rule):
+    space = default_space(rule)
+    assert space, rule
+    assert any(d.name.startswith(f'{rule}.') for d in space)
+    if rule != 'nav2':
+        assert {'sonar.arc_width', 'sonar.arc_behind', 'sonar.clear_fraction'} <= {
+            d.name for d in space}
+    base = MapperConfig.from_parameters({'rule': rule})
+    low = {d.name: d.choices[0] if d.choices else d.low for d in space}
+    high = {d.name: d.choices[-1] if d.choices else d.high for d in space}
+    for values in (low, high, default_values(base, space)):
+        values = dict(values)
+        if rule == 'majority':
+            values['majority.noise_th'] = 0
+        apply_values(base, values)
+
+
+def test_a_rules_decay_is_searched():
+    names = {d.name for d in default_space('probabilistic')}
+    assert 'probabilistic.decay' in names
+
+
+def test_a_space_file_narrows_and_drops(tmp_path):
+    path = tmp_path / 'space.yaml'
+    path.write_text('sonar.arc_width: [0.05, 0.2]\nsonar.beam: [cone]\nsonar.echo_hold: null\n'
+                    'majority.memory: [3, 5]\n')
+    space = {d.name: d for d in load_space(str(path), 'differential')}
+    assert (space['sonar.arc_width'].low, space['sonar.arc_width'].high) == (0.05, 0.2)
+    assert space['sonar.beam'].choices == ('cone',)
+    assert 'sonar.echo_hold' not in space
+    assert 'majority.memory' not in space          # another rule's: skipped
+
+
+@pytest.mark.parametrize('text, words', [
+    ('sonar.arc_width: [0.05, 20]\n', 'sonar.arc_width=20'),
+    ('sonar.nope: [0, 1]\n', "'sonar.nope' is not a parameter"),
+    ('sonar.beam: [cone, round]\n', 'not allowed'),
+    ('sonar.arc_width: [0.3, 0.1]\n', 'empty'),
+])
+def test_a_bad_space_file_is_one_line(tmp_path, text, words):
+    path = tmp_path / 'space.yaml'
+    path.write_text(text)
+    with pytest.raises(ParamError, match=words):
+        load_space(str(path), 'differential')
+
+
+@pytest.mark.slow
+def test_the_objective_ranks_maps_as_the_ground_truth_does(tmp_path_factory):
+    # A small version of the study (python -m dyngrid_ros.tools.calibration_study):
+    # parameter sets from good to bad by the ground truth of a simulated corridor;
+    # the likelihood must rank them the same way, and the hiding ones low.
+    bag = scene_bag(tmp_path_factory, 'corridor')
+    base = MapperConfig()
+    with open_bag(bag) as source:
+        info = source.info()
+        plan = replace(sonar_plan(base, info), truth='/ground_truth')
+    messages = load_messages(bag, plan)
+    start, end = info['start_ns'], info['end_ns']
+    span = (start + (end - start) // 10, end + 1)
+    paper = {f'sonar.{k}': v for k, v in SonarParams.paper().as_dict().items()}
+    sets = [{}, {'differential.speed': 0.02, 'differential.seq_length': 40},
+            {'sonar.beam': 'axis'}, paper, {'sonar.arc_width': 0.4, 'sonar.arc_behind': 0.0},
+            {'sonar.clear_fraction': 0.2, 'sonar.clear_edge': 0.2},
+            {'differential.speed': 1.0, 'differential.seq_length': 1}]
+    likelihood, truth = [], []
+    for values in sets:
+        objectives, figures = evaluate_all(messages, apply_values(base, values), plan, span)
+        likelihood.append(objectives['likelihood'])
+        truth.append(truth_score(figures.truth))
+    assert spearman(likelihood, truth) >= 0.6, (likelihood, truth)
+    assert likelihood[0] > likelihood[1]            # the slow rule hides: it loses
