@@ -21,7 +21,9 @@ each fresh echo is a prediction of that echo. Two ways of scoring it:
   better). It is a proper score: a map cannot gain by saying "unknown" where
   it could know, since 0.5 everywhere makes every range improbable.
 
-The objective (:func:`objective`) was chosen by measuring both against the
+The objective (:func:`objective`, :data:`OBJECTIVE`: the echo test's
+supported - 3 contradicted - phantom plus 0.1 x the log-likelihood) was
+chosen by measuring them against the
 ground truth of simulated scenes (``tools/calibration_study.py``,
 ``docs/calibration.md``). The search space of a rule (:func:`default_space`)
 is the sonar model's parameters and the rule's own, within their declared
@@ -75,7 +77,6 @@ RAYS = ForwardConfig(ray_angle=math.radians(15.0), rays=7, mixture=True)
 
 
 @dataclass
-
 class ForwardMetrics:
     """The forward-model likelihood of one run: mean log-likelihood per reading (nats)."""
 
@@ -156,7 +157,8 @@ class ForwardScorer:
         rows = np.floor((y + d[:, None] * np.sin(angles) - grid.origin_y) / res).astype(np.intp)
         inside = (cols >= 0) & (cols < grid.width) & (rows >= 0) & (rows < grid.height)
         kernel = None if range_ is None else (
-            np.exp(-0.5 * ((range_ - d) / cfg.sigma) ** 2) / (cfg.sigma * math.sqrt(2.0 * math.pi)))
+            np.exp(-0.5 * ((range_ - d) / cfg.sigma) ** 2)
+            / (cfg.sigma * math.sqrt(2.0 * math.pi)))
         if cfg.mixture:
             p_ray = np.where(inside, p[np.where(inside, rows * grid.width + cols, 0)], 0.0)
             weight = np.exp(-0.5 * ((angles - yaw) / cfg.beam_sigma) ** 2)
@@ -224,9 +226,29 @@ OBJECTIVES = {
     'echo_strict': lambda e, f: _echo_score(e, 3.0),
     'likelihood': lambda e, f: f.log_likelihood,
     'echo_likelihood': lambda e, f: f.echo_log_likelihood,
+    'combined': lambda e, f: _combined(e, f),
 }
 #: The objective ``dyngrid calibrate`` maximises (chosen by the study, see docs).
-OBJECTIVE = 'likelihood'
+OBJECTIVE = 'combined'
+#: The weight of the likelihood in the combined objective.
+LIKELIHOOD_WEIGHT = 0.1
+
+
+def _combined(echo: EchoMetrics, forward: ForwardMetrics) -> float | None:
+    """
+    Give the echo test's supported - 3 contradicted - phantom, plus 0.1 x the log-likelihood.
+
+    The echo test's terms rank maps as the ground truth does where the robot
+    moves, and weigh the contradicted echo (the map showing free where the
+    sonar heard something) three times; the likelihood alone is fooled by a
+    map that clears everything but one spot per echo. The likelihood's term
+    makes unknown cells on the path cost (a map does not win by hiding) and
+    orders maps the echo test calls equal.
+    """
+    score = _echo_score(echo, 3.0)
+    if score is None or forward.log_likelihood is None:
+        return None
+    return score + LIKELIHOOD_WEIGHT * forward.log_likelihood
 
 
 def _echo_score(echo: EchoMetrics, weight: float) -> float | None:
@@ -341,7 +363,8 @@ class Dimension:
         if self.choices:
             return f'{self.name} in {{{", ".join(str(c) for c in self.choices)}}}'
         what = 'int' if self.kind is int else 'float'
-        return f'{self.name} in [{self.low:g}, {self.high:g}] ({what}{", log" if self.log else ""})'
+        scale = ', log' if self.log else ''
+        return f'{self.name} in [{self.low:g}, {self.high:g}] ({what}{scale})'
 
     def as_dict(self) -> dict[str, Any]:
         if self.choices:
@@ -519,17 +542,18 @@ def spearman(a: Sequence[float], b: Sequence[float]) -> float:
 
 def truth_score(truth: Mapping[str, Any]) -> float:
     """
-    One number for a map's ground-truth quality (higher is better), for ranking.
+    Give one number for a map's ground-truth quality (higher is better), for ranking.
 
-    Visible-face coverage (recall counting the faces the map leaves
-    unknown as missed, so that hiding does not pay), minus twice the visible-face false-free rate (the
-    error an avoidance node drives into), plus the occupied precision (so that
-    a map cannot win by showing everything occupied).
+    ``face_coverage * occupied_precision * (1 - face_false_free) ** 2``: the
+    visible faces shown occupied (those the map leaves unknown count as
+    missed, so hiding does not pay), times the cells shown occupied that are
+    (so showing everything occupied does not pay), times, twice, the known
+    visible faces not shown free (the error an avoidance node drives into).
     """
-    recall = truth.get('face_coverage') or 0.0
-    false_free = truth.get('face_false_free') or 0.0
+    coverage = truth.get('face_coverage') or 0.0
     precision = truth.get('occupied_precision') or 0.0
-    return recall - 2.0 * false_free + precision
+    false_free = truth.get('face_false_free') or 0.0
+    return coverage * precision * (1.0 - false_free) ** 2
 
 
 def evaluate(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, plan: Any,

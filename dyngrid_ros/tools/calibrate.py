@@ -37,7 +37,7 @@ from dyngrid_ros.core.rules import CELL_RULES, RULES
 from dyngrid_ros.data_io.bagio import BagError
 from dyngrid_ros.evaluation.calibration import (apply_values, default_space, default_values,
                                                 Dimension, evaluate, Figures, load_space,
-                                                parse_span)
+                                                OBJECTIVE, parse_span)
 from dyngrid_ros.tools.process import add_config_arguments, build_config, cloud_options
 
 __all__ = ['DEFAULT_TRIALS', 'Log', 'calibrate_rule', 'load_logs', 'register', 'run']
@@ -90,7 +90,7 @@ def load_logs(bags: Sequence[str], config: MapperConfig, args: argparse.Namespac
 
 
 def merge(figures: Sequence[Figures]) -> dict[str, Any]:
-    """The figures of several bags as one set, each bag weighted by its echoes scored."""
+    """Merge the figures of several bags into one set, each bag weighted by its echoes."""
     n = sum(f.echoes for f in figures)
     out: dict[str, Any] = {'echoes': n}
     for key in ('supported', 'contradicted', 'phantom', 'uncertain', 'log_likelihood',
@@ -122,7 +122,7 @@ def score(config: MapperConfig, logs: Sequence[Log], *, spans: Sequence[str] = (
 
 
 def fit_objective(config: MapperConfig, logs: Sequence[Log]) -> tuple[float, dict[str, Any]]:
-    """The objective on the fit spans (the mean over the bags) and the merged figures."""
+    """Give the objective on the fit spans (the mean over the bags) and the merged figures."""
     figures = score(config, logs, spans=('fit',), truth=False)['fit']
     return figures['objective'], figures
 
@@ -261,14 +261,14 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
 
 def study_name(rule: str, logs: Sequence[Log], space: Sequence[Dimension],
                base: MapperConfig, fit: tuple[float, float]) -> str:
-    """A name that is the same for the same bags, span, space and base parameters."""
+    """Name the study the same for the same bags, span, space and base parameters."""
     text = json.dumps([rule, [os.path.abspath(log.path) for log in logs], fit,
                        [d.describe() for d in space], base.to_parameters()], default=str)
     return f'calibrate-{rule}-{hashlib.sha1(text.encode()).hexdigest()[:10]}'
 
 
 def default_storage(args: argparse.Namespace) -> str:
-    """An SQLite file beside the first output (``--yaml``, else ``--plot``, else here)."""
+    """Give an SQLite file beside the first output (``--yaml``, else ``--plot``, else here)."""
     output = args.yaml or args.plot
     path = (Path(output).with_suffix('.optuna.db') if output
             else Path('dyngrid-calibrate.optuna.db'))
@@ -314,7 +314,7 @@ def calibrate_rule(rule: str, logs: Sequence[Log], base: MapperConfig, args: arg
     result['defaults'] = score(defaults, logs)
     result[BASELINE] = score(baseline, logs)
     result['study'] = {'name': name, 'storage': url, 'trials': len(study.trials),
-                       'best_trial': best.number, 'objective': 'likelihood'}
+                       'best_trial': best.number, 'objective': OBJECTIVE}
     result['history'] = [t.value for t in study.trials if t.value is not None]
     result['config'] = config
     return result, study
@@ -323,8 +323,9 @@ def calibrate_rule(rule: str, logs: Sequence[Log], base: MapperConfig, args: arg
 def _line(label: str, f: dict[str, Any]) -> str:
     def pct(v: float | None) -> str:
         return '    -' if v is None else f'{v:5.1f}'
+    loglik = math.nan if f['log_likelihood'] is None else f['log_likelihood']
     text = (f'  {label:22s} {pct(f["contradicted"])} {pct(f["phantom"])} {pct(f["supported"])}'
-            f' {f["echoes"]:7d} {f["log_likelihood"] if f["log_likelihood"] is not None else math.nan:8.3f}')
+            f' {f["echoes"]:7d} {loglik:8.3f}')
     t = f.get('truth')
     if t:
         text += (f'   face recall {_fmt(t["face_recall"])}, false-free '
@@ -374,7 +375,7 @@ def plot(path: Path, results: Sequence[dict[str, Any]]) -> None:
         best = [max(history[:i + 1]) for i in range(len(history))]
         left.plot(range(len(history)), best, '-', color='C0', label='best so far')
         left.set_xlabel('trial')
-        left.set_ylabel('fit objective (log-likelihood / reading)')
+        left.set_ylabel(f'fit objective ({OBJECTIVE})')
         left.set_title(f'{r["rule"]}: search')
         left.legend(loc='lower right')
         labels, bars = [], {'supported': [], 'contradicted': [], 'phantom': []}
@@ -518,7 +519,7 @@ def register(subparsers: Any) -> None:
                         help='write the calibrated parameters as a ros__parameters file for '
                              'the node and --params-file (with --rule all: FILE-RULE.yaml)')
     parser.add_argument('--json', action='store_true',
-                        help='print the result as JSON (the search\'s messages go to stderr)')
+                        help="print the result as JSON (the search's messages go to stderr)")
     parser.add_argument('--plot', metavar='FILE.png',
                         help='draw the search and the echo test of the best, the defaults and '
                              'nav2 on both spans')

@@ -1,5 +1,5 @@
 """
-The study that chose ``dyngrid calibrate``'s objective: do the objectives rank maps as the truth does?
+The study that chose ``dyngrid calibrate``'s objective: does it rank maps as the truth does.
 
 Run as ``python -m dyngrid_ros.tools.calibration_study [--sets N] [--out FILE.json]``.
 It simulates the scenes (``dyngrid simulate``, fixed seeds), draws ``--sets``
@@ -67,6 +67,7 @@ def parameter_sets(count: int, seed: int = SEED) -> list[tuple[str, dict[str, An
 
 
 def run_study(count: int, directory: Path) -> dict[str, Any]:
+    """Simulate the scenes, replay each with every set, give the rows and correlations."""
     from dyngrid_ros.core.config import MapperConfig
     from dyngrid_ros.data_io.bagio import open_bag
     from dyngrid_ros.data_io.replay import load_messages
@@ -122,6 +123,7 @@ def _latency(value: float | None) -> float:
 
 
 def print_study(study: dict[str, Any]) -> None:
+    """Print each scene's table of correlations."""
     n = len(study['sets'])
     for label, scene in study['scenes'].items():
         print(f'{label} ({scene["bag"]}; {n} parameter sets, {scene["seconds"]:.0f} s):')

@@ -12,9 +12,9 @@ from dyngrid_ros.core.rules import RULES
 from dyngrid_ros.core.sonar import SonarParams
 from dyngrid_ros.data_io.bagio import open_bag
 from dyngrid_ros.data_io.replay import load_messages
-from dyngrid_ros.evaluation.calibration import (apply_values, default_space, default_values,
+from dyngrid_ros.evaluation.calibration import (apply_values, CONE, default_space, default_values,
                                                 evaluate_all, ForwardScorer, load_space,
-                                                parse_span, spearman, truth_score)
+                                                parse_span, RAYS, spearman, truth_score)
 from dyngrid_ros.tools.process import sonar_plan
 import numpy as np
 import pytest
@@ -40,8 +40,8 @@ def replace_grid(grid: SimpleNamespace, data: np.ndarray) -> SimpleNamespace:
     return SimpleNamespace(**{**vars(grid), 'data': data})
 
 
-def _score(grid: SimpleNamespace, range_: float) -> float:
-    scorer = ForwardScorer()
+def _score(grid: SimpleNamespace, range_: float, config=None) -> float:
+    scorer = ForwardScorer(config)
     scorer.add(SimpleNamespace(header_ns=0, grid=grid))
     scorer.add_reading(1, 0, range_, 0.1, 5.0, (0.0, 0.0, 0.0))
     return scorer.result().log_likelihood
@@ -55,16 +55,29 @@ def test_the_likelihood_prefers_the_map_that_predicts_the_echo():
     assert _score(right, 2.0) > _score(free, 2.0)       # free where the echo came from
 
 
-def test_the_likelihood_does_not_reward_hiding():
+@pytest.mark.parametrize('config', [None, CONE, RAYS])
+def test_the_likelihood_does_not_reward_hiding(config):
     # A map that says "unknown" everywhere loses to the one that knows, for an
     # echo and for a reading without echo.
     unknown = _grid(-1)
     known = _wall(_grid(0), 2.0)
-    assert _score(known, 2.0) > _score(unknown, 2.0) + 1.0
-    assert _score(_grid(0), math.inf) > _score(unknown, math.inf) + 1.0
+    assert _score(known, 2.0, config) > _score(unknown, 2.0, config) + 1.0
+    assert _score(_grid(0), math.inf, config) > _score(unknown, math.inf, config) + 1.0
     # Unknown in front of a known wall costs too.
     hidden = _wall(_grid(-1), 2.0)
-    assert _score(known, 2.0) > _score(hidden, 2.0) + 1.0
+    assert _score(known, 2.0, config) > _score(hidden, 2.0, config) + 1.0
+    assert _score(known, 2.0, config) > _score(_wall(_grid(0), 1.0), 2.0, config)
+
+
+def test_the_ray_mixture_does_not_ask_the_cone_to_be_empty():
+    # An oblique surface occupied off the axis, nearer than the range: the sonar
+    # missed it (specular), which the nearest-in-the-cone model calls improbable.
+    grid = _wall(_grid(0), 2.0)
+    data = grid.data.reshape(SIDE, SIDE).copy()
+    data[int(5.25 / RES):int(5.45 / RES), int(6.1 / RES):int(6.3 / RES)] = 100  # 15 deg off
+    oblique = replace_grid(grid, data.ravel())
+    assert _score(oblique, 2.0, CONE) < _score(grid, 2.0, CONE) - 1.0
+    assert _score(oblique, 2.0, RAYS) > _score(grid, 2.0, RAYS) - 0.3
 
 
 def test_repeats_and_readings_before_the_first_map_are_not_scored():
@@ -143,8 +156,8 @@ def test_a_bad_space_file_is_one_line(tmp_path, text, words):
 @pytest.mark.slow
 def test_the_objective_ranks_maps_as_the_ground_truth_does(tmp_path_factory):
     # A small version of the study (python -m dyngrid_ros.tools.calibration_study):
-    # parameter sets from good to bad by the ground truth of a simulated corridor;
-    # the likelihood must rank them the same way, and the hiding ones low.
+    # the objective must rank parameter sets of a simulated corridor about as its
+    # ground truth does, and the hiding ones low.
     bag = scene_bag(tmp_path_factory, 'corridor')
     base = MapperConfig()
     with open_bag(bag) as source:
@@ -158,10 +171,11 @@ def test_the_objective_ranks_maps_as_the_ground_truth_does(tmp_path_factory):
             {'sonar.beam': 'axis'}, paper, {'sonar.arc_width': 0.4, 'sonar.arc_behind': 0.0},
             {'sonar.clear_fraction': 0.2, 'sonar.clear_edge': 0.2},
             {'differential.speed': 1.0, 'differential.seq_length': 1}]
-    likelihood, truth = [], []
+    combined, truth = [], []
     for values in sets:
         objectives, figures = evaluate_all(messages, apply_values(base, values), plan, span)
-        likelihood.append(objectives['likelihood'])
+        combined.append(objectives['combined'])
         truth.append(truth_score(figures.truth))
-    assert spearman(likelihood, truth) >= 0.6, (likelihood, truth)
-    assert likelihood[0] > likelihood[1]            # the slow rule hides: it loses
+    assert spearman(combined, truth) >= 0.5, (combined, truth)
+    # The defaults beat the two that hide and the paper's model (which clears the faces).
+    assert combined[0] > max(combined[1], combined[2], combined[3]), combined

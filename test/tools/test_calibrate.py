@@ -16,9 +16,8 @@ from dyngrid_ros.evaluation.calibration import Dimension
 from dyngrid_ros.tools import calibrate
 from dyngrid_ros.tools.cli import main
 from dyngrid_ros.tools.process import build_config
-import pytest
-
 from processes import command, stop
+import pytest
 from scene_bags import scene_bag
 
 #: The synthetic problem: its optimum.
@@ -28,7 +27,7 @@ SPACE = [Dimension('sonar.arc_width', float, low=0.0, high=0.4),
 
 
 def synthetic(config, logs):
-    """A known optimum: minus the squared distance of the two parameters to OPTIMUM."""
+    """Score minus the squared distance of the two parameters to OPTIMUM (a known optimum)."""
     x = config.sonar.arc_width - OPTIMUM['sonar.arc_width']
     y = config.rule_params.speed - OPTIMUM['differential.speed']
     return -(x * x + y * y), {}
@@ -49,7 +48,7 @@ def test_the_search_finds_the_optimum_of_a_synthetic_problem(monkeypatch, tmp_pa
     assert study.trials[0].params == {'sonar.arc_width': 0.15, 'differential.speed': 0.4}
 
 
-_SHARED = textwrap.dedent('''
+_SHARED = textwrap.dedent("""
     import sys, time
     from dyngrid_ros.core.config import MapperConfig
     from dyngrid_ros.evaluation.calibration import Dimension
@@ -65,7 +64,7 @@ _SHARED = textwrap.dedent('''
     while calibrate._finished(study) < total and time.monotonic() < deadline:
         time.sleep(0.2)
     print(calibrate._finished(study))
-''')
+""")
 
 
 def test_two_processes_on_one_sqlite_study_see_each_others_trials(tmp_path):
