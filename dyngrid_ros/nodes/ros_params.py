@@ -16,10 +16,10 @@ import re
 import sys
 import time
 import typing
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Collection, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
-from dyngrid_ros.core.params import close_name, ParamError, ParamSpec, RCLPY_PARAMETERS
+from dyngrid_ros.core.params import guess_words, ParamError, ParamSpec, RCLPY_PARAMETERS
 from dyngrid_ros.nodes.domain import check_domain_id, DomainIdError
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -30,7 +30,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 import yaml
 
-__all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'declare_parameters', 'describe',
+__all__ = ['RCLPY_PARAMETERS', 'StartupError', 'TYPE_WORDS', 'as_declared', 'declare_parameters',
+           'describe', 'integers_as_doubles',
            'empty_lists', 'init_problem', 'missing_params_file', 'params_files_not_applied',
            'parameter_lines', 'plain', 'refusal', 'ros_type', 'ros_value', 'run_node',
            'stamp_seconds', 'WarningThrottle', 'with_guesses']
@@ -66,11 +67,11 @@ def ros_type(kind: Any, default: Any) -> int:
 TYPE_WORDS = {
     ParameterType.PARAMETER_BOOL: 'true or false',
     ParameterType.PARAMETER_INTEGER: 'an integer',
-    ParameterType.PARAMETER_DOUBLE: 'a double (written with a decimal point, e.g. 1.0)',
+    ParameterType.PARAMETER_DOUBLE: 'a number',
     ParameterType.PARAMETER_STRING: 'a string',
     ParameterType.PARAMETER_BOOL_ARRAY: 'a list of booleans',
     ParameterType.PARAMETER_INTEGER_ARRAY: 'a list of integers',
-    ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of doubles (e.g. [0.1, -0.2])',
+    ParameterType.PARAMETER_DOUBLE_ARRAY: 'a list of numbers (e.g. [0.1, -0.2])',
     ParameterType.PARAMETER_STRING_ARRAY: 'a list of strings',
 }
 
@@ -140,8 +141,28 @@ def refusal(name: str, value: Any, kind: Any, spec: ParamSpec | None,
     return f'{name}={value!r} is not allowed: {error}'
 
 
-def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]]
-                       ) -> list[str]:
+def integers_as_doubles(node: Any) -> Callable[[list[Parameter]], list[Parameter]]:
+    """
+    Give a pre-set callback that takes an integer where ``node`` declares a double.
+
+    For changes at run time (``ros2 param set /dyngrid_mapper resolution 1``),
+    as :func:`declare_parameters` takes them at start-up: rclpy would refuse
+    the integer as the wrong type before the node's checks see it.
+    """
+    def widen(parameters: list[Parameter]) -> list[Parameter]:
+        out = []
+        for p in parameters:
+            if node.has_parameter(p.name):
+                value = as_declared(plain(p.value), node.describe_parameter(p.name).type)
+                if value is not None:
+                    p = Parameter(p.name, value=value)
+            out.append(p)
+        return out
+    return widen
+
+
+def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSpec]], *,
+                       read_only: Collection[str] = ()) -> list[str]:
     """
     Declare a node's parameters ``name -> (kind, default, spec)`` with their descriptors.
 
@@ -151,7 +172,8 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given value and checks its type and range), the rest is undeclared. An
     array whose default is empty is declared by its type alone, unset until
     given (rclpy would take ``[]`` for a byte array): reading it unset raises
-    rclpy's ``ParameterUninitializedException``.
+    rclpy's ``ParameterUninitializedException``. The names in ``read_only`` take
+    their value at start-up only.
 
     :returns: The names given that are none of ``declared`` nor rclpy's own
         (``qos_overrides.*`` left out), to warn about.
@@ -160,13 +182,19 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
     given = node.get_parameters_by_prefix('')
     for name, (kind, default, spec) in declared.items():
         descriptor = describe(name, kind, default, spec)
+        descriptor.read_only = name in read_only
         if name in given:
             node.undeclare_parameter(name)
         initial = ros_value(descriptor.type, default)
         if isinstance(initial, list) and not initial:
             initial = Parameter.Type(descriptor.type)
+        widened = as_declared(plain(given[name].value), descriptor.type) if name in given \
+            else None
+        if widened is not None:
+            initial = widened
         try:
-            node.declare_parameter(name, initial, descriptor)
+            node.declare_parameter(name, initial, descriptor,
+                                   ignore_override=widened is not None)
         except (InvalidParameterTypeException, InvalidParameterValueException) as error:
             value = given[name].value if name in given else default
             raise StartupError(
@@ -178,12 +206,26 @@ def declare_parameters(node: Any, declared: Mapping[str, tuple[Any, Any, ParamSp
 
 
 def with_guesses(unknown: Sequence[str], known: Sequence[str]) -> list[str]:
-    """Give each unknown name with the known one it is close to, if any (a typo)."""
-    out = []
-    for name in unknown:
-        close = close_name(name, known)
-        out.append(f'{name} (did you mean {close}?)' if close else name)
-    return out
+    """Give each unknown name with the known ones it is close to, if any (a typo)."""
+    return [guess_words(name, known) for name in unknown]
+
+
+def as_declared(value: Any, kind: int) -> Any:
+    """
+    Give a value given at start-up as the declared type takes it, or None if it is not one.
+
+    An integer is a double where a double is declared (``-p resolution:=1``,
+    ``sensor_x:=[1, 0]``, as ROS users write them and as the tools take them);
+    rclpy would refuse it as the wrong type.
+    """
+    if kind == ParameterType.PARAMETER_DOUBLE and isinstance(value, int) \
+            and not isinstance(value, bool):
+        return float(value)
+    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY and not isinstance(value, (str, bytes)) \
+            and hasattr(value, '__len__') and len(value) \
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        return [float(v) for v in value]
+    return None
 
 
 def parameter_lines(declared: Mapping[str, tuple[Any, Any, ParamSpec]]) -> list[str]:
