@@ -216,11 +216,14 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
                file=sys.stderr, dynamic_ncols=True)
     interrupted = False
     if jobs == 1:
+        finished = [0]          # this run's (the bar counts nothing when it is off)
+
         def tick(study: Any, trial: Any) -> None:
+            finished[0] += 1
             bar.update(1)
             if study.best_trials:
                 bar.set_postfix(best=f'{study.best_value:.3f}')
-            if bar.n >= trials:
+            if finished[0] >= trials:
                 study.stop()
         try:
             study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
@@ -239,10 +242,13 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     for w in workers:
         w.start()
     try:
+        shown = 0
         while any(w.is_alive() for w in workers):
             time.sleep(0.25)
-            bar.update(min(count.value, trials) - bar.n)
-            if bar.n and study.best_trials:
+            now = min(count.value, trials)
+            bar.update(now - shown)
+            shown = now
+            if now and study.best_trials:
                 bar.set_postfix(best=f'{study.best_value:.3f}')
     except KeyboardInterrupt:
         interrupted = True
@@ -251,7 +257,6 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
                 os.kill(w.pid, signal.SIGINT)
         for w in workers:
             w.join()
-    bar.update(min(count.value, trials) - bar.n)
     bar.close()
     return study, interrupted
 

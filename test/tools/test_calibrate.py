@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -40,7 +41,7 @@ def test_the_search_finds_the_optimum_of_a_synthetic_problem(monkeypatch, tmp_pa
     study, interrupted = calibrate.search(MapperConfig(), SPACE, url=url, name='synthetic',
                                           trials=60, timeout=None, jobs=jobs, quiet=True)
     assert not interrupted
-    assert len(study.trials) >= 60
+    assert 60 <= len(study.trials) <= 61
     best = study.best_params
     assert best['sonar.arc_width'] == pytest.approx(0.22, abs=0.05)
     assert best['differential.speed'] == pytest.approx(0.3, abs=0.1)
@@ -136,7 +137,7 @@ def test_the_yaml_is_taken_by_the_node(tmp_path_factory, tmp_path, ros_env, cont
                                 stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while 'publishing local_map' not in log.read_text():
+        while not re.search(r'publishing \S*local_map at', log.read_text()):
             assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
         names = ['rule', 'sonar.arc_width', 'sonar.arc_behind', 'sonar.beam',
