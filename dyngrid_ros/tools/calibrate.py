@@ -158,8 +158,14 @@ def _objective(base: MapperConfig, space: Sequence[Dimension]) -> Any:
 
 def _storage(url: str) -> Any:
     import optuna
+    import sqlalchemy.exc
     kwargs = {'connect_args': {'timeout': 120}} if url.startswith('sqlite') else {}
-    return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+    try:
+        return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+    except sqlalchemy.exc.OperationalError:
+        # Another process created the tables of a new storage at the same time.
+        time.sleep(1.0)
+        return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
 
 
 def _finished(study: Any) -> int:
@@ -170,26 +176,24 @@ def _finished(study: Any) -> int:
 
 
 def _worker(url: str, name: str, base: MapperConfig, space: Sequence[Dimension],
-            count: Any, trials: int, timeout: float | None) -> None:
-    """Run trials on the shared study until this run's processes have finished ``trials``."""
+            count: Any, stop: Any, trials: int, timeout: float | None) -> None:
+    """Run trials on the shared study until this run's have finished ``trials`` or ``stop``."""
     import optuna
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    # Ctrl-C is the parent's: it sets ``stop``, and each worker ends after its trial.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     study = optuna.load_study(study_name=name, storage=_storage(url), sampler=_sampler(None))
 
     def tick(study: Any, trial: Any) -> None:
         with count.get_lock():
             count.value += 1
             done = count.value
-        if done >= trials:
+        if done >= trials or stop.value:
             study.stop()
-    if count.value >= trials:
+    if count.value >= trials or stop.value:
         return
-    try:
-        study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
-                       catch=(BagError,))
-    except KeyboardInterrupt:
-        pass
+    study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
+                   catch=(BagError,))
 
 
 def _sampler(seed: int | None) -> Any:
@@ -207,7 +211,7 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     """
     import optuna
     from tqdm import tqdm
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = optuna.create_study(study_name=name, storage=_storage(url), direction='maximize',
                                 sampler=_sampler(None), load_if_exists=True)
     if not study.trials:
@@ -235,9 +239,9 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     # Each worker process runs trials on the study (its own connection to the
     # storage), until this run's have finished ``trials`` between them.
     context = multiprocessing.get_context('fork')
-    count = context.Value('i', 0)
-    workers = [context.Process(target=_worker, args=(url, name, base, space, count, trials,
-                                                     timeout), daemon=True)
+    count, stop = context.Value('i', 0), context.Value('i', 0)
+    workers = [context.Process(target=_worker, args=(url, name, base, space, count, stop,
+                                                     trials, timeout), daemon=True)
                for _ in range(jobs)]
     for w in workers:
         w.start()
@@ -252,9 +256,9 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
                 bar.set_postfix(best=f'{study.best_value:.3f}')
     except KeyboardInterrupt:
         interrupted = True
-        for w in workers:
-            if w.is_alive():
-                os.kill(w.pid, signal.SIGINT)
+        stop.value = 1
+        if not quiet:
+            print('\nstopping: the running trials finish first', file=sys.stderr)
         for w in workers:
             w.join()
     bar.close()
@@ -296,6 +300,10 @@ def calibrate_rule(rule: str, logs: Sequence[Log], base: MapperConfig, args: arg
     study, interrupted = search(base, space, url=url, name=name, trials=args.trials,
                                 timeout=args.timeout, jobs=args.jobs,
                                 quiet=not sys.stderr.isatty())
+    if interrupted:
+        import optuna
+        # A fresh connection: the interrupted one may be in the middle of a query.
+        study = optuna.load_study(study_name=name, storage=_storage(url))
     try:
         best = study.best_trial
     except ValueError:
@@ -419,6 +427,9 @@ def run(args: argparse.Namespace) -> int:
         print(f'dyngrid calibrate: error: {error.name} is not installed: pip install '
               f'-e ".[tools]" (optuna)', file=sys.stderr)
         return 1
+    # Ctrl-C keeps the study and writes nothing, also when started with SIGINT
+    # ignored (a background job of a shell without job control).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     fit = parse_span(args.fit, '--fit')
     test = parse_span(args.test, '--test')
     if args.trials < 1:

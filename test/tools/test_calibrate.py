@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
 import re
 import signal
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -94,6 +96,7 @@ def _calibrate(bag, tmp_path, *extra):
 @pytest.mark.slow
 def test_the_json_has_the_figures_of_best_defaults_and_nav2(tmp_path_factory, tmp_path, capsys):
     bag = scene_bag(tmp_path_factory, 'static')
+    capsys.readouterr()
     yaml_path = tmp_path / 'out' / 'robot.yaml'
     plot_path = tmp_path / 'out' / 'robot.png'
     assert _calibrate(bag, tmp_path, '--json', '--yaml', str(yaml_path),
@@ -168,6 +171,15 @@ def _get_parameters(context, names):
         node.destroy_node()
 
 
+def _complete(db):
+    # Read the storage without Optuna (which would create its tables, racing the tool).
+    try:
+        with contextlib.closing(sqlite3.connect(f'file:{db}?mode=ro', uri=True)) as c:
+            return c.execute("SELECT count(*) FROM trials WHERE state = 'COMPLETE'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
 @pytest.mark.slow
 def test_ctrl_c_writes_nothing_and_keeps_the_study(tmp_path_factory, tmp_path):
     bag = scene_bag(tmp_path_factory, 'static')
@@ -184,13 +196,8 @@ def test_ctrl_c_writes_nothing_and_keeps_the_study(tmp_path_factory, tmp_path):
         deadline = time.monotonic() + 240
         while True:
             assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
-            if db.exists():
-                try:
-                    summaries = optuna.get_all_study_summaries(f'sqlite:///{db}')
-                except Exception:      # noqa: B902 (the file being created)
-                    summaries = []
-                if summaries and summaries[0].n_trials >= 3:
-                    break
+            if db.exists() and _complete(db) >= 3:
+                break
             time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=120)
@@ -201,7 +208,8 @@ def test_ctrl_c_writes_nothing_and_keeps_the_study(tmp_path_factory, tmp_path):
     assert not yaml_path.exists() and not plot_path.exists()
     assert not [p for p in tmp_path.iterdir() if 'partial' in p.name]
     text = err.read_text()
-    assert 'interrupted: nothing written' in text
-    assert 'the best so far' in text
+    assert 'interrupted: nothing written' in text, text
+    assert 'Traceback' not in text, text
+    assert 'the best so far' in out, out
     assert optuna.get_all_study_summaries(f'sqlite:///{db}')[0].n_trials >= 3
     assert Path(db).exists()
