@@ -18,7 +18,6 @@ from dyngrid_ros.evaluation.calibration import (apply_values, CONE, default_spac
 from dyngrid_ros.tools.process import sonar_plan
 import numpy as np
 import pytest
-
 from scene_bags import scene_bag
 
 RES, SIDE = 0.05, 200          # a 10 m window, robot at its centre facing +x
