@@ -32,12 +32,14 @@ from typing import Any, Sequence
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core import kernels
+from dyngrid_ros.core.clock import ClockOffset
 from dyngrid_ros.core.config import (declared_parameters, GridParams, listed_in, MapperConfig,
                                      NODE_NAME, NODE_PARAMETERS, PARAMETER_GROUPS,
                                      RULE_PARAMETERS, shipped_path, SONAR_MODEL)
 from dyngrid_ros.core.mapper import (APPLIED, DROPPED, Mapper, ODOM_FUTURE_LIMIT, ODOM_NOTES,
                                      ODOM_OUTCOMES)
 from dyngrid_ros.core.params import ParamError, ParamSpec, unknown_names
+from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.rules import rule_class, RULES, warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
@@ -49,6 +51,7 @@ from dyngrid_ros.nodes.watch import InputWatch, NO_SONAR_AFTER, STAMP_FAR
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -183,6 +186,7 @@ class MapperNode(Node):
         self._node_counts: Counter[str] = Counter()
         self._warn = WarningThrottle(WARN_PERIOD)
         self._newest: Time | None = None
+        self._clock_offset = ClockOffset(source=config.odom_topic, receiver="the node's clock")
         self._published = 0
         self._update_stats = _Stats()
         self._publish_stats = _Stats()
@@ -250,8 +254,14 @@ class MapperNode(Node):
         return [n for n in unknown if n not in rule_names]
 
     def _parameter_values(self) -> dict[str, Any]:
-        values = {name: _plain(self.get_parameter(name).value)
-                  for name in NODE_PARAMETERS if self.has_parameter(name)}
+        values = {}
+        for name in NODE_PARAMETERS:
+            if not self.has_parameter(name):
+                continue
+            try:
+                values[name] = _plain(self.get_parameter(name).value)
+            except ParameterUninitializedException:       # an empty list, not given
+                values[name] = []
         values.update(self._rule_values)
         return values
 
@@ -382,7 +392,8 @@ class MapperNode(Node):
                 f'{self._grid_words()})')
         else:
             self.get_logger().info(f'{changed}: applied, grid kept')
-        if (old.sonar_topics != config.sonar_topics or old.odom_topic != config.odom_topic):
+        if (old.sonar_topics, old.sonar_frames, old.odom_topic) != (
+                config.sonar_topics, config.sonar_frames, config.odom_topic):
             self._subscribe()
         if (old.publish_rate != config.publish_rate
                 or old.forgetting_period != config.forgetting_period):
@@ -423,6 +434,10 @@ class MapperNode(Node):
                 else PointCloud
             self._sonar_subs = [self.create_subscription(kind, cloud, self.on_cloud,
                                                          qos_profile_sensor_data)]
+        elif self.config.sonar_frames:
+            # One topic for the whole ring, each reading told by its frame id.
+            self._sonar_subs = [self.create_subscription(
+                Range, self.config.sonar_topics[0], self.on_ring_range, qos_profile_sensor_data)]
         else:
             self._sonar_subs = [
                 self.create_subscription(Range, topic, self._range_callback(i),
@@ -433,7 +448,8 @@ class MapperNode(Node):
                                [self._map_pub, self._diag_pub])
 
     def _reset_sensor_bookkeeping(self) -> None:
-        n = len(self.config.sonar_topics)
+        n = len(self.config.sensors)
+        self._frame_index = {f: i for i, f in enumerate(self.config.sonar_frames)}
         self._last_seen: list[float | None] = [None] * n
         self._per_sensor = [0] * n
         self._started = time.monotonic()
@@ -458,19 +474,46 @@ class MapperNode(Node):
 
     def on_range(self, sensor: int, msg: Range) -> None:
         """Apply a ``Range`` reading of sensor ``sensor`` (what its subscription calls)."""
+        stamp = msg.header.stamp
+        self._apply_reading(Reading(sensor, stamp.sec * 1_000_000_000 + stamp.nanosec, msg.range,
+                                    msg.field_of_view, msg.min_range, msg.max_range), stamp)
+
+    def on_ring_range(self, msg: Range) -> None:
+        """Apply a ``Range`` of the ring's one topic: its sensor is its ``header.frame_id``."""
+        sensor = self._frame_index.get(msg.header.frame_id)
+        if sensor is None:
+            self._node_counts['unknown_frame'] += 1
+            if self._node_counts['unknown_frame'] == 1:
+                self.get_logger().warning(
+                    f'{self.config.sonar_topics[0]}: a reading of frame '
+                    f'{msg.header.frame_id!r}, not one of sonar_frames '
+                    f'({", ".join(self.config.sonar_frames[:3])}, ...): left out and counted '
+                    "(diagnostics' dropped.unknown_frame); said once")
+            return
+        self.on_range(sensor, msg)
+
+    def _sensor_name(self, sensor: int) -> str:
+        """Name sensor ``sensor`` as its input does: its topic, or the ring topic and frame."""
+        c = self.config
+        if self._cloud_values['sonar_cloud_topic']:
+            return f'{self._cloud_values["sonar_cloud_topic"]}[{sensor}]'
+        if c.sonar_frames:
+            return f'{c.sonar_topics[0]}[{c.sonar_frames[sensor]}]'
+        return c.sonar_topics[sensor]
+
+    def _apply_reading(self, reading: Reading, stamp: Time) -> None:
+        """Apply one reading (``stamp``: its header stamp) and keep the books of it."""
+        sensor = reading.sensor
         self._last_seen[sensor] = time.monotonic()
         self._per_sensor[sensor] += 1
-        stamp = msg.header.stamp
         self._watch.reading(sensor, _stamp_seconds(stamp))
         start = time.perf_counter()
         try:
-            outcome = self.mapper.add_range(
-                _stamp_seconds(stamp), sensor, msg.range, field_of_view=msg.field_of_view,
-                min_range=msg.min_range, max_range=msg.max_range)
+            outcome = self.mapper.add_reading(reading)
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             outcome = 'error'
             self._node_counts['reading_error'] += 1
-            self._throttled('error', f'a reading from {self.config.sonar_topics[sensor]} '
+            self._throttled('error', f'a reading from {self._sensor_name(sensor)} '
                             f'raised {type(error).__name__}: {error}')
         self._update_stats.add(time.perf_counter() - start)
         self._period_counts[outcome] += 1
@@ -484,10 +527,11 @@ class MapperNode(Node):
         elif outcome != 'error':
             self._throttled(
                 outcome,
-                f'dropped a reading from {self.config.sonar_topics[sensor]}: '
-                f'{_WHY.get(outcome, outcome)} (range={msg.range:.6g}, limits '
-                f'[{msg.min_range:.6g}, {msg.max_range:.6g}], '
-                f'field_of_view={msg.field_of_view:.6g}, stamp={_stamp_seconds(stamp):.3f})')
+                f'dropped a reading from {self._sensor_name(sensor)}: '
+                f'{_WHY.get(outcome, outcome)} (range={reading.range_:.6g}, limits '
+                f'[{reading.min_range:.6g}, {reading.max_range:.6g}], '
+                f'field_of_view={reading.field_of_view:.6g}, '
+                f'stamp={_stamp_seconds(stamp):.3f})')
 
     def on_cloud(self, msg: Any) -> None:
         """Apply a sonar cloud as the Range readings of its transducers (data_io.rosaria)."""
@@ -507,15 +551,8 @@ class MapperNode(Node):
                 self._throttled(reason, f'sonar cloud: dropped {reason.replace("_", " ")} '
                                 f'({after[reason]} so far; this cloud has {size} points, the '
                                 f'ring {len(self.config.sensors)} transducers)')
-        for r in readings:
-            reading = Range()
-            reading.header = msg.header
-            reading.radiation_type = Range.ULTRASOUND
-            reading.field_of_view = r.field_of_view
-            reading.min_range = r.min_range
-            reading.max_range = r.max_range
-            reading.range = r.range_
-            self.on_range(r.sensor, reading)
+        for reading in readings:
+            self._apply_reading(reading, msg.header.stamp)
 
     def on_odometry(self, msg: Odometry) -> None:
         """Add an ``Odometry`` message's pose (what the odometry subscription calls)."""
@@ -525,10 +562,10 @@ class MapperNode(Node):
         mapper = self.mapper
         counts = mapper.counts
         normalised, time_jumps = counts['odom_normalised'], mapper.time_jumps
+        stamp = _stamp_seconds(msg.header.stamp)
         try:
             reason = mapper.add_odometry_message(
-                _stamp_seconds(msg.header.stamp), p.x, p.y, q.x, q.y, q.z, q.w,
-                clock=now if now > 0.0 else None)
+                stamp, p.x, p.y, q.x, q.y, q.z, q.w, clock=self._odometry_clock(stamp, now))
         except Exception as error:  # noqa: B902 - bad input must never stop the node
             self._node_counts['odom_error'] += 1
             self._throttled('odom_error', f'odometry raised {type(error).__name__}: {error}')
@@ -541,6 +578,30 @@ class MapperNode(Node):
                             f'normalised an odometry quaternion of norm {norm:.6g}')
         if reason is not None:
             self._drop_odometry(reason, msg)
+
+    def _odometry_clock(self, stamp: float, now: float) -> float | None:
+        """Give the clock to check an odometry stamp against: the node's plus a steady offset."""
+        if not now > 0.0:
+            return None                     # use_sim_time before the first /clock
+        offsets = self._clock_offset
+        if offsets.observe(stamp, now):
+            self.get_logger().warning(offsets.describe())
+        return offsets.clock(now)
+
+    def _clock_status(self) -> DiagnosticStatus:
+        """Give the odometry's clock offset: a warning with the figure where there is one."""
+        offsets = self._clock_offset
+        if offsets.offset:
+            level, message = DiagnosticStatus.WARN, offsets.describe()
+        elif offsets.settled:
+            level, message = DiagnosticStatus.OK, "header stamps agree with the node's clock"
+        else:
+            level, message = DiagnosticStatus.OK, 'no odometry received yet'
+        return DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}: clock', message=message,
+            hardware_id='odometry', values=[
+                KeyValue(key='odometry stamp offset (s)', value=f'{offsets.offset:.3f}'),
+                KeyValue(key='settled', value=str(offsets.settled).lower())])
 
     def _drop_odometry(self, reason: str, msg: Odometry) -> None:
         p = msg.pose.pose
@@ -595,7 +656,8 @@ class MapperNode(Node):
         now = time.monotonic()
         out = DiagnosticArray()
         out.header.stamp = self.get_clock().now().to_msg()
-        out.status = [self._mapper_status(now)] + self._sensor_statuses(now)
+        out.status = ([self._mapper_status(now)] + self._sensor_statuses(now)
+                      + [self._clock_status()])
         return out
 
     def _mapper_status(self, now: float) -> DiagnosticStatus:
@@ -619,6 +681,8 @@ class MapperNode(Node):
         values += [(f'dropped.{k}', n) for k, n in dropped.items()]
         if self._node_counts.get('reading_error'):
             values.append(('dropped.error', self._node_counts['reading_error']))
+        if self._node_counts.get('unknown_frame'):
+            values.append(('dropped.unknown_frame', self._node_counts['unknown_frame']))
         values.append(('readings per second', f'{recent_applied / period:.1f}'))
         cloud = self._cloud_values['sonar_cloud_topic']
         if cloud:
@@ -664,11 +728,9 @@ class MapperNode(Node):
     def _sensor_statuses(self, now: float) -> list[DiagnosticStatus]:
         """Give one status per sonar: receiving, silent, or never heard from."""
         fqn = self.get_fully_qualified_name()
-        cloud = self._cloud_values['sonar_cloud_topic']
         statuses = []
-        for i, topic in enumerate(self.config.sonar_topics):
-            if cloud:
-                topic = f'{cloud}[{i}]'
+        for i in range(len(self.config.sensors)):
+            topic = self._sensor_name(i)
             seen = self._last_seen[i]
             silent = now - (self._started if seen is None else seen)
             if seen is None:
@@ -788,7 +850,8 @@ def usage(executable: str = 'mapper') -> str:
     lines += [
         'subscribes  sonar_0 ... sonar_15 (sonar_topics)  sensor_msgs/Range, sensor data QoS',
         '            odom (odom_topic)                   nav_msgs/Odometry, sensor data QoS',
-        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle)',
+        '            (or sonar_cloud_topic: one RosAria-style PointCloud/PointCloud2 per cycle;',
+        '            or sonar_frames: one Range topic for the ring, told by header.frame_id)',
         'publishes   local_map                           nav_msgs/OccupancyGrid, reliable, '
         'transient local',
         '            /diagnostics                        diagnostic_msgs/DiagnosticArray, 1 Hz',

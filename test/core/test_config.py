@@ -28,14 +28,19 @@ def _shipped() -> dict:
 
 def test_the_robot_file_and_the_sonar_model_file_share_no_parameter():
     assert set(load_params_file(SONAR_YAML)) == set(SONAR_MODEL)
-    assert set(load_params_file(PIONEER_YAML)) == set(NODE_PARAMETERS) - set(SONAR_MODEL)
+    # sonar_frames: an empty list by default, which has no type in a ROS parameter file.
+    assert (set(load_params_file(PIONEER_YAML))
+            == set(NODE_PARAMETERS) - set(SONAR_MODEL) - {'sonar_frames'})
 
 
 def test_pioneer16_yaml_holds_every_default():
     values = _shipped()
-    assert set(values) == set(NODE_PARAMETERS)
+    # An empty list has no type in a ROS parameter file: such a default is left out.
+    unset = {n for n, info in NODE_PARAMETERS.items() if info.default == []}
+    assert unset == {'sonar_frames'}
+    assert set(values) == set(NODE_PARAMETERS) - unset
     assert MapperConfig.from_parameters(values) == MapperConfig()
-    assert values == MapperConfig().to_parameters()
+    assert values == {n: v for n, v in MapperConfig().to_parameters().items() if n not in unset}
     config = MapperConfig.from_parameters(values)
     assert config.sensors == PIONEER_16 and len(config.sonar_topics) == 16
     assert config.rule == 'differential' and config.size == 10.0 and config.resolution == 0.05
@@ -45,6 +50,8 @@ def test_pioneer16_yaml_writes_doubles_as_doubles():
     # Doubles written as doubles, 5.0, not 5 (the node takes 5 too; rclpy alone would not).
     values = _shipped()
     for name, info in NODE_PARAMETERS.items():
+        if info.default == []:
+            continue                    # left out: see test_pioneer16_yaml_holds_every_default
         value = values[name]
         if info.kind is float:
             assert type(value) is float, name
