@@ -87,6 +87,11 @@ def register(subparsers: Any) -> None:
     scenes = '\n'.join(textwrap.fill(info.description, 79, initial_indent=f'  {name:12s}',
                                      subsequent_indent=' ' * 14)
                        for name, info in DRIVE_SCENES.items())
+    scenes += '\n' + textwrap.fill(
+        'seeded worlds in the manner of BARN: a hall, rooms with doorways and doors, or a '
+        'corridor; boxes, pillars, table legs; 0-3 people; a free path from start to goal '
+        '(--world N, or one per seed)', 79, initial_indent=f'  {RANDOM:12s}',
+        subsequent_indent=' ' * 14)
     parser = subparsers.add_parser(
         'drive', help='closed-loop runs: simulator + mapper + VFH+ avoider, scored by what '
                       'the robot hits',
@@ -283,34 +288,44 @@ def report(summaries: dict[str, dict[str, dict[str, Any]]], seeds: Sequence[int]
 
 
 #: What the table's columns are.
-LEGEND = textwrap.dedent('''\
-    success: goal reached with no static contact and no contact at fault, (95 % Wilson
+LEGEND = textwrap.dedent("""\
+    success: goal reached with no static contact and no contact at fault (95 % Wilson
     interval); time, SPL, BARN, least TTC: mean +- half the 95 % interval (Student's t)
     over the runs (time over those that reached the goal; least TTC capped at 60 s);
     static, at fault, not at fault: contacts in runs (95 % Wilson interval of the share of
     runs with any); at fault: the robot closing on the person or door at > 0.05 m/s at
     touch; min dist: the least clearance of any run (negative: something walked into it).
-    ''')
+    """)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the tables of a ``dyngrid drive --json`` output again (``make drive-table``)."""
+    """
+    Print the tables of ``dyngrid drive --json`` outputs again (``make drive-table``).
+
+    Outputs of the same seeds and pedestrians (one rule each, say) are merged
+    into one table per scene, the rules in the order given.
+    """
     parser = argparse.ArgumentParser(prog='python -m dyngrid_ros.tools.drive',
                                      description=main.__doc__)
     parser.add_argument('json', nargs='+', help='outputs of dyngrid drive --json')
     args = parser.parse_args(argv)
     from dyngrid_ros.core.config import MapperConfig
+    groups: dict[tuple[Any, ...], dict[str, dict[str, Any]]] = {}
     for path in args.json:
         try:
             with open(path, encoding='utf-8') as f:
                 data = json.load(f)
-            summaries, seeds = data['summaries'], data['seeds']
-            meta = {'pedestrians': data.get('pedestrians', 'blind'), 'world': data.get('world')}
-            text = report(summaries, seeds, MapperConfig().rule, **meta)
-        except (OSError, ValueError, KeyError, TypeError) as e:
+            summaries, seeds = data['summaries'], list(data['seeds'])
+            key = (tuple(seeds), data.get('pedestrians', 'blind'), data.get('world'))
+            merged = groups.setdefault(key, {})
+            for scene, rows in summaries.items():
+                merged.setdefault(scene, {}).update(rows)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
             print(f'error: cannot read {path}: {e}', file=sys.stderr)
             return 2
-        print(text, end='')
+    for (seeds, pedestrians, world), summaries in groups.items():
+        print(report(summaries, seeds, MapperConfig().rule, pedestrians=pedestrians,
+                     world=world), end='')
     return 0
 
 
@@ -331,6 +346,11 @@ def _difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, float, flo
     d = p1 - p2
     return (d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2),
             d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2))
+
+
+def _points(share: float) -> str:
+    value = int(round(100 * share))
+    return f'{value:+d}' if value else '0'
 
 
 def _pct(rate: dict[str, Any]) -> str:
@@ -378,15 +398,14 @@ def targets(summaries: dict[str, dict[str, dict[str, Any]]], rule: str, *,
         lines.append(f'  success on the random worlds within 5 points of {ref}: '
                      f'{_pct(mine)} against {_pct(theirs)}: {verdict(gap <= 5)}')
     if all('nav2' in s for s in summaries.values()):
-        for what, key, better in (('success', 'success', 1), ('runs with a contact at fault',
-                                                            'runs_at_fault', -1)):
+        kinds = (('success', 'success', 1), ('runs with a contact at fault', 'runs_at_fault', -1))
+        for what, key, better in kinds:
             for scene, s in summaries.items():
                 d, low, high = _difference(s[rule][key], s['nav2'][key])
                 d, low, high = better * d, *sorted((better * low, better * high))
                 real = 'real' if low > 0 else ('worse, real' if high < 0 else 'not told apart')
                 lines.append(f'  {scene}: {rule} ahead of nav2 on {what}: '
-                             f'{100 * d:+.0f} points ({100 * low:+.0f} to {100 * high:+.0f}): '
-                             f'{real}')
+                             f'{_points(d)} points ({_points(low)} to {_points(high)}): {real}')
     return lines
 
 

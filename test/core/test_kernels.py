@@ -1,12 +1,13 @@
 """
 How a process gets its kernels (``dyngrid_ros.core.kernels``): compiled ahead of time, or JIT.
 
-The kernels themselves are held to their plain Python and to each other in
-``test_rules.py`` and ``test_sonar.py``; here, which ones a process takes
-(``DYNGRID_KERNELS``, a missing or stale extension, the instruction sets its
-processor has), that a replay gives the same maps, bit for bit, every way,
-and that a build travels: its extensions carry a digest of the source alone
-and the baseline's runs on any processor of the architecture.
+The kernels themselves are held to independent references and to each other
+in ``test_rule_properties.py``, ``test_rule_kernels.py`` and ``test_sonar.py``;
+here, which ones a process takes (``DYNGRID_KERNELS``, a missing or stale
+extension, the instruction sets its processor has), that a replay gives the
+same maps, bit for bit, every way, and that a build travels: its extensions
+carry a digest of the source alone and the baseline's runs on any processor
+of the architecture.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from compiled import ahead_of_time, plain
+from compiled import ahead_of_time
 from dyngrid_ros.core import sonar
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.sonar import cone_cells, SonarModel, SonarParams, TAPER_FLOOR
@@ -409,16 +409,32 @@ def test_footprint_arrays_are_new_and_can_be_kept(profile):
 
 
 @njit
+def axis_crosses(dx, dy, ux, uy, far, h):
+    """Whether the axis from the sensor along (ux, uy) to ``far`` meets the cell at (dx, dy)."""
+    lo, hi = 0.0, far
+    for c, u in ((dx, ux), (dy, uy)):
+        if u == 0.0:
+            if c - h > 0.0 or c + h < 0.0:
+                return False
+            continue
+        t_a, t_b = (c - h) / u, (c + h) / u
+        if t_a > t_b:
+            t_a, t_b = t_b, t_a
+        lo, hi = max(lo, t_a), min(hi, t_b)
+    return lo <= hi
+
+
+@njit
 def cell_evidence(dx, dy, ux, uy, half, near, far, echo, max_range, resolution, axis_beam,
                   tapered, arc_fraction, clear_fraction, clear_edge):
     """
-    Give one cell's evidence by SPEC §5 (the module's docstring), the kernel's arithmetic.
+    Give one cell's evidence by SPEC §5 (the module's docstring), written from it.
 
-    The cell's centre is at (dx, dy) from the sensor. Compiled as the kernel
-    is, so that the floats are the same bit for bit (plain Python's ``**``
-    and ``atan2`` may differ in the last bit): ``(kind, strength)``, kind 0
-    for none, 1 emptiness, 2 surface, and 3 for a cell of the cone that
-    takes surface evidence only as the axis cell.
+    The cell's centre is at (dx, dy) from the sensor. None of the module's
+    helpers: the kernel's own arctangent is a rational approximation, this
+    one is the C library's, so strengths agree to the last few bits.
+    ``(kind, strength)``: kind 0 for none, 1 emptiness, 2 surface, and 3 for
+    a cell of the cone that takes surface evidence only as the axis cell.
     """
     d = math.sqrt(dx * dx + dy * dy)
     along = dx * ux + dy * uy
@@ -426,15 +442,17 @@ def cell_evidence(dx, dy, ux, uy, half, near, far, echo, max_range, resolution, 
         return 0, 0.0
     if axis_beam:
         half = 0.0
-        if not sonar._on_axis(dx, dy, ux, uy, far, 0.5 * resolution):
+        if not axis_crosses(dx, dy, ux, uy, far, 0.5 * resolution):
             return 0, 0.0
     elif along < d * math.cos(half):
         return 0, 0.0
     angle = 0.0
     if not axis_beam and (tapered or clear_edge < 1.0):
-        if half <= sonar._NEAR_AXIS:
+        if half <= math.atan(0.66):
+            # A narrow cone: the angle off the axis clipped to +-atan(0.66) (a cell
+            # past it is outside the cone and its strength is not used).
             t = (dy * ux - dx * uy) / along if along > 0.0 else 0.0
-            angle = sonar._atan(min(max(t, -0.66), 0.66))
+            angle = math.atan(min(max(t, -0.66), 0.66))
         else:
             angle = math.atan2(dy * ux - dx * uy, along)
     off = (angle * (1.0 / half if half > 0.0 else 0.0)) ** 2
@@ -514,8 +532,8 @@ def random_cones(rng: np.random.Generator, count: int, side: int):
 
 def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
     # The kernel visits only the rows and columns that can hold the cone:
-    # cells, order and observations are those of testing every cell, bit for
-    # bit, on random readings (any angle, range, window, options).
+    # cells and order are those of testing every cell, observations to the last
+    # bits, on random readings (any angle, range, window, options).
     side = 80
     for args in random_cones(np.random.default_rng(12), 400, side):
         cells, obs = np.empty(side * side + 1, np.intp), np.empty(side * side + 1)
@@ -525,18 +543,18 @@ def test_the_kernel_walks_exactly_the_cells_of_the_cell_by_cell_cone():
         assert np.array_equal(silent, ref_silent)
         assert n_empty == ref_empty
         assert np.array_equal(cells, ref_cells)
-        assert np.array_equal(obs, ref_obs)
+        np.testing.assert_allclose(obs, ref_obs, rtol=1e-12, atol=1e-15)
 
 
-def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time():
-    # The cone and the explained arc, numba's, uncompiled and compiled ahead
-    # of time (numba.pycc, setup.py), on the same random readings and maps:
-    # the same cells, observations and counts, bit for bit.
+def test_the_kernels_compiled_ahead_of_time_equal_numbas():
+    # The cone and the explained arc, numba's and compiled ahead of time
+    # (numba.pycc, setup.py), on the same random readings and maps: the same
+    # cells, observations and counts, bit for bit. (The cone is held to a
+    # reference written from SPEC §5 above.)
     module = ahead_of_time()
     side = 80
     rng = np.random.default_rng(7)
     ways = {'jit': (cone_cells, sonar.explain_arc),
-            'plain': (plain(cone_cells), plain(sonar.explain_arc)),
             'aot': (module.sonar__cone_cells, module.sonar__explain_arc)}
     for args in random_cones(rng, 150, side):
         shown = rng.choice(np.array([-1, 0, 50, 70, 100], np.int8), side * side)
@@ -547,7 +565,7 @@ def test_the_kernels_equal_their_plain_python_and_those_compiled_ahead_of_time()
             counts = cone(*args, cells, obs)
             explained = explain(cells, obs, *counts, shown, sonar.OCCUPIED_VALUE, weight)
             results[how] = (tuple(counts), bool(explained), cells[:counts[2]], obs[:counts[2]])
-        for how in ('plain', 'aot'):
+        for how in ('aot',):
             assert results[how][:2] == results['jit'][:2], how
             for a, b in zip(results[how][2:], results['jit'][2:]):
                 np.testing.assert_array_equal(a, b, err_msg=how)

@@ -16,24 +16,22 @@ import subprocess
 import time
 from typing import Any, Callable, Iterator
 
+from dyngrid_ros.core.ring import PIONEER_16
+from geometry_msgs.msg import Twist
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from processes import command, stop
 import pytest
-
-rclpy = pytest.importorskip('rclpy')
-
-from dyngrid_ros.core.ring import PIONEER_16  # noqa: E402, I100
-from geometry_msgs.msg import Twist  # noqa: E402
-from lifecycle_msgs.msg import Transition  # noqa: E402
-from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
-from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType  # noqa: E402
-from rcl_interfaces.msg import ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType
+from rcl_interfaces.msg import ParameterValue
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from sensor_msgs.msg import Range  # noqa: E402
+from sensor_msgs.msg import Range
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
