@@ -48,6 +48,7 @@ timer's time as its own time (:attr:`MapFrame.stamp_ns`, the log time).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 import time
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
@@ -440,6 +441,8 @@ SETTLE_LOOKAHEAD = 50
 def _settle_clock(messages: Iterable[tuple[str, int, Any]], odom_topic: str,
                   clock: ClockOffset) -> Iterator[tuple[str, int, Any]]:
     """Settle ``clock`` on the first odometry messages, then give the stream whole."""
+    # The messages looked at, then the rest as they come: chained, not yielded
+    # one by one by a generator in between (every message of the bag passes).
     messages = iter(messages)
     ahead: list[tuple[str, int, Any]] = []
     seen = 0
@@ -458,8 +461,7 @@ def _settle_clock(messages: Iterable[tuple[str, int, Any]], odom_topic: str,
         clock.observe(stamp_ns * 1e-9, log_ns * 1e-9)
         if clock.settled or seen >= SETTLE_LOOKAHEAD:
             break
-    yield from ahead
-    yield from messages
+    return chain(ahead, messages)
 
 
 def _unknown_frame(mapper: Mapper, topic: str, frame: str, frames: dict[str, int]) -> None:
