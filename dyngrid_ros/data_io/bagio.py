@@ -259,14 +259,13 @@ def _convert(msg: Any, msgtype: str) -> Any:
 # The few fields the mapper needs, straight from the CDR bytes (plain CDR, either
 # byte order, as rosbags deserialises them); None for anything unusual, so that
 # the caller falls back to the whole message. Kept for its measured gain on the
-# whole `dyngrid process`, which without them takes 1.07-1.15x as long: rosbags'
+# whole `dyngrid process`, which without them takes 1.07-1.19x as long: rosbags'
 # deserialize_cdr builds every nested message of an Odometry (two covariance
 # arrays, the twist) and of a Range for the few numbers read here. On the
-# 10-minute corridor (`--rule differential`, compiled kernels, runs of the two in
-# turn, medians of the CPU time): 2.20 s with them against 2.56 s without over 5
-# pairs (0.87x pair by pair), 2.50 s against 2.81 s over 10 (0.94x); the maps
-# are the same bit for bit (docs/drivers.md). Held to rosbags' deserialisation
-# by test_bagio.
+# 10-minute corridor (`--rule differential`, compiled kernels, the two run in
+# turn, CPU time): 2.16 s with them against 2.44 s without (medians of 10 pairs;
+# pair by pair 0.84x; four such series gave 0.84-0.94x); the maps are the same
+# bit for bit (docs/drivers.md). Held to rosbags' deserialisation by test_bagio.
 
 _STAMP = {b'\x00\x01': struct.Struct('<iiI'), b'\x00\x00': struct.Struct('>iiI')}
 _RANGE_TAIL = {b'\x00\x01': struct.Struct('<ffff'), b'\x00\x00': struct.Struct('>ffff')}
