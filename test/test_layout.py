@@ -170,10 +170,10 @@ HISTORY = re.compile(r'\bissues? (?:no\. )?#?\d+|(?<![\w&/#])#\d+\b|\bsessions? 
 #: A commit named in prose (hex of 7 to 12 digits, letters and figures both).
 COMMIT = re.compile(r'\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,12}\b')
 
-#: Where the product speaks: its docs, its code, its files and its tests (CHANGELOG.rst is
-#: the history, and says so). README.md joins them once it is the user's guide alone.
-SCANNED = ['docs/*.md', 'dyngrid_ros/**/*.py', 'config/*', 'launch/*', 'test/**/*.py',
-           'setup.py', 'package.xml', 'Makefile']
+#: Where the product speaks: its README, docs, code, files and tests (CHANGELOG.rst is the
+#: history, and says so).
+SCANNED = ['README.md', 'docs/*.md', 'dyngrid_ros/**/*.py', 'config/*', 'launch/*',
+           'test/**/*.py', 'setup.py', 'package.xml', 'Makefile']
 
 
 def _history(path: Path) -> list[str]:
@@ -200,7 +200,8 @@ def test_the_history_finder_finds_what_it_should():
 def test_the_product_names_no_issue_and_no_rounds_of_its_making():
     files = sorted({path for pattern in SCANNED for path in REPO.glob(pattern)
                     if path.is_file() and path.suffix != '.png'})
-    assert REPO / 'docs' / 'speed.md' in files and REPO / 'test' / 'test_layout.py' in files
+    assert {REPO / 'README.md', REPO / 'docs' / 'speed.md',
+            REPO / 'test' / 'test_layout.py'} <= set(files)
     found = [line for path in files for line in _history(path)]
     assert not found, (f'{len(found)} mentions of how the product was made (say how it is; '
                        'the history goes in CHANGELOG.rst):\n' + '\n'.join(found[:40]))

@@ -408,13 +408,16 @@ def dump_params_yaml(config: MapperConfig | None = None, node_name: str = NODE_N
     """
     Write the configuration as a ``ros__parameters`` YAML file (doubles written ``5.0``).
 
-    Parameters are nested by prefix, as ``config/pioneer16.yaml`` has them,
+    Parameters are nested by prefix, as ``config/pioneer16.yaml`` has them (an empty list,
+    which ROS cannot type, left out: its default),
     under ``/**/<node_name>``: the node's under any namespace, as rcl matches it.
     """
     values = (config or MapperConfig()).to_parameters()
     lines = [f'/**/{node_name}:', '  ros__parameters:']
     groups: dict[str, list[str]] = {}
     for name, value in values.items():
+        if isinstance(value, (list, tuple)) and not value:
+            continue        # ROS cannot type an empty list: left at its default (empty)
         prefix, _, leaf = name.rpartition('.')
         text = f'{leaf}: {_yaml_value(value, NODE_PARAMETERS[name].kind)}'
         description = NODE_PARAMETERS[name].spec.description
