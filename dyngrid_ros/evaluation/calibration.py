@@ -41,11 +41,11 @@ from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import rule_class
 from dyngrid_ros.core.sonar import SonarParams
-from dyngrid_ros.evaluation.echo import EchoMetrics, EchoScorer
+from dyngrid_ros.evaluation.echo import arc_and_path_cells, EchoMetrics, EchoScorer
 import numpy as np
 
 __all__ = ['Dimension', 'Figures', 'ForwardConfig', 'ForwardScorer', 'OBJECTIVES',
-           'SONAR_SPACE', 'RULE_SPACES', 'SpanScorer', 'apply_values', 'default_space',
+           'ReplayCache', 'SONAR_SPACE', 'RULE_SPACES', 'SpanScorer', 'apply_values', 'default_space',
            'default_values', 'evaluate', 'evaluate_all', 'load_space', 'objective', 'parse_span',
            'sample_values', 'spearman', 'truth_score']
 
@@ -91,14 +91,22 @@ class ForwardMetrics:
 
 
 class ForwardScorer:
-    """Accumulate the forward-model likelihood over a replay, frame by frame."""
+    """
+    Accumulate the forward-model likelihood over a replay, frame by frame.
+
+    ``cache``: a dict that replays of one log share: the cells and the range
+    kernel of each reading's rays, which depend on where the robot was and on
+    the map's window, not on the map's values.
+    """
 
     KEEP = 8
 
     def __init__(self, config: ForwardConfig | None = None, *,
-                 span_ns: tuple[int, int] | None = None) -> None:
+                 span_ns: tuple[int, int] | None = None,
+                 cache: dict[tuple, Any] | None = None) -> None:
         self.config = config or ForwardConfig()
         self.span_ns = span_ns
+        self._cache = cache
         self._maps: deque[tuple[int, Any, np.ndarray]] = deque(maxlen=self.KEEP)
         self._previous: dict[int, float] = {}
         self._sum = 0.0
@@ -109,10 +117,9 @@ class ForwardScorer:
     def add(self, frame: Any) -> None:
         """Take the next frame of a replay: a map or a reading (others are ignored)."""
         if hasattr(frame, 'header_ns'):
-            data = np.array(frame.grid.data, np.float64).reshape(-1)
-            p = np.where(data < 0, self.config.unknown, data / 100.0)
-            clip = self.config.clip
-            self._maps.append((frame.header_ns, frame.grid, np.clip(p, clip, 1.0 - clip)))
+            # The data may be a view of the mapper's buffer: keep a copy.
+            self._maps.append((frame.header_ns, frame.grid,
+                               np.array(frame.grid.data, np.int8).reshape(-1)))
         elif hasattr(frame, 'range_'):
             self.add_reading(frame.stamp_ns, frame.sensor, frame.range_, frame.min_range,
                              frame.max_range, frame.sensor_pose)
@@ -130,13 +137,14 @@ class ForwardScorer:
         if not echo and not (range_ == math.inf or range_ >= max_range):
             return              # too near (-inf): no statement about the cone
         chosen = None
-        for header_ns, grid, p in reversed(self._maps):
+        for header_ns, grid, data in reversed(self._maps):
             if header_ns < stamp_ns:
-                chosen = grid, p
+                chosen = grid, data
                 break
         if chosen is None:
             return
-        value = self._log_likelihood(*chosen, sensor_pose, range_ if echo else None, max_range)
+        value = self._log_likelihood(*chosen, tuple(sensor_pose), range_ if echo else None,
+                                     max_range)
         self._sum += value
         if echo:
             self._echoes += 1
@@ -144,8 +152,15 @@ class ForwardScorer:
         else:
             self._no_echoes += 1
 
-    def _log_likelihood(self, grid: Any, p: np.ndarray, pose: tuple[float, float, float],
-                        range_: float | None, max_range: float) -> float:
+    def _geometry(self, grid: Any, pose: tuple[float, float, float], range_: float | None,
+                  max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """
+        Give the rays' cells of one reading: flat indices, which count, and the kernel.
+
+        Without ``mixture`` the cells of a bin are sorted and a cell met by two
+        rays in one bin counts once; the kernel is the Gaussian of the range
+        over the bins (None without echo).
+        """
         cfg = self.config
         res = float(grid.resolution)
         reach = max_range if range_ is None else min(max_range, range_ + 3.0 * cfg.sigma)
@@ -160,21 +175,43 @@ class ForwardScorer:
             np.exp(-0.5 * ((range_ - d) / cfg.sigma) ** 2)
             / (cfg.sigma * math.sqrt(2.0 * math.pi)))
         if cfg.mixture:
-            p_ray = np.where(inside, p[np.where(inside, rows * grid.width + cols, 0)], 0.0)
-            weight = np.exp(-0.5 * ((angles - yaw) / cfg.beam_sigma) ** 2)
+            return np.where(inside, rows * grid.width + cols, 0), inside, kernel
+        cell = np.sort(np.where(inside, rows * grid.width + cols, -1), axis=1)
+        counted = cell >= 0
+        counted[:, 1:] &= cell[:, 1:] != cell[:, :-1]
+        return np.maximum(cell, 0), counted, kernel
+
+    def _log_likelihood(self, grid: Any, data: np.ndarray, pose: tuple[float, float, float],
+                        range_: float | None, max_range: float) -> float:
+        cfg = self.config
+        cache = self._cache
+        if cache is None:
+            index, counted, kernel = self._geometry(grid, pose, range_, max_range)
+        else:
+            key = (cfg, grid.origin_x, grid.origin_y, grid.resolution, grid.width,
+                   grid.height, pose, range_, max_range)
+            found = cache.get(key)
+            if found is None:
+                found = cache[key] = self._geometry(grid, pose, range_, max_range)
+            index, counted, kernel = found
+        # The map's values as probabilities (unknown is cfg.unknown), kept off 0 and 1.
+        values = data[index]
+        p = np.clip(np.where(values < 0, cfg.unknown, values / 100.0), cfg.clip,
+                    1.0 - cfg.clip)
+        p = np.where(counted, p, 0.0)
+        if cfg.mixture:
+            n = p.shape[1]
+            offsets = np.linspace(-cfg.ray_angle, cfg.ray_angle, n) if n > 1 else np.zeros(1)
+            weight = np.exp(-0.5 * (offsets / cfg.beam_sigma) ** 2)
             weight /= weight.sum()
-            through = np.cumprod(1.0 - p_ray, axis=0)
+            through = np.cumprod(1.0 - p, axis=0)
             if range_ is None:
                 return math.log((1.0 - cfg.p_random) * float(weight @ through[-1])
                                 + cfg.p_random)
             before = np.vstack([np.ones((1, n)), through[:-1]])
-            density = float(weight @ ((p_ray * before).T @ kernel))
+            density = float(weight @ ((p * before).T @ kernel))
             return math.log((1.0 - cfg.p_random) * density + cfg.p_random / max_range)
-        cell = np.sort(np.where(inside, rows * grid.width + cols, -1), axis=1)
-        p_cell = np.where(cell >= 0, p[np.maximum(cell, 0)], 0.0)
-        # A cell met by two rays in one bin counts once.
-        p_cell[:, 1:] = np.where(cell[:, 1:] == cell[:, :-1], 0.0, p_cell[:, 1:])
-        q = 1.0 - np.prod(1.0 - p_cell, axis=1)
+        q = 1.0 - np.prod(1.0 - p, axis=1)
         through = np.concatenate([[1.0], np.cumprod(1.0 - q)])
         first = q * through[:-1]
         if range_ is None:
@@ -265,6 +302,35 @@ def objective(echo: EchoMetrics, forward: ForwardMetrics, name: str = OBJECTIVE
     return OBJECTIVES[name](echo, forward)
 
 
+class ReplayCache:
+    """
+    What the scorers of one log compute alike for every configuration, kept between replays.
+
+    The cells an echo's arc and path cover, the cells of a reading's rays and
+    the visible faces of a published map depend on where the robot was and on
+    the map's window, both given by the odometry alone, not on the map's
+    values: the replays of one log through many parameter sets (the trials of
+    a search) look them up instead of computing them again. Keyed by
+    everything they are computed from, so a map another configuration
+    publishes elsewhere is computed, not mistaken. One cache per log.
+    """
+
+    def __init__(self) -> None:
+        self._echo: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self.forward: dict[tuple, Any] = {}
+        self.faces: dict[tuple, np.ndarray] = {}
+
+    def echo_cells(self, *args: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`~dyngrid_ros.evaluation.echo.arc_and_path_cells`, remembered."""
+        found = self._echo.get(args)
+        if found is None:
+            found = self._echo[args] = arc_and_path_cells(*args)
+        return found
+
+    def __len__(self) -> int:
+        return len(self._echo) + len(self.forward) + len(self.faces)
+
+
 class SpanScorer:
     """
     Score the frames of a replay whose readings fall in ``span_ns`` (a time span).
@@ -276,16 +342,21 @@ class SpanScorer:
     """
 
     def __init__(self, span_ns: tuple[int, int] | None = None, *, truth: bool = False,
-                 forward: ForwardConfig | None = None, cone: bool = False) -> None:
+                 forward: ForwardConfig | None = None, cone: bool = False,
+                 cache: ReplayCache | None = None) -> None:
         self.span_ns = span_ns
-        self.echo = EchoScorer()
-        self.forward = ForwardScorer(forward, span_ns=span_ns)
-        self.cone = ForwardScorer(CONE, span_ns=span_ns) if cone else None
-        self.rays = ForwardScorer(RAYS, span_ns=span_ns) if cone else None
+        if cache is None:
+            self.echo = EchoScorer()
+        else:
+            self.echo = EchoScorer(cells=cache.echo_cells)
+        memo = None if cache is None else cache.forward
+        self.forward = ForwardScorer(forward, span_ns=span_ns, cache=memo)
+        self.cone = ForwardScorer(CONE, span_ns=span_ns, cache=memo) if cone else None
+        self.rays = ForwardScorer(RAYS, span_ns=span_ns, cache=memo) if cone else None
         self.scene = None
         if truth:
             from dyngrid_ros.evaluation.scene import SceneScorer
-            self.scene = SceneScorer()
+            self.scene = SceneScorer(faces=None if cache is None else cache.faces)
 
     def add(self, frame: Any) -> None:
         span = self.span_ns
@@ -558,15 +629,16 @@ def truth_score(truth: Mapping[str, Any]) -> float:
 
 def evaluate(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, plan: Any,
              spans_ns: Sequence[tuple[int, int]], *, truth: bool = False,
-             name: str = OBJECTIVE) -> list[Figures]:
+             name: str = OBJECTIVE, cache: ReplayCache | None = None) -> list[Figures]:
     """
     Replay ``messages`` once through ``config`` and score each span of ``spans_ns``.
 
-    The replay runs up to the last span's end.
+    The replay runs up to the last span's end. ``cache``: the log's
+    :class:`ReplayCache`, for many replays of one log.
     """
     from dyngrid_ros.data_io.replay import replay_messages
     end = max(s[1] for s in spans_ns)
-    scorers = [SpanScorer(span, truth=truth) for span in spans_ns]
+    scorers = [SpanScorer(span, truth=truth, cache=cache) for span in spans_ns]
     kept = (m for m in messages if m[1] < end)
     for frame in replay_messages(kept, config, plan=plan, readings=True):
         for scorer in scorers:
@@ -575,10 +647,11 @@ def evaluate(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, pla
 
 
 def evaluate_all(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, plan: Any,
-                 span_ns: tuple[int, int]) -> tuple[dict[str, float | None], Figures]:
+                 span_ns: tuple[int, int], *, cache: ReplayCache | None = None
+                 ) -> tuple[dict[str, float | None], Figures]:
     """Replay once and give every objective of :data:`OBJECTIVES` and the span's figures."""
     from dyngrid_ros.data_io.replay import replay_messages
-    scorer = SpanScorer(span_ns, truth=True, cone=True)
+    scorer = SpanScorer(span_ns, truth=True, cone=True, cache=cache)
     for frame in replay_messages((m for m in messages if m[1] < span_ns[1]), config, plan=plan,
                                  readings=True):
         scorer.add(frame)

@@ -36,7 +36,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import asdict, dataclass
 import math
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -137,8 +137,13 @@ class EchoScorer:
     #: Maps kept to find the newest one older than a reading.
     KEEP = 8
 
-    def __init__(self, config: EchoTestConfig | None = None) -> None:
+    def __init__(self, config: EchoTestConfig | None = None, *,
+                 cells: Callable[..., tuple[np.ndarray, np.ndarray]] = arc_and_path_cells
+                 ) -> None:
         self.config = config or EchoTestConfig()
+        # What gives an echo's arc and path cells: arc_and_path_cells, or a memo of it
+        # that replays of one log share (the geometry does not depend on the map's values).
+        self._cells = cells
         self._m = EchoMetrics()
         self._maps: deque[tuple[int, Any, np.ndarray]] = deque(maxlen=self.KEEP)
         self._previous: dict[int, float] = {}
@@ -178,8 +183,8 @@ class EchoScorer:
             m.before_first_map += 1
             return
         grid, data = chosen
-        arc, path = arc_and_path_cells(*sensor_pose, range_, grid.origin_x, grid.origin_y,
-                                       grid.resolution, grid.width, grid.height, self.config)
+        arc, path = self._cells(*sensor_pose, range_, grid.origin_x, grid.origin_y,
+                                grid.resolution, grid.width, grid.height, self.config)
         if arc.size == 0:
             m.outside_window += 1
             return

@@ -247,12 +247,18 @@ class SceneScorer:
     Accumulate the metrics of a replay, frame by frame (see the module docstring).
 
     :param kinds: Names each event's kind, for :attr:`SceneMetrics.kinds`.
+    :param faces: A dict that replays of one log share (through one configuration each):
+        the visible faces of every published map, by its time, window and pose. They
+        depend on the truth and where the robot is, not on the map's values, so a
+        second replay looks them up instead of casting the rays again.
     """
 
     def __init__(self, config: MetricsConfig | None = None, *,
-                 kinds: EventLabeller | None = None) -> None:
+                 kinds: EventLabeller | None = None,
+                 faces: dict[tuple, np.ndarray] | None = None) -> None:
         self.config = config or MetricsConfig()
         self._labeller = kinds
+        self._faces_memo = faces
         self._by_kind: dict[str, tuple[list[float | None], list[float | None]]] = {}
         self._frames = 0
         self._truth_frames = 0
@@ -327,12 +333,21 @@ class SceneScorer:
         self._hits += int(np.count_nonzero(shown_occ & true_occ))
         self._false_free += int(np.count_nonzero(shown_free & true_occ))
         # Every visible face, known in the map or not; the face rates take the known ones.
-        faces = np.flatnonzero((truth >= 0) & near & self._truth_faces[self._index])
-        if faces.size:
-            xy = np.stack([xs[faces % grid.width], ys[faces // grid.width]], axis=1)
-            xy += (pose[0], pose[1])
-            faces = faces[_unoccluded(self._truth, self._truth_cls, pose[0], pose[1], xy,
-                                      clearance=max(grid.resolution, self._truth.resolution))]
+        memo = self._faces_memo
+        faces = None
+        if memo is not None:
+            face_key = (stamp, self._truth_time, key[:5], tuple(pose))
+            faces = memo.get(face_key)
+        if faces is None:
+            faces = np.flatnonzero((truth >= 0) & near & self._truth_faces[self._index])
+            if faces.size:
+                xy = np.stack([xs[faces % grid.width], ys[faces // grid.width]], axis=1)
+                xy += (pose[0], pose[1])
+                faces = faces[_unoccluded(self._truth, self._truth_cls, pose[0], pose[1], xy,
+                                          clearance=max(grid.resolution,
+                                                        self._truth.resolution))]
+            if memo is not None:
+                memo[face_key] = faces
         self._all_faces += faces.size
         self._all_face_hits += int(np.count_nonzero(shown_occ[faces]))
         faces = faces[data[faces] >= 0]

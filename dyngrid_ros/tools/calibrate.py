@@ -37,7 +37,7 @@ from dyngrid_ros.core.rules import CELL_RULES, RULES
 from dyngrid_ros.data_io.bagio import BagError
 from dyngrid_ros.evaluation.calibration import (apply_values, default_space, default_values,
                                                 Dimension, evaluate, Figures, load_space,
-                                                OBJECTIVE, parse_span)
+                                                OBJECTIVE, parse_span, ReplayCache)
 from dyngrid_ros.tools.process import add_config_arguments, build_config, cloud_options
 
 __all__ = ['DEFAULT_TRIALS', 'Log', 'calibrate_rule', 'load_logs', 'register', 'run']
@@ -59,6 +59,8 @@ class Log:
         self.path, self.messages, self.plan = path, messages, plan
         self.fit_ns, self.test_ns = fit_ns, test_ns
         self.duration, self.truth = duration, truth
+        # What every replay of this log computes alike (kept per process).
+        self.cache = ReplayCache()
 
 
 def load_logs(bags: Sequence[str], config: MapperConfig, args: argparse.Namespace,
@@ -115,7 +117,8 @@ def score(config: MapperConfig, logs: Sequence[Log], *, spans: Sequence[str] = (
     per: dict[str, list[Figures]] = {s: [] for s in spans}
     for log in logs:
         figures = evaluate(log.messages, config, log.plan,
-                           [getattr(log, f'{s}_ns') for s in spans], truth=truth and log.truth)
+                           [getattr(log, f'{s}_ns') for s in spans], truth=truth and log.truth,
+                           cache=log.cache)
         for s, f in zip(spans, figures):
             per[s].append(f)
     return {s: merge(f) for s, f in per.items()}

@@ -13,8 +13,9 @@ from dyngrid_ros.core.sonar import SonarParams
 from dyngrid_ros.data_io.bagio import open_bag
 from dyngrid_ros.data_io.replay import load_messages
 from dyngrid_ros.evaluation.calibration import (apply_values, CONE, default_space, default_values,
-                                                evaluate_all, ForwardScorer, load_space,
-                                                parse_span, RAYS, spearman, truth_score)
+                                                evaluate, evaluate_all, ForwardScorer,
+                                                load_space, parse_span, RAYS, ReplayCache,
+                                                spearman, truth_score)
 from dyngrid_ros.tools.process import sonar_plan
 import numpy as np
 import pytest
@@ -86,6 +87,46 @@ def test_repeats_and_readings_before_the_first_map_are_not_scored():
     scorer.add_reading(3, 0, 2.0, 0.1, 5.0, (0.0, 0.0, 0.0))      # a repeat of 2.0
     scorer.add_reading(4, 0, 2.01, 0.1, 5.0, (0.0, 0.0, 0.0))
     assert scorer.result().readings == 1
+
+
+@pytest.mark.parametrize('config', [None, CONE, RAYS])
+def test_the_cache_of_the_rays_is_keyed_by_the_window_and_the_pose(config):
+    # One reading against two windows (the robot moved the map between them), and
+    # two poses: what the cache gives is what a scorer without one computes.
+    cache = ReplayCache()
+    wall = _wall(_grid(0), 2.0)
+    moved = SimpleNamespace(**{**vars(_wall(_grid(0), 1.0)), 'origin_x': -4.0})
+    for grid, pose in ((wall, (0.0, 0.0, 0.0)), (moved, (0.0, 0.0, 0.0)),
+                       (wall, (0.0, 0.0, 0.3)), (wall, (0.0, 0.0, 0.0))):
+        for range_ in (2.0, math.inf):
+            fresh, cached = ForwardScorer(config), ForwardScorer(config, cache=cache.forward)
+            for scorer in (fresh, cached):
+                scorer.add(SimpleNamespace(header_ns=0, grid=grid))
+                scorer.add_reading(1, 0, range_, 0.1, 5.0, pose)
+            assert cached.result().log_likelihood == fresh.result().log_likelihood
+    assert len(cache.forward) == 6        # the last window and pose are looked up
+
+
+def test_a_replay_cache_gives_the_figures_of_a_fresh_replay(tmp_path_factory):
+    # Replays of one log through several configurations share a cache (the
+    # trials of a search): each gives the figures a replay without it gives.
+    bag = scene_bag(tmp_path_factory, 'static')
+    base = MapperConfig()
+    with open_bag(bag) as source:
+        info = source.info()
+        plan = replace(sonar_plan(base, info), truth='/ground_truth')
+    messages = load_messages(bag, plan)
+    start, end = info['start_ns'], info['end_ns']
+    spans = [(start, start + (end - start) // 2), (start + (end - start) // 2, end + 1)]
+    cache = ReplayCache()
+    for values in ({}, {'sonar.arc_width': 0.35, 'differential.speed': 0.9}, {'rule': 'nav2'},
+                   {}):
+        config = apply_values(base, values)
+        cached = evaluate(messages, config, plan, spans, truth=True, cache=cache)
+        fresh = evaluate(messages, config, plan, spans, truth=True)
+        assert [f.as_dict() for f in cached] == [f.as_dict() for f in fresh], values
+        assert cached[0].echoes > 50 and cached[1].truth['face_coverage'] is not None
+    assert len(cache) > 0
 
 
 def test_spearman():
