@@ -41,12 +41,14 @@ from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import rule_class
 from dyngrid_ros.core.sonar import SonarParams
-from dyngrid_ros.evaluation.echo import arc_and_path_cells, EchoMetrics, EchoScorer
+from dyngrid_ros.evaluation.echo import (arc_and_path_cells, EchoMetrics, EchoScorer,
+                                         EchoTestConfig)
 import numpy as np
 
-__all__ = ['Dimension', 'Figures', 'ForwardConfig', 'ForwardScorer', 'OBJECTIVES',
-           'ReplayCache', 'SONAR_SPACE', 'RULE_SPACES', 'SpanScorer', 'apply_values', 'default_space',
-           'default_values', 'evaluate', 'evaluate_all', 'load_space', 'objective', 'parse_span',
+__all__ = ['AXIS', 'Dimension', 'Figures', 'ForwardConfig', 'ForwardScorer', 'OBJECTIVES',
+           'ReplayCache', 'SONAR_SPACE', 'RULE_SPACES', 'SpanScorer', 'USE_LIKELIHOOD',
+           'apply_values',
+           'default_space', 'default_values', 'evaluate', 'evaluate_all', 'load_space', 'objective', 'parse_span',
            'sample_values', 'spearman', 'truth_score']
 
 
@@ -245,6 +247,7 @@ class Figures:
     contradicted: float | None = None
     phantom: float | None = None
     uncertain: float | None = None
+    axis_contradicted: float | None = None
     echoes: int = 0
     log_likelihood: float | None = None
     objective: float | None = None
@@ -257,21 +260,38 @@ class Figures:
         return out
 
 
+#: The echo test on the acoustic axis: an echo is *axis-contradicted* when the
+#: map shows every arc cell within 4 deg of the axis free (the sound came back
+#: from there in most cases). A map that clears what the sonar sees obliquely
+#: (the ground truth's face false-free) is caught by it long before the whole
+#: arc is shown free.
+AXIS = EchoTestConfig(arc_angle=math.radians(4.0))
+
+
 #: The candidate objectives (higher is better), by name: what the study compares.
+#: Each takes the echo test, the echo test on the axis and the likelihood.
 OBJECTIVES = {
-    'echo': lambda e, f: _echo_score(e, 1.0),
-    'echo_strict': lambda e, f: _echo_score(e, 3.0),
-    'likelihood': lambda e, f: f.log_likelihood,
-    'echo_likelihood': lambda e, f: f.echo_log_likelihood,
-    'combined': lambda e, f: _combined(e, f),
+    'echo': lambda e, a, f: _echo_score(e, 1.0),
+    'echo_strict': lambda e, a, f: _echo_score(e, 3.0),
+    'likelihood': lambda e, a, f: f.log_likelihood,
+    'echo_likelihood': lambda e, a, f: f.echo_log_likelihood,
+    'combined': lambda e, a, f: _combined(e, f),
+    'combined_phantom': lambda e, a, f: _combined(e, f, phantom=3.0),
+    'axis': lambda e, a, f: _axis_score(e, a, phantom=3.0, axis=1.0, uncertain=0.0),
+    'axis_uncertain': lambda e, a, f: _axis_score(e, a, phantom=5.0, axis=1.0, uncertain=0.5),
+    'axis_strict': lambda e, a, f: _axis_score(e, a, phantom=3.0, axis=2.0, uncertain=0.5),
+    'axis_phantom': lambda e, a, f: _axis_score(e, a, phantom=6.0, axis=2.0, uncertain=0.5),
 }
+#: The objectives that take the likelihood (the others do not need it computed).
+USE_LIKELIHOOD = frozenset({'likelihood', 'echo_likelihood', 'combined', 'combined_phantom'})
 #: The objective ``dyngrid calibrate`` maximises (chosen by the study, see docs).
-OBJECTIVE = 'combined'
+OBJECTIVE = 'axis_strict'
 #: The weight of the likelihood in the combined objective.
 LIKELIHOOD_WEIGHT = 0.1
 
 
-def _combined(echo: EchoMetrics, forward: ForwardMetrics) -> float | None:
+def _combined(echo: EchoMetrics, forward: ForwardMetrics, phantom: float = 1.0
+              ) -> float | None:
     """
     Give the echo test's supported - 3 contradicted - phantom, plus 0.1 x the log-likelihood.
 
@@ -282,24 +302,38 @@ def _combined(echo: EchoMetrics, forward: ForwardMetrics) -> float | None:
     makes unknown cells on the path cost (a map does not win by hiding) and
     orders maps the echo test calls equal.
     """
-    score = _echo_score(echo, 3.0)
+    score = _echo_score(echo, 3.0, phantom)
     if score is None or forward.log_likelihood is None:
         return None
     return score + LIKELIHOOD_WEIGHT * forward.log_likelihood
 
 
-def _echo_score(echo: EchoMetrics, weight: float) -> float | None:
-    """Supported minus ``weight`` x contradicted minus phantom (shares; uncertain scores 0)."""
+def _axis_score(echo: EchoMetrics, on_axis: EchoMetrics, *, phantom: float, axis: float,
+                uncertain: float) -> float | None:
+    """
+    Give supported - 3 contradicted - the weighed phantom, axis-contradicted and uncertain.
+
+    Shares of the fresh echoes (phantom: of those with a path).
+    """
+    if echo.supported_share is None or on_axis.contradicted_share is None:
+        return None
+    return (echo.supported_share - 3.0 * echo.contradicted_share
+            - phantom * (echo.phantom_share or 0.0) - axis * on_axis.contradicted_share
+            - uncertain * echo.uncertain_share)
+
+
+def _echo_score(echo: EchoMetrics, weight: float, phantom: float = 1.0) -> float | None:
+    """Supported - ``weight`` x contradicted - ``phantom`` x phantom (shares; uncertain 0)."""
     if echo.supported_share is None:
         return None
     return (echo.supported_share - weight * echo.contradicted_share
-            - (echo.phantom_share or 0.0))
+            - phantom * (echo.phantom_share or 0.0))
 
 
-def objective(echo: EchoMetrics, forward: ForwardMetrics, name: str = OBJECTIVE
-              ) -> float | None:
+def objective(echo: EchoMetrics, axis: EchoMetrics, forward: ForwardMetrics,
+              name: str = OBJECTIVE) -> float | None:
     """Give the value of objective ``name`` (higher is better; None if nothing was scored)."""
-    return OBJECTIVES[name](echo, forward)
+    return OBJECTIVES[name](echo, axis, forward)
 
 
 class ReplayCache:
@@ -343,14 +377,15 @@ class SpanScorer:
 
     def __init__(self, span_ns: tuple[int, int] | None = None, *, truth: bool = False,
                  forward: ForwardConfig | None = None, cone: bool = False,
-                 cache: ReplayCache | None = None) -> None:
+                 cache: ReplayCache | None = None, likelihood: bool = True) -> None:
         self.span_ns = span_ns
-        if cache is None:
-            self.echo = EchoScorer()
-        else:
-            self.echo = EchoScorer(cells=cache.echo_cells)
+        cells = {} if cache is None else {'cells': cache.echo_cells}
+        self.echo = EchoScorer(**cells)
+        self.axis = EchoScorer(AXIS, **cells)
         memo = None if cache is None else cache.forward
-        self.forward = ForwardScorer(forward, span_ns=span_ns, cache=memo)
+        # Without ``likelihood`` the forward model is not computed (log_likelihood None).
+        self.forward = (ForwardScorer(forward, span_ns=span_ns, cache=memo) if likelihood
+                        else None)
         self.cone = ForwardScorer(CONE, span_ns=span_ns, cache=memo) if cone else None
         self.rays = ForwardScorer(RAYS, span_ns=span_ns, cache=memo) if cone else None
         self.scene = None
@@ -363,13 +398,18 @@ class SpanScorer:
         if self.cone is not None:
             self.cone.add(frame)
             self.rays.add(frame)
+        forward = self.forward
         if hasattr(frame, 'range_'):
-            self.forward.add(frame)
+            if forward is not None:
+                forward.add(frame)
             if span is None or span[0] <= frame.stamp_ns < span[1]:
                 self.echo.add(frame)
+                self.axis.add(frame)
             return
         self.echo.add(frame)
-        self.forward.add(frame)
+        self.axis.add(frame)
+        if forward is not None:
+            forward.add(frame)
         if self.scene is not None:
             if hasattr(frame, 'header_ns') and span is not None and (
                     frame.stamp_ns < span[0]):
@@ -377,7 +417,8 @@ class SpanScorer:
             self.scene.add(frame)
 
     def result(self, name: str = OBJECTIVE) -> Figures:
-        echo, forward = self.echo.result(), self.forward.result()
+        echo, axis = self.echo.result(), self.axis.result()
+        forward = self.forward.result() if self.forward is not None else ForwardMetrics()
 
         def pct(share: float | None) -> float | None:
             return None if share is None else 100.0 * share
@@ -394,8 +435,9 @@ class SpanScorer:
         return Figures(supported=pct(echo.supported_share),
                        contradicted=pct(echo.contradicted_share),
                        phantom=pct(echo.phantom_share), uncertain=pct(echo.uncertain_share),
+                       axis_contradicted=pct(axis.contradicted_share),
                        echoes=echo.scored, log_likelihood=forward.log_likelihood,
-                       objective=objective(echo, forward, name), truth=truth)
+                       objective=objective(echo, axis, forward, name), truth=truth)
 
 
 def parse_span(text: str, option: str = '--fit') -> tuple[float, float]:
@@ -629,16 +671,20 @@ def truth_score(truth: Mapping[str, Any]) -> float:
 
 def evaluate(messages: Iterable[tuple[str, int, Any]], config: MapperConfig, plan: Any,
              spans_ns: Sequence[tuple[int, int]], *, truth: bool = False,
-             name: str = OBJECTIVE, cache: ReplayCache | None = None) -> list[Figures]:
+             name: str = OBJECTIVE, cache: ReplayCache | None = None,
+             likelihood: bool = True) -> list[Figures]:
     """
     Replay ``messages`` once through ``config`` and score each span of ``spans_ns``.
 
     The replay runs up to the last span's end. ``cache``: the log's
-    :class:`ReplayCache`, for many replays of one log.
+    :class:`ReplayCache`, for many replays of one log; without ``likelihood``
+    the forward model's likelihood is left out (None), when objective ``name``
+    does not take it.
     """
     from dyngrid_ros.data_io.replay import replay_messages
     end = max(s[1] for s in spans_ns)
-    scorers = [SpanScorer(span, truth=truth, cache=cache) for span in spans_ns]
+    scorers = [SpanScorer(span, truth=truth, cache=cache, likelihood=likelihood)
+               for span in spans_ns]
     kept = (m for m in messages if m[1] < end)
     for frame in replay_messages(kept, config, plan=plan, readings=True):
         for scorer in scorers:
@@ -655,8 +701,8 @@ def evaluate_all(messages: Iterable[tuple[str, int, Any]], config: MapperConfig,
     for frame in replay_messages((m for m in messages if m[1] < span_ns[1]), config, plan=plan,
                                  readings=True):
         scorer.add(frame)
-    echo, forward = scorer.echo.result(), scorer.forward.result()
-    found = {name: objective(echo, forward, name) for name in OBJECTIVES}
+    echo, axis, forward = scorer.echo.result(), scorer.axis.result(), scorer.forward.result()
+    found = {name: objective(echo, axis, forward, name) for name in OBJECTIVES}
     found['likelihood_cone'] = scorer.cone.result().log_likelihood
     found['likelihood_rays'] = scorer.rays.result().log_likelihood
     return (found,

@@ -37,7 +37,8 @@ from dyngrid_ros.core.rules import CELL_RULES, RULES
 from dyngrid_ros.data_io.bagio import BagError
 from dyngrid_ros.evaluation.calibration import (apply_values, default_space, default_values,
                                                 Dimension, evaluate, Figures, load_space,
-                                                OBJECTIVE, parse_span, ReplayCache)
+                                                OBJECTIVE, parse_span, ReplayCache,
+                                                USE_LIKELIHOOD)
 from dyngrid_ros.tools.process import add_config_arguments, build_config, cloud_options
 
 __all__ = ['DEFAULT_TRIALS', 'Log', 'calibrate_rule', 'load_logs', 'register', 'run']
@@ -95,8 +96,8 @@ def merge(figures: Sequence[Figures]) -> dict[str, Any]:
     """Merge the figures of several bags into one set, each bag weighted by its echoes."""
     n = sum(f.echoes for f in figures)
     out: dict[str, Any] = {'echoes': n}
-    for key in ('supported', 'contradicted', 'phantom', 'uncertain', 'log_likelihood',
-                'objective'):
+    for key in ('supported', 'contradicted', 'phantom', 'uncertain', 'axis_contradicted',
+                'log_likelihood', 'objective'):
         pairs = [(getattr(f, key), f.echoes) for f in figures if getattr(f, key) is not None]
         weight = sum(w for _, w in pairs)
         out[key] = sum(v * w for v, w in pairs) / weight if weight else None
@@ -112,13 +113,13 @@ def _mean(values: Sequence[Any]) -> Any:
 
 
 def score(config: MapperConfig, logs: Sequence[Log], *, spans: Sequence[str] = ('fit', 'test'),
-          truth: bool = True) -> dict[str, dict[str, Any]]:
+          truth: bool = True, likelihood: bool = True) -> dict[str, dict[str, Any]]:
     """Replay every log through ``config``: the merged figures of each span."""
     per: dict[str, list[Figures]] = {s: [] for s in spans}
     for log in logs:
         figures = evaluate(log.messages, config, log.plan,
                            [getattr(log, f'{s}_ns') for s in spans], truth=truth and log.truth,
-                           cache=log.cache)
+                           cache=log.cache, likelihood=likelihood)
         for s, f in zip(spans, figures):
             per[s].append(f)
     return {s: merge(f) for s, f in per.items()}
@@ -126,7 +127,8 @@ def score(config: MapperConfig, logs: Sequence[Log], *, spans: Sequence[str] = (
 
 def fit_objective(config: MapperConfig, logs: Sequence[Log]) -> tuple[float, dict[str, Any]]:
     """Give the objective on the fit spans (the mean over the bags) and the merged figures."""
-    figures = score(config, logs, spans=('fit',), truth=False)['fit']
+    figures = score(config, logs, spans=('fit',), truth=False,
+                    likelihood=OBJECTIVE in USE_LIKELIHOOD)['fit']
     return figures['objective'], figures
 
 
@@ -159,16 +161,32 @@ def _objective(base: MapperConfig, space: Sequence[Dimension]) -> Any:
     return objective
 
 
+def _sqlite_pragmas(connection: Any, record: Any) -> None:
+    """Write-ahead log, synced at checkpoints: a commit does not wait for the disk."""
+    cursor = connection.cursor()
+    cursor.execute('PRAGMA journal_mode=WAL')
+    cursor.execute('PRAGMA synchronous=NORMAL')
+    cursor.close()
+
+
 def _storage(url: str) -> Any:
     import optuna
+    import sqlalchemy.event
     import sqlalchemy.exc
-    kwargs = {'connect_args': {'timeout': 120}} if url.startswith('sqlite') else {}
+    sqlite = url.startswith('sqlite')
+    kwargs = {'connect_args': {'timeout': 120}} if sqlite else {}
     try:
-        return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+        storage = optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
     except sqlalchemy.exc.OperationalError:
         # Another process created the tables of a new storage at the same time.
         time.sleep(1.0)
-        return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+        storage = optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+    if sqlite:
+        # Every suggested value is a commit: with SQLite's default (a sync of the
+        # file at each) the storage took longer than the trials on a busy disk.
+        sqlalchemy.event.listen(storage.engine, 'connect', _sqlite_pragmas)
+        storage.engine.dispose()    # the connections made so far reconnect with them
+    return storage
 
 
 def _finished(study: Any) -> int:
@@ -300,6 +318,10 @@ def calibrate_rule(rule: str, logs: Sequence[Log], base: MapperConfig, args: arg
         f'{args.jobs} job{"s" if args.jobs > 1 else ""} (study {name} in {url}):')
     for dim in space:
         say(f'  {dim.describe()}')
+    defaults = MapperConfig.from_parameters({'rule': rule}, base=base)
+    # The defaults first, in this process: what the calibration must beat, and the
+    # logs' caches filled before the workers fork (each trial looks them up).
+    scored_defaults = score(defaults, logs)
     study, interrupted = search(base, space, url=url, name=name, trials=args.trials,
                                 timeout=args.timeout, jobs=args.jobs,
                                 quiet=not sys.stderr.isatty())
@@ -318,19 +340,26 @@ def calibrate_rule(rule: str, logs: Sequence[Log], base: MapperConfig, args: arg
             for key, value in best.params.items():
                 say(f'  {key}: {value}')
         return None, study
-    if best is None:
-        raise ParamError(f'{rule}: no trial finished (every parameter set was refused or '
-                         'scored nothing): widen --space or --fit')
-    config = apply_values(base, best.params)
-    defaults = MapperConfig.from_parameters({'rule': rule}, base=base)
+    floor = scored_defaults['fit']['objective']
+    kept = best is None or best.value is None or (floor is not None and best.value <= floor)
+    if kept:
+        # Nothing beat the defaults on the fit span: the calibration keeps them.
+        say(f'{rule}: no trial beat the defaults on the fit span (objective '
+            f'{_fmt(floor)}): keeping the defaults')
+        values = defaults.to_parameters()
+        params = {dim.name: values[dim.name] for dim in space}
+        config = defaults
+    else:
+        params = dict(best.params)
+        config = apply_values(base, params)
     baseline = MapperConfig.from_parameters({'rule': BASELINE}, base=base)
-    result = {'rule': rule, 'params': dict(best.params), 'fit': {}, 'test': {},
-              'defaults': {}, BASELINE: {}}
-    result.update(score(config, logs))
-    result['defaults'] = score(defaults, logs)
+    result = {'rule': rule, 'params': params, 'fit': {}, 'test': {},
+              'defaults': scored_defaults, BASELINE: {}}
+    result.update(scored_defaults if kept else score(config, logs))
     result[BASELINE] = score(baseline, logs)
     result['study'] = {'name': name, 'storage': url, 'trials': len(study.trials),
-                       'best_trial': best.number, 'objective': OBJECTIVE}
+                       'best_trial': None if kept else best.number, 'kept_defaults': kept,
+                       'objective': OBJECTIVE}
     result['history'] = [t.value for t in study.trials if t.value is not None]
     result['config'] = config
     return result, study
@@ -354,8 +383,10 @@ def _fmt(value: float | None) -> str:
 
 
 def print_result(result: dict[str, Any], fit: str, test: str) -> None:
-    print(f'{result["rule"]}: best of {result["study"]["trials"]} trials '
-          f'(trial {result["study"]["best_trial"]}):')
+    study = result['study']
+    which = ('the defaults: no trial beat them' if study['kept_defaults']
+             else f'trial {study["best_trial"]}')
+    print(f'{result["rule"]}: best of {study["trials"]} trials ({which}):')
     for key, value in result['params'].items():
         print(f'  {key}: {value}')
     print(f'  {"":22s} {"contr":>5s} {"phant":>5s} {"supp%":>5s} {"echoes":>7s} {"loglik":>8s}')

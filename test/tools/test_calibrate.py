@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from types import SimpleNamespace
 
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.evaluation.calibration import Dimension
@@ -213,3 +214,39 @@ def test_ctrl_c_writes_nothing_and_keeps_the_study(tmp_path_factory, tmp_path):
     assert 'the best so far' in out, out
     assert optuna.get_all_study_summaries(f'sqlite:///{db}')[0].n_trials >= 3
     assert Path(db).exists()
+
+
+def _study_of(value, params):
+    """An in-memory study holding one finished trial of ``value`` at ``params``."""
+    import optuna
+    from optuna.distributions import FloatDistribution
+    study = optuna.create_study(direction='maximize')
+    study.add_trial(optuna.trial.create_trial(
+        params=params, value=value,
+        distributions={k: FloatDistribution(0.0, 1.0) for k in params}))
+    return study
+
+
+@pytest.mark.parametrize('found, kept', [(0.4, True), (0.5, True), (0.6, False)])
+def test_a_calibration_that_does_not_beat_the_defaults_keeps_them(monkeypatch, found, kept):
+    # The defaults score 0.5 on the fit span; the search's best is worse, as good,
+    # or better: only a better one replaces them.
+    figures = {'supported': 70.0, 'contradicted': 1.0, 'phantom': 3.0, 'echoes': 100,
+               'log_likelihood': -2.0, 'objective': 0.5}
+    monkeypatch.setattr(calibrate, 'score',
+                        lambda config, logs, **kw: {'fit': dict(figures), 'test': dict(figures)})
+    params = {'sonar.arc_width': 0.31, 'differential.speed': 0.77}
+    monkeypatch.setattr(calibrate, 'search',
+                        lambda *a, **kw: (_study_of(found, params), False))
+    args = SimpleNamespace(space=None, study='s', rule='differential', json=True, trials=1,
+                           jobs=1, timeout=None)
+    result, _ = calibrate.calibrate_rule('differential', [], MapperConfig(), args, (0.0, 0.5),
+                                         'sqlite://')
+    assert result['study']['kept_defaults'] is kept
+    if kept:
+        assert result['params']['sonar.arc_width'] == MapperConfig().sonar.arc_width
+        assert result['config'].sonar.arc_width == MapperConfig().sonar.arc_width
+        assert result['study']['best_trial'] is None
+    else:
+        assert result['params'] == params
+        assert result['config'].sonar.arc_width == pytest.approx(0.31)
