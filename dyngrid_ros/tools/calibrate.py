@@ -143,6 +143,17 @@ def _suggest(trial: Any, dim: Dimension) -> Any:
     return trial.suggest_float(dim.name, dim.low, dim.high, log=dim.log)
 
 
+def _distribution(dim: Dimension) -> Any:
+    """Give the Optuna distribution that :func:`_suggest` draws ``dim`` from."""
+    from optuna.distributions import (CategoricalDistribution, FloatDistribution,
+                                      IntDistribution)
+    if dim.choices:
+        return CategoricalDistribution(list(dim.choices))
+    if dim.kind is int:
+        return IntDistribution(int(dim.low), int(dim.high), log=dim.log)
+    return FloatDistribution(dim.low, dim.high, log=dim.log)
+
+
 def _objective(base: MapperConfig, space: Sequence[Dimension]) -> Any:
     import optuna
 
@@ -235,13 +246,23 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = optuna.create_study(study_name=name, storage=_storage(url), direction='maximize',
                                 sampler=_sampler(None), load_if_exists=True)
+    first = 0
     if not study.trials:
-        study.enqueue_trial(default_values(base, space))    # the defaults first
+        # The defaults first, run here and told to the study: a trial left
+        # waiting in the storage can be taken by two workers at once.
+        values = default_values(base, space)
+        value, figures = fit_objective(apply_values(base, values), _LOGS)
+        if value is not None and math.isfinite(value):
+            study.add_trial(optuna.trial.create_trial(
+                params=values, distributions={d.name: _distribution(d) for d in space},
+                value=value, user_attrs={'fit': figures}))
+            first = 1
     bar = tqdm(total=trials, desc=f'{base.rule} trials', unit='trial', disable=quiet,
                file=sys.stderr, dynamic_ncols=True)
+    bar.update(first)
     interrupted = False
     if jobs == 1:
-        finished = [0]          # this run's (the bar counts nothing when it is off)
+        finished = [first]      # this run's (the bar counts nothing when it is off)
 
         def tick(study: Any, trial: Any) -> None:
             finished[0] += 1
@@ -251,8 +272,9 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
             if finished[0] >= trials:
                 study.stop()
         try:
-            study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
-                           catch=(BagError,))
+            if finished[0] < trials:
+                study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
+                               catch=(BagError,))
         except KeyboardInterrupt:
             interrupted = True
         bar.close()
@@ -260,7 +282,7 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     # Each worker process runs trials on the study (its own connection to the
     # storage), until this run's have finished ``trials`` between them.
     context = multiprocessing.get_context('fork')
-    count, stop = context.Value('i', 0), context.Value('i', 0)
+    count, stop = context.Value('i', first), context.Value('i', 0)
     workers = [context.Process(target=_worker, args=(url, name, base, space, count, stop,
                                                      trials, timeout), daemon=True)
                for _ in range(jobs)]

@@ -48,8 +48,11 @@ def test_the_search_finds_the_optimum_of_a_synthetic_problem(monkeypatch, tmp_pa
     best = study.best_params
     assert best['sonar.arc_width'] == pytest.approx(0.22, abs=0.05)
     assert best['differential.speed'] == pytest.approx(0.3, abs=0.1)
-    # The defaults were tried first.
+    # The defaults were tried first, once, and every trial finished.
     assert study.trials[0].params == {'sonar.arc_width': 0.15, 'differential.speed': 0.4}
+    assert study.trials[0].value == pytest.approx(-(0.07 ** 2 + 0.1 ** 2))
+    assert sum(t.params == study.trials[0].params for t in study.trials) == 1
+    assert {t.state.name for t in study.trials} == {'COMPLETE'}
 
 
 _SHARED = textwrap.dedent("""
