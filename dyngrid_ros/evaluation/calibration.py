@@ -2,7 +2,7 @@
 What ``dyngrid calibrate`` optimises, and how a log is scored for it (no ROS import).
 
 A log with no ground truth still has its own test: the map published before
-each fresh echo is a prediction of that echo. Two ways of scoring it:
+each fresh echo is a prediction of that echo. Three ways of scoring it:
 
 - the **echo test** (:mod:`dyngrid_ros.evaluation.echo`): supported,
   contradicted and phantom shares of the fresh echoes;
@@ -21,9 +21,12 @@ each fresh echo is a prediction of that echo. Two ways of scoring it:
   better). It is a proper score: a map cannot gain by saying "unknown" where
   it could know, since 0.5 everywhere makes every range improbable.
 
-The objective (:func:`objective`, :data:`OBJECTIVE`: the echo test's
-supported - 3 contradicted - phantom plus 0.1 x the log-likelihood) was
-chosen by measuring them against the
+- the **echo test on the axis** (:data:`AXIS`): an echo whose arc cells
+  within 4 deg of the axis the map shows free is *axis-contradicted*.
+
+The objective (:func:`objective`, :data:`OBJECTIVE`: supported - 3
+contradicted - 3 phantom - 2 axis-contradicted - 0.5 uncertain, shares of
+the fresh echoes) was chosen by measuring the candidates against the
 ground truth of simulated scenes (``tools/calibration_study.py``,
 ``docs/calibration.md``). The search space of a rule (:func:`default_space`)
 is the sonar model's parameters and the rule's own, within their declared
@@ -47,9 +50,8 @@ import numpy as np
 
 __all__ = ['AXIS', 'Dimension', 'Figures', 'ForwardConfig', 'ForwardScorer', 'OBJECTIVES',
            'ReplayCache', 'SONAR_SPACE', 'RULE_SPACES', 'SpanScorer', 'USE_LIKELIHOOD',
-           'apply_values',
-           'default_space', 'default_values', 'evaluate', 'evaluate_all', 'load_space', 'objective', 'parse_span',
-           'sample_values', 'spearman', 'truth_score']
+           'apply_values', 'default_space', 'default_values', 'evaluate', 'evaluate_all',
+           'load_space', 'objective', 'parse_span', 'sample_values', 'spearman', 'truth_score']
 
 
 # -- the forward model --------------------------------------------------------------

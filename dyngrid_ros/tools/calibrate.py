@@ -2,7 +2,8 @@
 ``dyngrid calibrate``: fit the sonar model and a rule to a robot's own log.
 
 No ground truth needed: the map published before each fresh echo is a
-prediction of it, scored by a forward sensor model's likelihood (see
+prediction of it, scored by the echo test (supported, contradicted and
+phantom echoes, and echoes whose axis the map shows free; see
 :mod:`dyngrid_ros.evaluation.calibration` and docs/calibration.md). The
 search runs on the ``--fit`` span of every bag (fractions of its duration)
 and the result is reported on ``--test``, beside the shipped defaults' and

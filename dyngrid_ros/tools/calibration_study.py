@@ -1,11 +1,13 @@
 """
 The study that chose ``dyngrid calibrate``'s objective: does it rank maps as the truth does.
 
-Run as ``python -m dyngrid_ros.tools.calibration_study [--sets N] [--out FILE.json]``.
-It simulates the scenes (``dyngrid simulate``, fixed seeds), draws ``--sets``
-parameter sets of the default rule from the calibration space (fixed seed;
-besides the shipped defaults, the paper's model and two that hide: a slow
-rule that leaves echoes uncertain, and a cone that touches only its axis),
+Run as ``python -m dyngrid_ros.tools.calibration_study [--sets N] [--search N
+[--searched NAME ...]] [--out FILE.json]``. It simulates the scenes (``dyngrid
+simulate``, fixed seeds), draws ``--sets`` parameter sets of the default rule
+from the calibration space (fixed seed; besides the shipped defaults, the
+paper's model and two that hide: a slow rule that leaves echoes uncertain,
+and a cone that touches only its axis), adds the trials of a ``--search``-trial
+TPE search on each ``--searched`` objective (where a calibration really goes),
 replays each scene with each set and prints, per scene, Spearman's rank
 correlation of every candidate objective
 (:data:`~dyngrid_ros.evaluation.calibration.OBJECTIVES`) with the ground

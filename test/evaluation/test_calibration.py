@@ -14,8 +14,8 @@ from dyngrid_ros.data_io.bagio import open_bag
 from dyngrid_ros.data_io.replay import load_messages
 from dyngrid_ros.evaluation.calibration import (apply_values, CONE, default_space, default_values,
                                                 evaluate, evaluate_all, ForwardScorer,
-                                                load_space, parse_span, RAYS, ReplayCache,
-                                                spearman, truth_score)
+                                                load_space, OBJECTIVE, parse_span, RAYS,
+                                                ReplayCache, SpanScorer, spearman, truth_score)
 from dyngrid_ros.tools.process import sonar_plan
 import numpy as np
 import pytest
@@ -129,6 +129,30 @@ def test_a_replay_cache_gives_the_figures_of_a_fresh_replay(tmp_path_factory):
     assert len(cache) > 0
 
 
+def test_the_objective_counts_an_echo_whose_axis_the_map_shows_free():
+    # A wall at 2 m in front, occupied off the axis but swept free within 4 deg
+    # of it: the echo test supports the echo (an arc cell is occupied), the echo
+    # test on the axis contradicts it, and the objective pays for it.
+    wall = _wall(_grid(0), 2.0)
+    data = wall.data.reshape(SIDE, SIDE).copy()
+    col, row = int(7.0 / RES), int(5.0 / RES)
+    data[row - 3:row + 4, col - 3:col + 4] = 0          # +-0.15 m around the axis at 2 m
+    swept = replace_grid(wall, data.ravel())
+    figures = {}
+    for name, grid in (('wall', wall), ('swept', swept)):
+        scorer = SpanScorer(likelihood=False)
+        scorer.add(SimpleNamespace(header_ns=0, grid=grid))
+        scorer.add(SimpleNamespace(stamp_ns=1, sensor=0, range_=2.0, min_range=0.1,
+                                   max_range=5.0, sensor_pose=(0.0, 0.0, 0.0)))
+        figures[name] = scorer.result('axis_strict')
+    assert figures['wall'].supported == figures['swept'].supported == 100.0
+    assert figures['wall'].axis_contradicted == 0.0
+    assert figures['swept'].axis_contradicted == 100.0
+    assert figures['swept'].log_likelihood is None
+    assert figures['wall'].objective == pytest.approx(1.0)
+    assert figures['swept'].objective == pytest.approx(1.0 - 2.0)
+
+
 def test_spearman():
     assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
@@ -211,11 +235,18 @@ def test_the_objective_ranks_maps_as_the_ground_truth_does(tmp_path_factory):
             {'sonar.beam': 'axis'}, paper, {'sonar.arc_width': 0.4, 'sonar.arc_behind': 0.0},
             {'sonar.clear_fraction': 0.2, 'sonar.clear_edge': 0.2},
             {'differential.speed': 1.0, 'differential.seq_length': 1}]
-    combined, truth = [], []
+    combined, chosen, truth = [], [], []
+    cache = ReplayCache()
     for values in sets:
-        objectives, figures = evaluate_all(messages, apply_values(base, values), plan, span)
+        objectives, figures = evaluate_all(messages, apply_values(base, values), plan, span,
+                                           cache=cache)
         combined.append(objectives['combined'])
+        chosen.append(objectives[OBJECTIVE])
         truth.append(truth_score(figures.truth))
     assert spearman(combined, truth) >= 0.5, (combined, truth)
     # The defaults beat the two that hide and the paper's model (which clears the faces).
     assert combined[0] > max(combined[1], combined[2], combined[3]), combined
+    # The chosen objective: the slow rule that hides and the paper's model lose to
+    # the defaults, and the paper's model loses to the ground truth's best.
+    assert chosen[0] > max(chosen[1], chosen[3]), chosen
+    assert chosen[int(np.argmax(truth))] > chosen[3], (chosen, truth)

@@ -220,7 +220,7 @@ def test_ctrl_c_writes_nothing_and_keeps_the_study(tmp_path_factory, tmp_path):
 
 
 def _study_of(value, params):
-    """An in-memory study holding one finished trial of ``value`` at ``params``."""
+    """Give an in-memory study holding one finished trial of ``value`` at ``params``."""
     import optuna
     from optuna.distributions import FloatDistribution
     study = optuna.create_study(direction='maximize')
