@@ -266,6 +266,74 @@ def test_time_going_back_starts_afresh():
     assert mapper.add_range(11.0 + TIME_JUMP_CONFIRM, 0, 2.0, **LIMITS) == 'too_new'
 
 
+def centred_origin(x: float, y: float, resolution: float = 0.05,
+                   n: int = 160) -> tuple[float, float]:
+    """Corner of an ``n``-cell window whose centre cell holds (x, y), worked out by hand."""
+    return ((math.floor(x / resolution) - n // 2) * resolution,
+            (math.floor(y / resolution) - n // 2) * resolution)
+
+
+def origin_of(message: GridMessage) -> tuple[float, float]:
+    return message.origin_x, message.origin_y
+
+
+def test_the_window_follows_the_poses_after_time_went_back():
+    # A bag replayed from its start somewhere else: the fresh grid is centred on the
+    # confirming pose, stamped with it, and follows every pose accepted after it, also
+    # one that arrives after a reading stamped past it (within odom_tolerance).
+    warnings = []
+    mapper = Mapper(MapperConfig(size=8.0, sensors=FRONT, sonar_topics=('s',)),
+                    on_warning=warnings.append)
+    for k in range(5):
+        assert mapper.add_odometry(100.0 + 0.1 * k, 0.1 * k, 0.0, 0.0) is None
+    assert mapper.add_range(100.4, 0, 2.0, **LIMITS) == 'echo'
+    for k in range(TIME_JUMP_CONFIRM):
+        mapper.add_odometry(10.0 + 0.1 * k, 20.02, -5.02, 0.0)
+    t = 10.0 + 0.1 * (TIME_JUMP_CONFIRM - 1)
+    assert mapper.time_jumps == 1 and len(warnings) == 1
+    grid = mapper.occupancy()
+    assert origin_of(grid) == pytest.approx(centred_origin(20.02, -5.02))
+    assert grid.stamp == t and (grid.data == -1).all()
+    x = 20.02
+    for k in range(6):
+        # The sonar message stamped 0.15 s after the last pose comes before the pose
+        # stamped 0.1 s after it.
+        assert mapper.add_range(t + 0.15, 0, 2.0, **LIMITS) == 'echo'
+        t, x = t + 0.1, x + 0.3
+        assert mapper.add_odometry(t, x, -5.02, 0.0) is None
+        grid = mapper.occupancy()
+        assert origin_of(grid) == pytest.approx(centred_origin(x, -5.02)), k
+        assert grid.stamp == pytest.approx(t + 0.05)
+    assert mapper.time_jumps == 1 and mapper.resets == 0
+    assert (mapper.counts['odom'], mapper.counts['odom_out_of_order'],
+            mapper.counts['echo']) == (5 + 6, TIME_JUMP_CONFIRM, 1 + 6)
+    # The last echo, 2 m ahead of the pose before the last (it held past its stamp).
+    assert grid.data[mapper.grid.index_of(x - 0.3 + 2.0, -5.02)] > 50
+
+
+def test_stray_old_poses_between_good_ones_never_confirm_that_time_went_back():
+    # Each accepted pose breaks the streak of old ones: stray old messages (a late
+    # publisher) are dropped one by one however many come, and the window follows
+    # the good poses with what it saw.
+    warnings = []
+    mapper = Mapper(MapperConfig(size=8.0, sensors=FRONT, sonar_topics=('s',)),
+                    on_warning=warnings.append)
+    assert mapper.add_odometry(100.0, 0.0, 0.0, 0.0) is None
+    assert mapper.add_range(100.0, 0, 2.0, **LIMITS) == 'echo'
+    strays = 3 * TIME_JUMP_CONFIRM
+    for k in range(1, strays + 1):
+        assert mapper.add_odometry(50.0 + k, 30.0, 30.0, 0.0) == 'odom_out_of_order'
+        x = 0.1 * k
+        assert mapper.add_odometry(100.0 + 0.1 * k, x, 0.0, 0.0) is None
+        grid = mapper.occupancy()
+        assert origin_of(grid) == pytest.approx(centred_origin(x, 0.0)), k
+        assert grid.stamp == pytest.approx(100.0 + 0.1 * k)
+    assert mapper.time_jumps == 0 and mapper.resets == 0 and not warnings
+    assert (mapper.counts['odom'], mapper.counts['odom_out_of_order']) == (1 + strays, strays)
+    assert mapper.pose.x == pytest.approx(0.1 * strays)
+    assert grid.data[mapper.grid.index_of(2.0, 0.0)] > 50
+
+
 def test_a_new_config_goes_on_from_the_odometry():
     mapper = one_sensor('differential')
     mapper.add_odometry(0.5, 1.0, 0.0, 0.0)
