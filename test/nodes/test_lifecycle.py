@@ -27,16 +27,12 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType
 from rcl_interfaces.msg import ParameterValue
 from rcl_interfaces.srv import SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import qos_profile_sensor_data
+from ros_graph import LATCHED, RosGraph, WAIT
 from sensor_msgs.msg import Range
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: The sonar that sees the obstacle, and how far.
 SONAR, RANGE = 3, 1.5
 #: Long enough for several publications at the nodes' 10 Hz, to see that none comes.
@@ -64,17 +60,13 @@ def _stamp(header: Any, frame: str = 'odom') -> None:
     header.frame_id = frame
 
 
-class Manager:
+class Manager(RosGraph):
     """This process's side: a lifecycle manager's calls, the robot's inputs, what comes out."""
 
     def __init__(self, node_name: str, log: Path) -> None:
+        super().__init__('test_lifecycle_manager')
         self.target = f'/{node_name}'
         self.log = log
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('test_lifecycle_manager', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self.grids: list[OccupancyGrid] = []
         self.commands: list[Twist] = []
         self.node.create_subscription(OccupancyGrid, '/local_map', self.grids.append, LATCHED)
@@ -102,24 +94,17 @@ class Manager:
         if self.feed_map:
             self.map_pub.publish(free_map())
 
-    def spin_until(self, done: Callable[[], bool], timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
-        while not done():
-            assert time.monotonic() < end, f'{what} within {timeout} s; node log:\n' + \
-                self.log.read_text()
-            self.executor.spin_once(timeout_sec=0.02)
+    def expect(self, done: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin until ``done()`` holds; fail past ``timeout`` with ``what`` and the node's log."""
+        assert self.spin_until(done, timeout), f'{what} within {timeout} s; node log:\n' + \
+            self.log.read_text()
 
-    def spin(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 30.0) -> Any:
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = WAIT) -> Any:
         client = self.node.create_client(srv_type, name)
         try:
-            self.spin_until(client.service_is_ready, timeout, f'service {name}')
+            self.expect(client.service_is_ready, timeout, f'service {name}')
             future = client.call_async(request)
-            self.spin_until(future.done, timeout, f'an answer of {name}')
+            self.expect(future.done, timeout, f'an answer of {name}')
             return future.result()
         finally:
             self.node.destroy_client(client)
@@ -150,11 +135,6 @@ class Manager:
     def publishes(self, topic: str) -> bool:
         name = self.target.rpartition('/')[2]
         return topic in {t for t, _ in self.node.get_publisher_names_and_types_by_node(name, '/')}
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def free_map() -> OccupancyGrid:
@@ -207,37 +187,37 @@ def test_the_mapper_publishes_only_while_active_and_cleanup_leaves_nothing(ros_e
         # Configured: the grid and local_map exist, nothing is read nor published.
         assert m.transition(Transition.TRANSITION_CONFIGURE)
         assert m.state() == 'inactive'
-        m.spin_until(lambda: m.publishes('/local_map'), 10, 'local_map advertised')
+        m.expect(lambda: m.publishes('/local_map'), WAIT, 'local_map advertised')
         m.feed_ring = True
-        m.spin(QUIET)
+        m.spin_for(QUIET)
         assert m.grids == [] and m.subscriptions() == []
 
         # Active: it reads the ring and the odometry, and maps the echo.
         assert m.transition(Transition.TRANSITION_ACTIVATE)
         assert m.state() == 'active'
-        m.spin_until(lambda: ring <= set(m.subscriptions()), 10, 'subscribed to the ring')
-        m.spin_until(lambda: m.grids and echo_value(m.grids[-1]) > 50, 30, 'the echo mapped')
+        m.expect(lambda: ring <= set(m.subscriptions()), WAIT, 'subscribed to the ring')
+        m.expect(lambda: m.grids and echo_value(m.grids[-1]) > 50, 30, 'the echo mapped')
         mapped = echo_value(m.grids[-1])
 
         # Inactive: no reading, no map; the grid is kept.
         assert m.transition(Transition.TRANSITION_DEACTIVATE)
         assert m.state() == 'inactive'
-        m.spin_until(lambda: not set(m.subscriptions()) & ring, 10, 'unsubscribed')
-        m.spin(0.3)                 # what was on its way before the transition
+        m.expect(lambda: not set(m.subscriptions()) & ring, WAIT, 'unsubscribed')
+        m.spin_for(0.3)                 # what was on its way before the transition
         published = len(m.grids)
-        m.spin(QUIET)
+        m.spin_for(QUIET)
         assert len(m.grids) == published, 'local_map published while inactive'
         m.feed_ring = False
         assert m.transition(Transition.TRANSITION_ACTIVATE)
-        m.spin_until(lambda: len(m.grids) > published, 10, 'local_map again once active')
+        m.expect(lambda: len(m.grids) > published, WAIT, 'local_map again once active')
         assert echo_value(m.grids[published]) >= mapped - 5, 'the grid was not kept'
 
         # Cleaned up: no subscription, no publisher of local_map, no ~/clear.
         assert m.transition(Transition.TRANSITION_DEACTIVATE)
         assert m.transition(Transition.TRANSITION_CLEANUP)
         assert m.state() == 'unconfigured'
-        m.spin_until(lambda: m.subscriptions() == [] and not m.publishes('/local_map'), 10,
-                     'nothing left after cleanup')
+        m.expect(lambda: m.subscriptions() == [] and not m.publishes('/local_map'), WAIT,
+                 'nothing left after cleanup')
         services = {s for s, _ in m.node.get_service_names_and_types_by_node(
             'dyngrid_mapper', '/')}
         assert '/dyngrid_mapper/clear' not in services
@@ -247,7 +227,7 @@ def test_the_mapper_publishes_only_while_active_and_cleanup_leaves_nothing(ros_e
         m.grids.clear()
         assert m.transition(Transition.TRANSITION_CONFIGURE)
         assert m.transition(Transition.TRANSITION_ACTIVATE)
-        m.spin_until(lambda: m.grids, 10, 'local_map after a new configure')
+        m.expect(lambda: m.grids, WAIT, 'local_map after a new configure')
         assert echo_value(m.grids[0]) == -1, 'cleanup did not free the grid'
         assert proc.poll() is None
 
@@ -260,23 +240,23 @@ def test_the_avoider_drives_only_while_active_and_stops_on_deactivate(ros_env, m
         m.feed_map = True
         assert m.state() == 'unconfigured'
         assert m.transition(Transition.TRANSITION_CONFIGURE)
-        m.spin_until(lambda: m.publishes('/cmd_vel'), 10, 'cmd_vel advertised')
-        m.spin(QUIET)
+        m.expect(lambda: m.publishes('/cmd_vel'), WAIT, 'cmd_vel advertised')
+        m.spin_for(QUIET)
         assert m.commands == [] and m.subscriptions() == []
 
         assert m.transition(Transition.TRANSITION_ACTIVATE)
-        m.spin_until(lambda: inputs <= set(m.subscriptions()), 10, 'subscribed')
-        m.spin_until(lambda: any(c.linear.x > 0.0 for c in m.commands), 30, 'driving')
+        m.expect(lambda: inputs <= set(m.subscriptions()), WAIT, 'subscribed')
+        m.expect(lambda: any(c.linear.x > 0.0 for c in m.commands), 30, 'driving')
 
         assert m.transition(Transition.TRANSITION_DEACTIVATE)
-        m.spin(0.3)
+        m.spin_for(0.3)
         assert m.commands[-1].linear.x == 0.0 and m.commands[-1].angular.z == 0.0, \
             'no zero velocity on deactivate'
         sent = len(m.commands)
-        m.spin(QUIET)
+        m.spin_for(QUIET)
         assert len(m.commands) == sent, 'cmd_vel published while inactive'
 
         assert m.transition(Transition.TRANSITION_CLEANUP)
-        m.spin_until(lambda: m.subscriptions() == [] and not m.publishes('/cmd_vel'), 10,
-                     'nothing left after cleanup')
+        m.expect(lambda: m.subscriptions() == [] and not m.publishes('/cmd_vel'), WAIT,
+                 'nothing left after cleanup')
         assert m.state() == 'unconfigured' and proc.poll() is None
