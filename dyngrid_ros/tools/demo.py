@@ -20,7 +20,8 @@
    avoider through the ``door`` scene as a GIF (``DIR/drive_door.gif``: the
    map, the ground truth and the robot), then every rule and the
    ground-truth reference on every scene, ``--drive-seeds`` seeds each (the
-   tables on stdout, ``DIR/drive.json``).
+   tables on stdout, ``DIR/drive.json``); ``--drive-duration`` cuts every run
+   short.
 
 Every child process runs on a private ``ROS_DOMAIN_ID`` (unless one is set)
 and on localhost only.
@@ -83,6 +84,10 @@ def register(subparsers: Any) -> None:
     from dyngrid_ros.tools.drive import seed_count
     parser.add_argument('--drive-seeds', type=seed_count, default=3, metavar='N',
                         help='closed-loop runs per rule and scene (default 3)')
+    parser.add_argument('--drive-duration', type=argtypes.positive_up_to(3600.0, 'seconds'),
+                        default=None, metavar='S',
+                        help='seconds before a closed-loop run gives up (default: the '
+                             "scene's; a few for a quick check that every step runs)")
     parser.set_defaults(func=run)
 
 
@@ -200,7 +205,7 @@ def _live(bag: Path, out: Path, rate: float, env: dict[str, str]) -> tuple[Any, 
         rclpy.try_shutdown(context=context)
 
 
-def _closed_loop(out: Path, seeds: int) -> None:
+def _closed_loop(out: Path, seeds: int, duration: float | None = None) -> None:
     """Drive every scene with every rule (dyngrid drive); a GIF of the door scene."""
     import json
     from dyngrid_ros.core.config import MapperConfig
@@ -211,13 +216,13 @@ def _closed_loop(out: Path, seeds: int) -> None:
 
     default = MapperConfig().rule
     frames: list[Any] = []
-    run_drive(DRIVE_GIF_SCENE, default, 0, record=frames)
+    run_drive(DRIVE_GIF_SCENE, default, 0, duration=duration, record=frames)
     gif = render_gif(out / DRIVE_GIF, frames, title=f'{DRIVE_GIF_SCENE}: {default} map')
     _say(f'[6/6] closed loop (dyngrid drive): {gif}, the {default} map driving the '
          f'avoider through the {DRIVE_GIF_SCENE} scene; every rule, {seeds} seed(s) per scene:')
     runs, summaries = [], {}
     for scene in DRIVE_SCENES:
-        results = [run_drive(scene, rule, seed) for rule in rule_names()
+        results = [run_drive(scene, rule, seed, duration=duration) for rule in rule_names()
                    for seed in range(seeds)]
         runs += [r.as_dict() for r in results]
         summaries[scene] = {rule: summarize([r for r in results if r.rule == rule])
@@ -337,7 +342,7 @@ def run(args: argparse.Namespace) -> int:
     dynamics_dir = out / 'dynamics'
     written = paper_comparison(dynamics_dir)
     _say(f'[5/6] single-cell dynamics of the paper: {dynamics_dir} ({len(written)} files)')
-    _closed_loop(out, args.drive_seeds)
+    _closed_loop(out, args.drive_seeds, args.drive_duration)
     _say(f'done in {time.monotonic() - start:.0f} s; everything is in {out}/: '
          f'demo_map.png, demo_live/, compare.json, compare.png, dynamics/, {bag.name}/, '
          f'{DRIVE_GIF}, drive.json')

@@ -19,6 +19,7 @@ import pytest
     (['--duration', 'long'], ['argument --duration', "'long'"]),
     (['--rate', '0'], ['argument --rate', '0']),
     (['--seed', '-2'], ['argument --seed', '-2']),
+    (['--drive-duration', '0'], ['argument --drive-duration', '0']),
 ])
 def test_a_bad_option_is_one_line_before_anything_runs(argv, words, capsys, tmp_path):
     # They went on to the simulator or the player, which failed in a line of their own
@@ -34,11 +35,13 @@ def test_a_bad_option_is_one_line_before_anything_runs(argv, words, capsys, tmp_
 @pytest.mark.slow
 @pytest.mark.tools
 def test_a_short_demo_runs_to_success_and_writes_everything(ros_env, tmp_path):
-    # The main job, end to end on a 20 s corridor (the node live over DDS, the offline
-    # comparison, the paper's figures, the closed loop): every output there and whole.
+    # The main job, end to end on a 10 s corridor (the node live over DDS, the offline
+    # comparison, the paper's figures, the closed loop of 5 s runs): every output there
+    # and whole.
     out = tmp_path / 'out'
-    done = subprocess.run(command('dyngrid') + ['demo', '--out', str(out), '--duration', '20',
-                                                '--drive-seeds', '1', '--rate', '4'],
+    done = subprocess.run(command('dyngrid') + ['demo', '--out', str(out), '--duration', '10',
+                                                '--drive-seeds', '1', '--drive-duration', '5',
+                                                '--rate', '4'],
                           env=ros_env, capture_output=True, text=True, timeout=1800)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert done.stdout.strip().splitlines()[-1].startswith('done in ')
@@ -48,7 +51,7 @@ def test_a_short_demo_runs_to_success_and_writes_everything(ros_env, tmp_path):
     assert (out / 'drive_door.gif').read_bytes()[:6] in (b'GIF87a', b'GIF89a')
     # The live run recorded the node's maps; the offline comparison scored every rule.
     assert bag_info(out / 'demo_live')['message_count'] > 0
-    scene_bag, = out.glob('corridor_20s_seed1_*')
+    scene_bag, = out.glob('corridor_10s_seed1_*')
     assert bag_info(scene_bag)['message_count'] > 0
     for name in ('compare.json', 'compare_paper.json'):
         scored = json.loads((out / name).read_text())['rules']
@@ -62,3 +65,4 @@ def test_a_short_demo_runs_to_success_and_writes_everything(ros_env, tmp_path):
     for summary in drive['summaries'].values():
         assert set(summary) == set(rule_names())
     assert len(drive['runs']) == len(DRIVE_SCENES) * len(rule_names())
+    assert all(run['duration'] <= 5.0 for run in drive['runs'])
