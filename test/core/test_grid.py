@@ -29,12 +29,12 @@ def fill(grid: ScrollingGrid, rng: np.random.Generator, times: int = 30) -> None
 
 
 def state(grid: ScrollingGrid) -> list[np.ndarray]:
-    """Copy the window's part of every state array."""
+    """Copy the window's part of every state array (what a shift must move, hidden or not)."""
     return [grid.view(a).copy() for a, _ in grid.rule.state_arrays()]
 
 
 def outside_is_initial(grid: ScrollingGrid) -> bool:
-    """Check the buffer's invariant: every cell outside the window is initial."""
+    """Check the buffer's invariant: every cell outside the window is initial (its layout)."""
     for array, initial in grid.rule.state_arrays():
         inside = np.zeros((grid.side, grid.side), bool)
         inside[grid.off_row:grid.off_row + grid.n, grid.off_col:grid.off_col + grid.n] = True

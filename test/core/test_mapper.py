@@ -82,6 +82,8 @@ def test_neighbouring_sonar_seeing_nothing_does_not_wipe_the_echo():
 
 
 def snapshot(mapper: Mapper):
+    # Every state array, the hidden ones too (majority's votes): a dropped reading must
+    # leave nothing that would show only in later maps.
     grid = mapper.occupancy()
     return grid.data.copy(), (grid.origin_x, grid.origin_y), [
         a.copy() for a, _ in mapper.rule.state_arrays()]

@@ -19,6 +19,7 @@ from rule_cases import ONE
 ])
 def test_fuzzy_unions(union, mu_o):
     rule = make_rule('fuzzy', 1, {'union': union, 'k_occ': 0.5, 'k_emp': 0.4})
+    # The unions are equations of each membership: belief() shows only their difference.
     seen = []
     for obs in (1.0, 1.0, -1.0):
         rule.update(ONE, obs)
@@ -32,6 +33,7 @@ def test_fuzzy_unions(union, mu_o):
 def test_fuzzy_gradual_reading_scales_the_membership():
     rule = make_rule('fuzzy', 2, {'k_occ': 0.8})
     rule.update(np.array([0, 1]), np.array([0.5, -0.25]))
+    # Each membership on its own (belief() is their difference).
     assert rule.mu_occupied == pytest.approx([0.4, 0.0])
     assert rule.mu_empty == pytest.approx([0.0, 0.175])
 
@@ -54,10 +56,11 @@ def test_markov_is_bayes_in_log_odds_weighted_by_the_strength():
     rule = make_rule('markov', 3, {'delta': 1e-3, 'transition': 0.0})
     rule.update(np.array([0, 1, 2]), np.array([1.0, -1.0, 0.5]))
     odds = math.sqrt(0.7 / 0.3)                          # |o| = 0.5: half the log-odds
-    assert rule.p == pytest.approx([0.7, 0.3, odds / (1 + odds)])
+    p = (rule.belief() + 1) / 2                          # belief = 2 p - 1 (SPEC §2)
+    assert p == pytest.approx([0.7, 0.3, odds / (1 + odds)])
     for _ in range(30):
         rule.update(np.array([0]), 1.0)
-    assert rule.p[0] == pytest.approx(1 - 1e-3)
+    assert (rule.belief()[0] + 1) / 2 == pytest.approx(1 - 1e-3)
 
 
 @pytest.mark.parametrize('transition', [0.05, 0.2, 0.01])
@@ -77,7 +80,7 @@ def test_markov_left_alone_decays_toward_unknown_by_one_minus_two_lambda(transit
             assert rule.belief() == pytest.approx(belief, rel=1e-12)
     # Unknown again once p is within the tolerance of 0.5, |b| < 2e-3, and back at 0.5.
     assert steps == math.ceil(math.log(2e-3 / first) / math.log(1 - 2 * transition))
-    assert rule.p.tolist() == [0.5, 0.5] and rule.belief().tolist() == [0.0, 0.0]
+    assert not rule.known.any() and rule.belief().tolist() == [0.0, 0.0]    # 2 p - 1, p = 0.5
 
 
 @pytest.mark.parametrize('series', ['-10 +40 -40', '+5 -10 +15 -20 +25 -30 +35', '+300 -3'])
@@ -124,6 +127,7 @@ def test_adaptive_markov_forgets_a_doorway_fast_and_a_wall_slowly():
 
 def test_evidence_is_dempsters_rule():
     rule = make_rule('evidence', 1)
+    # Dempster's rule combines each mass: belief() shows only their difference.
     rule.update(ONE, 1.0)
     assert (rule.m_empty[0], rule.m_full[0]) == pytest.approx((1e-7, 0.7))
     rule.update(ONE, -1.0)
@@ -137,8 +141,9 @@ def test_histogramic_clamps_its_integer_certainty_value():
     rule = make_rule('histogramic', 2)
     for _ in range(7):
         rule.update(np.array([0, 1]), np.array([1.0, -0.3]))
-    assert rule.cv.tolist() == [15, 0]
+    # 2 CV / cv_max - 1 exactly at CV = 15 (7 x 3, clamped) and CV = 0 (-7, clamped).
     assert rule.belief().tolist() == [1.0, -1.0]
+    assert rule.known.tolist() == [True, True]
 
 
 def test_differential_saturation_and_sequence_terms():
@@ -168,18 +173,23 @@ def test_majority_shaping_function():
         rule.update(ONE, 1.0)
         seen.append(rule.belief()[0])
     assert seen == pytest.approx([0, 0, 1 / 6, 2 / 6, 3 / 6, 4 / 6, 5 / 6, 1, 1, 1])
-    for _ in range(5):
-        rule.update(ONE, -0.2)      # gradual evidence votes its sign
-    assert rule.total[0] == 0 and rule.belief()[0] == 0.0
+    seen = []
+    for _ in range(10):
+        rule.update(ONE, -0.2)      # gradual evidence votes its sign, pushing a +1 out
+        seen.append(rule.belief()[0])
+    # S = 8, 6, ..., -10: (|S| - noise_th) / (saturation_th - noise_th), signed.
+    assert seen == pytest.approx([1, 4 / 6, 2 / 6, 0, 0, 0, -2 / 6, -4 / 6, -1, -1])
 
 
 # -- forgetting and the known mask (SPEC §2, §3) -----------------------------------
 
 @pytest.mark.parametrize('rule,values,state', [
     ('probabilistic', {'decay': 0.5}, lambda r: r.log_odds),
-    ('evidence', {'decay': 0.5}, lambda r: np.stack([r.m_empty, r.m_full])),
-    ('fuzzy', {'decay': 0.5}, lambda r: np.stack([r.mu_empty, r.mu_occupied])),
-    ('differential', {'forgetting': 0.5}, lambda r: r.e),
+    # One cell with surface evidence only, one with emptiness only: the belief is
+    # each membership (mass, e) on its own.
+    ('evidence', {'decay': 0.5}, lambda r: r.belief()),
+    ('fuzzy', {'decay': 0.5}, lambda r: r.belief()),
+    ('differential', {'forgetting': 0.5}, lambda r: r.belief()),
 ])
 def test_decay_multiplies_the_state(rule, values, state):
     cells = make_rule(rule, 2, values)
@@ -197,43 +207,56 @@ def test_histogramic_decay_floors_the_certainty_value():
     seen = []
     while rule.known[0]:
         rule.forget()
-        seen.append(int(rule.cv[0]))
-    assert seen == [10, 7, 4, 2, 1, 0]
+        seen.append(rule.belief()[0])
+    # CV = 15 (clamped), then floor(0.7 CV): 10, 7, 4, 2, 1, 0; belief 2 CV / 15 - 1.
+    assert seen == pytest.approx([2 * cv / 15 - 1 for cv in (10, 7, 4, 2, 1, 0)])
 
 
 @pytest.mark.parametrize('rule', ['probabilistic', 'evidence', 'fuzzy', 'histogramic'])
 def test_without_decay_forgetting_changes_nothing(rule):
-    cells = make_rule(rule, 3)
-    cells.update(np.array([0, 2]), np.array([1.0, -1.0]))
-    before = [a.copy() for a, _ in cells.state_arrays()]
+    cells, still = make_rule(rule, 3), make_rule(rule, 3)
+    for r in (cells, still):
+        r.update(np.array([0, 2]), np.array([1.0, -1.0]))
     assert not cells.forgets
     for _ in range(100):
         cells.forget()
-    assert all(np.array_equal(a, b) for (a, _), b in zip(cells.state_arrays(), before))
     assert cells.known.tolist() == [True, False, True]
+    # The same cells as the rule never forgetting, now and after more readings.
+    for obs in (None, -1.0, 1.0, 0.5):
+        if obs is not None:
+            for r in (cells, still):
+                r.update(np.array([0, 1, 2]), obs)
+        assert np.array_equal(cells.belief(), still.belief()), obs
+        assert np.array_equal(cells.published, still.published), obs
 
 
 def test_majority_forgetting_pushes_neutral_votes():
-    rule = make_rule('majority', 2)
+    # No noise threshold and saturation at the memory: the belief is S / 10.
+    values = {'noise_th': 0, 'saturation_th': 10}
+    rule = make_rule('majority', 2, values)
     for _ in range(10):
         rule.update(np.array([0]), 1.0)
     for _ in range(5):
         rule.forget()
-    assert rule.total.tolist() == [5, 0] and rule.known.tolist() == [True, False]
+    assert rule.belief().tolist() == [0.5, 0.0] and rule.known.tolist() == [True, False]
     rule.update(np.array([1]), -1.0)
     rule.update(np.array([1]), 1.0)          # S = 0 but remembered: known
     assert rule.known.tolist() == [True, True]
     for _ in range(5):
         rule.forget()
-    assert rule.total.tolist() == [0, 0] and rule.known.tolist() == [False, True]
+    assert rule.belief().tolist() == [0.0, 0.0] and rule.known.tolist() == [False, True]
     for _ in range(4):
         rule.forget()
-    assert rule.total.tolist() == [0, 1]     # the -1 is pushed out first
+    assert rule.belief().tolist() == [0.0, 0.1]     # the -1 is pushed out first
     assert rule.known.tolist() == [False, True]
     rule.forget()
     assert rule.known.tolist() == [False, False]
-    for array, initial in rule.state_arrays():                  # the memory is empty
-        assert np.all(array == initial)
+    # The memory is empty: the cells take readings as a fresh rule's do.
+    fresh = make_rule('majority', 2, values)
+    for obs in (1.0, 1.0, -1.0, 1.0):
+        for r in (rule, fresh):
+            r.update(np.array([0, 1]), np.array([obs, -obs]))
+        assert rule.belief().tolist() == fresh.belief().tolist()
 
 
 def test_known_mask_follows_readings_forgetting_and_reset():
@@ -253,13 +276,18 @@ def test_known_mask_follows_readings_forgetting_and_reset():
     rule.update(np.array([0, 4]), -1.0)
     rule.reset(np.array([4]))
     assert rule.known.tolist() == [True, False, False, False, False]
-    assert rule.e[4] == 0.0 and rule.run[4] == 0
+    # e and the run of same-sign readings back at the start: the next reading moves
+    # cell 4 as it moves cell 2, never touched (speed * seq = 0.4 * 1/3).
+    assert rule.belief()[4] == 0.0
+    rule.update(np.array([2, 4]), -1.0)
+    assert rule.belief()[4] == rule.belief()[2] == pytest.approx(-0.4 / 3)
     rule.reset()
     assert not rule.known.any()
 
 
 @pytest.mark.parametrize('rule', list(CELL_RULES))
 def test_state_arrays_have_the_cell_on_the_last_axis(rule):
+    # About the layout of the state arrays themselves (the grid scrolls them as they are).
     cells = make_rule(rule, 7)
     arrays = cells.state_arrays()
     assert any(a is cells.published for a, _ in arrays)

@@ -38,6 +38,7 @@ def test_fuzzy_non_idempotent_union_blocks(union):
     one = np.array([0])
     for obs in [-1.0] * 10 + [1.0] * 40:
         rule.update(one, obs)
+    # The block is both memberships saturated; belief() shows only their difference.
     assert rule.mu_empty[0] > 0.999 and rule.mu_occupied[0] > 0.999
     blocked = rule.belief()[0]
     for obs in [1.0] * 50 + [-1.0] * 50:

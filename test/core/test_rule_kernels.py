@@ -59,7 +59,7 @@ def test_a_kernel_takes_only_the_types_of_its_signature(bad):
     from dyngrid_ros.core.rules import differential
 
     rule = make_rule('differential', 8)
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError):      # the kernel itself, on the rule's own state arrays
         differential.update_cells(bad, np.array([1.0]), rule.e, rule.run, rule.published,
                                   0.4, 3)
 

@@ -29,6 +29,8 @@ def test_belief_is_finite_and_bounded(rule, data):
 @PROPERTY
 @given(data=st.data())
 def test_vectorised_update_equals_cells_one_at_a_time(rule, data):
+    # The whole state through state_arrays(), the part that belief() does not show too
+    # (votes, runs, rates): what differs there shows only in later readings.
     values = data.draw(st.sampled_from(VARIANTS[rule]), label='params')
     events = data.draw(random_series(), label='events')
     grid = make_rule(rule, N_CELLS, values)
