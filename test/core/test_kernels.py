@@ -258,15 +258,18 @@ CONFIGS = [{'rule': rule} for rule in ('probabilistic', 'evidence', 'fuzzy', 'hi
     {'rule': 'evidence', 'sonar.evidence_profile': 'uniform', 'sonar.explained_weight': 1.0},
 ]
 
+#: The bag is read once (reading it runs no kernel) and replayed with every configuration.
 REPLAY = """
 from dyngrid_ros.core import kernels
 from dyngrid_ros.core.config import MapperConfig
-from dyngrid_ros.data_io.replay import MapFrame, replay
+from dyngrid_ros.data_io.replay import load_messages, MapFrame, replay_messages, TopicPlan
 import hashlib, json, sys
+configs = [MapperConfig.from_parameters(values) for values in json.loads(sys.argv[2])]
+messages = load_messages(sys.argv[1], TopicPlan.from_config(configs[0]))
 digests = []
-for values in json.loads(sys.argv[2]):
+for config in configs:
     digest, n = hashlib.sha256(), 0
-    for frame in replay(sys.argv[1], MapperConfig.from_parameters(values)):
+    for frame in replay_messages(messages, config, plan=TopicPlan.from_config(config)):
         if isinstance(frame, MapFrame):
             g = frame.grid
             digest.update(repr((frame.stamp_ns, g.origin_x, g.origin_y)).encode())
