@@ -79,11 +79,16 @@ def test_cells_that_are_not_integers_are_refused():
 
 # -- numba's cache and the warm-up --------------------------------------------------
 
-def test_kernels_are_cached_under_numba_cache_dir(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), DYNGRID_KERNELS='jit')
-    code = 'from dyngrid_ros.core.rules import warm_up; warm_up("histogramic")'
-    subprocess.run([sys.executable, '-c', code], env=env, check=True, timeout=300)
-    assert any('histogramic' in path.name for path in tmp_path.rglob('*.nbi'))
+def test_kernels_are_cached_under_the_cache_dir():
+    # This process runs numba's kernels (conftest.py), compiled when the rules were
+    # imported: numba keeps them in cache_dir() (under NUMBA_CACHE_DIR when it is set:
+    # the test below), which it was given before the first compile.
+    import numba
+
+    assert kernels.MODE == 'jit' and numba.config.CACHE_DIR == cache_dir()
+    warm_up('histogramic')
+    cached = pathlib.Path(cache_dir())
+    assert any('histogramic' in path.name for path in cached.rglob('*.nbi'))
     # Nothing in the package itself, which may be read-only.
     package = pathlib.Path(sys.modules[rule_class('histogramic').__module__].__file__).parent
     assert not list(package.rglob('histogramic.*.nbi'))
