@@ -18,15 +18,22 @@ from dyngrid_ros.tools.cli import main
 DURATIONS = {'static': 20.0, 'corridor': 60.0, 'arrive_leave': 40.0}
 SEED = 1
 
-_CACHE: dict[str, Path] = {}
+_CACHE: dict[tuple[str, float], Path] = {}
 
 
-def scene_bag(factory, scene: str) -> Path:
-    """Simulate ``scene`` (once per session) with ``dyngrid simulate``; return the bag."""
-    if scene not in _CACHE:
-        out = factory.mktemp(f'scene_{scene}') / scene
-        status = main(['simulate', '--scene', scene, '--duration', f'{DURATIONS[scene]:g}',
+def scene_bag(factory, scene: str, duration: float | None = None) -> Path:
+    """
+    Simulate ``scene`` (once per session) with ``dyngrid simulate``; return the bag.
+
+    :param duration: Seconds of it, :data:`DURATIONS`' by default (a test that needs
+        less of a scene, the corridor's first seconds of driving, asks for less).
+    """
+    duration = DURATIONS[scene] if duration is None else float(duration)
+    key = (scene, duration)
+    if key not in _CACHE:
+        out = factory.mktemp(f'scene_{scene}_{duration:g}s') / scene
+        status = main(['simulate', '--scene', scene, '--duration', f'{duration:g}',
                        '--seed', str(SEED), '--out', str(out)])
         assert status == 0, f'dyngrid simulate --scene {scene} failed with {status}'
-        _CACHE[scene] = out
-    return _CACHE[scene]
+        _CACHE[key] = out
+    return _CACHE[key]

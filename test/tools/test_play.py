@@ -53,7 +53,8 @@ def test_play_skips_the_topics_whose_types_are_not_installed(capsys, tmp_path):
 @pytest.mark.parametrize('rule', ['majority'])
 def test_play_with_clock_into_the_node_matches_offline(rule, ros_env, tmp_path,
                                                        tmp_path_factory):
-    bag = scene_bag(tmp_path_factory, 'corridor')
+    # The corridor's first 20 s: the robot drives and the window scrolls.
+    bag = scene_bag(tmp_path_factory, 'corridor', duration=20.0)
     live, printed = play_into_node(bag, ros_env, tmp_path / 'node.log',
                                    node_args=['-p', f'rule:={rule}'],
                                    play_args=['--rate', '3', '--wait', '10'], depth=50)
