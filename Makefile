@@ -18,10 +18,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
 # Processes of the whole suite (pytest-xdist; a test file stays on one, and each has
-# its own DDS domain): 1 runs it in this process. Files go out in the order conftest.py
-# gives (those with slow tests first), not by their number of tests.
+# its own DDS domain): 1 runs it in this process.
 TEST_JOBS ?= 2
-XDIST = $(if $(filter 1,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder)
+XDIST = $(if $(filter 1,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadfile)
 # The stock profile: requirements-ros.txt with Ubuntu 24.04's numpy, PyYAML and numba
 # (requirements-stock.txt) and none of the tools' dependencies.
 STOCK_VENV := .venv-stock

@@ -124,15 +124,3 @@ def listener(ros_env: dict[str, str]) -> Iterator[Any]:
         yield node
     finally:
         node.close()
-
-
-def pytest_collection_modifyitems(config: Any, items: list[Any]) -> None:
-    """
-    Put the test files that hold slow tests first, each file's tests in their order.
-
-    With ``-n`` (the Makefile: ``--dist loadfile --no-loadscope-reorder``) the
-    long files then start first and the many short ones fill the end, so that
-    no process is left running one long file while the other has finished.
-    """
-    slow = {item.path for item in items if item.get_closest_marker('slow')}
-    items.sort(key=lambda item: item.path not in slow)
