@@ -15,6 +15,7 @@ stock-Jazzy environment (``.venv-stock``: no tools' dependencies at all).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import importlib.util
 import json
@@ -67,15 +68,16 @@ def _run_deps() -> list[str]:
     return xml['depend'] + xml['exec_depend']
 
 
-def _new_modules(*names: str) -> list[str]:
-    """Import ``names`` in a fresh interpreter; return every module that loaded."""
+@functools.lru_cache(maxsize=None)
+def _new_modules(*names: str) -> tuple[str, ...]:
+    """Import ``names`` in a fresh interpreter; give every module that loaded (once per names)."""
     result = subprocess.run([sys.executable, '-c', _NEW_MODULES, *names], cwd=REPO,
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    return json.loads(result.stdout)
+    return tuple(json.loads(result.stdout))
 
 
-def _top(modules: list[str]) -> set[str]:
+def _top(modules: tuple[str, ...]) -> set[str]:
     return {m.partition('.')[0] for m in modules}
 
 
