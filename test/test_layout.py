@@ -160,6 +160,27 @@ def test_a_node_loads_none_of_the_lab(node):
     assert not lab, f'{node} loads {", ".join(lab)}'
 
 
+def test_the_mapper_takes_every_rule_the_same_way():
+    # A rule comes with the sensor model it takes (Rule.sensor); the mapper names no
+    # rule and no sensor model: the nav2 baseline has no path of its own through it.
+    from dyngrid_ros.core.rules import RULES
+    from dyngrid_ros.core.sonar import SENSOR_MODELS
+
+    tree = ast.parse(MODULES['dyngrid_ros.core.mapper'].read_text())
+    words = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            words.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            words.add(node.attr)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and (
+                ' ' not in node.value):
+            words.add(node.value)               # a key or a name, not a message
+    named = sorted(words & (set(RULES) | set(SENSOR_MODELS) | {'Nav2', 'Nav2SonarModel'}))
+    assert not named, f'core/mapper.py names {named}'
+    assert {'sensor_model', 'observe'} <= words
+
+
 # -- the product speaks of itself alone -----------------------------------------
 
 #: What names the making of the product rather than the product: a tracker's

@@ -22,8 +22,7 @@ from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.grid import ScrollingGrid
 from dyngrid_ros.core.odometry import odometry_yaw, OdometryHistory, Pose
 from dyngrid_ros.core.reading import Reading
-from dyngrid_ros.core.rules.base import SonarReading
-from dyngrid_ros.core.sonar import Footprint, SonarModel
+from dyngrid_ros.core.sonar import sensor_model
 import numpy as np
 
 __all__ = ['APPLIED', 'DROPPED', 'GridMessage', 'Mapper', 'ODOM_FUTURE_LIMIT',
@@ -37,8 +36,9 @@ DROPPED = {
     'nan': 'range is NaN',
     'bad_fov': 'field of view not in (0, 2 pi)',
     'bad_limits': 'min_range / max_range not finite, or max_range <= min_range',
-    'below_min': 'finite range below min_range (or -inf, for a rule that drops it)',
-    'clear_off': 'no echo, and sonar.clear_on_max_reading (or the rule, nav2) is false',
+    'below_min': 'finite range below min_range (or -inf, for a sensor model that drops it)',
+    'clear_off': 'no echo, and the sensor model does not clear with it '
+                 '(sonar.clear_on_max_reading; nav2.clear_on_max_reading for nav2)',
     'no_odometry': 'no odometry received yet',
     'too_old': 'stamp older than the odometry history',
     'too_new': 'stamp newer than the last odometry by more than odom_tolerance',
@@ -108,44 +108,6 @@ class GridMessage(NamedTuple):
     frame_id: str = 'odom'
 
 
-class _EchoHold:
-    """
-    ``sonar.echo_hold``: no emptiness evidence from others on a recent echo's arc.
-
-    A cell on the arc of an echo of the last ``hold`` seconds takes no
-    emptiness evidence from the other transducers.
-
-    The transducer that heard the echo may clear it (it hears through it now:
-    the object left); another one that hears through it sees the cell at
-    another angle, where a smooth surface sends its echo away. The stamp and
-    the transducer of each cell's last echo are layers of the grid, so they
-    scroll with the map.
-    """
-
-    def __init__(self, grid: ScrollingGrid, hold: float) -> None:
-        self.hold = hold
-        self.time = grid.add_layer(np.float64, -math.inf)
-        self.sensor = grid.add_layer(np.int16, -1)
-
-    def apply(self, cells: Footprint, stamp: float, sensor: int) -> Footprint:
-        """Give the footprint less the held emptiness; stamp this reading's arc."""
-        empty, arc, empty_obs, arc_obs = cells
-        if empty.size:
-            free = (self.time[empty] < stamp - self.hold) | (self.sensor[empty] == sensor)
-            empty, empty_obs = _keep(empty, empty_obs, free)
-        if arc.size:
-            self.time[arc] = stamp
-            self.sensor[arc] = sensor
-        return Footprint(empty, arc, empty_obs, arc_obs)
-
-
-def _keep(cells: np.ndarray, obs: float | np.ndarray,
-          keep: np.ndarray) -> tuple[np.ndarray, float | np.ndarray]:
-    if keep.all():
-        return cells, obs
-    return cells[keep], obs if isinstance(obs, float) else obs[keep]
-
-
 class Mapper:
     """
     Readings and poses in, grid out.
@@ -169,7 +131,8 @@ class Mapper:
         self.config = config or MapperConfig()
         c = self.config
         self.grid = ScrollingGrid(c.resolution, c.size, c.rule, c.rule_params)
-        self.sonar = SonarModel(c.sonar, c.resolution, self.grid.side)
+        # The sensor model the rule takes: the cone (sonar.*), or a baseline's own.
+        self.sonar = sensor_model(self.grid, c.sonar)
         self.sonar.set_window(*self.grid.window)
         self.odometry = OdometryHistory(c.odom_tolerance, jump=0.5 * self.grid.size)
         self.on_warning = on_warning or _LOG.warning
@@ -181,11 +144,7 @@ class Mapper:
         self._placed = False
         self._centre_stamp = -math.inf
         self._sensors = [(s.x, s.y, s.yaw) for s in c.sensors]
-        # A rule with its own sensor model decides itself what a no-echo reading does.
-        self._clear_max = c.sonar.clear_on_max_reading or self.grid.rule.models_sensor
         self._fov = c.sonar.field_of_view
-        self._no_echo_range = c.sonar.no_echo_range
-        self._hold = _EchoHold(self.grid, c.sonar.echo_hold) if c.sonar.echo_hold else None
 
     # -- summaries ----------------------------------------------------------
 
@@ -421,11 +380,14 @@ class Mapper:
         if not math.isfinite(stamp):
             return 'bad_stamp'
         r = float(r)
+        sonar = self.sonar
         if r == -math.inf:
             kind = 'too_close'
+            if not sonar.marks_too_close:
+                return 'below_min'
         elif r >= max_range * (1.0 - 1e-6):
             kind = 'no_echo'
-            if not self._clear_max:
+            if not sonar.clear_on_max_reading:
                 return 'clear_off'
         elif r < min_range:
             return 'below_min'
@@ -441,36 +403,12 @@ class Mapper:
         # The sensor's pose in the map frame, relative to the state buffer's corner.
         px, py, pyaw = self._sensors[int(sensor)]
         c, s = math.cos(yaw), math.sin(yaw)
-        sx = x + c * px - s * py - (grid.origin_col - grid.off_col) * res
-        sy = y + s * px + c * py - (grid.origin_row - grid.off_row) * res
-        syaw = yaw + pyaw
         rule = grid.rule
-        if rule.models_sensor:
-            # The rule's own sensor model takes the reading itself (rules/base.py).
-            if rule.update_sonar(SonarReading(
-                    sx, sy, syaw, r, fov, min_range, max_range, kind, res, grid.side,
-                    grid.window)) is None:
-                return 'clear_off' if kind == 'no_echo' else 'below_min'
-            self._seen(stamp)
-            return kind
-        observations = self.sonar.observations
-        if kind == 'echo':
-            cells, obs, n_empty = observations(sx, sy, syaw, r, fov, max_range=max_range,
-                                               shown=rule.published)
-        elif kind == 'no_echo':
-            reach = min(self._no_echo_range or max_range, max_range)
-            cells, obs, n_empty = observations(sx, sy, syaw, reach, fov, max_range=max_range,
-                                               echo=False)
-        else:
-            cells, obs, n_empty = observations(sx, sy, syaw, min_range, fov,
-                                               max_range=max_range, clear=False)
-        if self._hold is None:
-            # The empty cells then the arc, one observation each: update_reading in one call.
-            rule.update(cells, obs)
-        else:
-            held = self._hold.apply(Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty],
-                                              obs[n_empty:]), stamp, int(sensor))
-            rule.update_reading(held.empty, held.empty_obs, held.arc, held.arc_obs)
+        cells, obs = sonar.observe(
+            kind, stamp, sensor, x + c * px - s * py - (grid.origin_col - grid.off_col) * res,
+            y + s * px + c * py - (grid.origin_row - grid.off_row) * res, yaw + pyaw, r, fov,
+            min_range, max_range, rule.published)
+        rule.update(cells, obs)
         if self.last_stamp is None or stamp > self.last_stamp:
             self.last_stamp = stamp
         return kind

@@ -45,11 +45,13 @@ import math
 from typing import Any, NamedTuple
 
 from dyngrid_ros.core.kernels import kernel, njit
+from dyngrid_ros.core.nav2_sonar import Nav2SonarModel
 from dyngrid_ros.core.params import param, ParamSet
 import numpy as np
 
-__all__ = ['BEAMS', 'cone_cells', 'explain_arc', 'Footprint', 'OCCUPIED_VALUE', 'PROFILES',
-           'SonarModel', 'SonarParams', 'TAPER_FLOOR']
+__all__ = ['BEAMS', 'cone_cells', 'EchoHold', 'explain_arc', 'Footprint', 'OCCUPIED_VALUE',
+           'PROFILES', 'sensor_model', 'SENSOR_MODELS', 'SonarModel', 'SonarParams',
+           'TAPER_FLOOR']
 
 BEAMS = ('cone', 'axis')
 PROFILES = ('uniform', 'tapered')
@@ -472,8 +474,14 @@ class SonarModel:
     :ivar params: The :class:`SonarParams`.
     :ivar resolution: Metres per cell.
     :ivar arc_width: The arc width w in metres, ``arc_width`` or its automatic value.
+    :ivar clear_on_max_reading: Whether a reading without echo is applied
+        (``sonar.clear_on_max_reading``).
+    :ivar marks_too_close: True: a reading of an object too close marks its arc.
+    :ivar hold: The :class:`EchoHold` that :meth:`observe` applies, or None.
 
     """
+
+    marks_too_close = True
 
     def __init__(self, params: SonarParams | None, resolution: float, width: int,
                  height: int | None = None) -> None:
@@ -481,6 +489,8 @@ class SonarModel:
         self.resolution = float(resolution)
         self.width = int(width)
         self.height = self.width if height is None else int(height)
+        self.clear_on_max_reading = self.params.clear_on_max_reading
+        self.hold: EchoHold | None = None
         # Where the kernel writes a reading's cells and observations.
         self._cells, self._obs = np.empty(0, np.intp), np.empty(0)
         self.set_window(0, self.width, 0, self.height)
@@ -496,6 +506,14 @@ class SonarModel:
         # about 10 ms, which the first reading must not pay.
         self.observations(0.0, 0.0, 0.0, self.resolution, 0.5, max_range=1.0,
                           shown=np.full(self.width * self.height, -1, np.int8))
+
+    @classmethod
+    def for_grid(cls, grid: Any, params: SonarParams | None) -> SonarModel:
+        """Give the model over ``grid``'s buffer, with its :class:`EchoHold` if ``echo_hold``."""
+        model = cls(params, grid.resolution, grid.side)
+        if model.params.echo_hold:
+            model.hold = EchoHold(grid, model.params.echo_hold)
+        return model
 
     def set_window(self, c0: int, c1: int, r0: int, r1: int) -> None:
         """
@@ -540,6 +558,35 @@ class SonarModel:
             return Footprint(cells[:n_empty], cells[n_empty:], -1.0, 1.0)
         return Footprint(cells[:n_empty], cells[n_empty:], obs[:n_empty], obs[n_empty:])
 
+    def observe(self, kind: str, stamp: float, sensor: int, x: float, y: float, yaw: float,
+                range_: float, field_of_view: float, min_range: float, max_range: float,
+                shown: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Give one reading's cells and observations, as the mapper hands them to the rule.
+
+        :param kind: ``'echo'`` (at ``range_``), ``'no_echo'`` (cleared up to
+            ``no_echo_range``, at most ``max_range``) or ``'too_close'`` (the
+            arc at ``min_range``).
+        :param stamp: The reading's time (s), for :attr:`hold`.
+        :param sensor: The transducer's index in the ring, for :attr:`hold`.
+        :param shown: The published values of the map, for ``explained_weight``.
+        :returns: ``(cells, obs)``: the emptiness evidence then the arc, as
+            :meth:`observations` gives them, less what :attr:`hold` holds.
+        """
+        if kind == 'echo':
+            cells, obs, n_empty = self.observations(x, y, yaw, range_, field_of_view,
+                                                    max_range=max_range, shown=shown)
+        elif kind == 'no_echo':
+            reach = min(self.params.no_echo_range or max_range, max_range)
+            cells, obs, n_empty = self.observations(x, y, yaw, reach, field_of_view,
+                                                    max_range=max_range, echo=False)
+        else:
+            cells, obs, n_empty = self.observations(x, y, yaw, min_range, field_of_view,
+                                                    max_range=max_range, clear=False)
+        if self.hold is not None:
+            return self.hold.apply(cells, obs, n_empty, stamp, sensor)
+        return cells, obs
+
     def observations(self, x: float, y: float, yaw: float, range_: float,
                      field_of_view: float, *, max_range: float, echo: bool = True,
                      clear: bool = True, shown: np.ndarray | None = None
@@ -570,3 +617,56 @@ class SonarModel:
             explain_arc(self._cells, self._obs, n_empty, total, end, shown, OCCUPIED_VALUE,
                         self.params.explained_weight)
         return self._cells[:total], self._obs[:total], n_empty
+
+
+class EchoHold:
+    """
+    ``sonar.echo_hold``: no emptiness evidence from others on a recent echo's arc.
+
+    A cell on the arc of an echo of the last ``hold`` seconds takes no
+    emptiness evidence from the other transducers.
+
+    The transducer that heard the echo may clear it (it hears through it now:
+    the object left); another one that hears through it sees the cell at
+    another angle, where a smooth surface sends its echo away. The stamp and
+    the transducer of each cell's last echo are layers of the grid, so they
+    scroll with the map.
+    """
+
+    def __init__(self, grid: Any, hold: float) -> None:
+        self.hold = hold
+        self.time = grid.add_layer(np.float64, -math.inf)
+        self.sensor = grid.add_layer(np.int16, -1)
+
+    def apply(self, cells: np.ndarray, obs: np.ndarray, n_empty: int, stamp: float,
+              sensor: int) -> tuple[np.ndarray, np.ndarray]:
+        """Give the cells and observations less the held emptiness; stamp the arc."""
+        empty, arc = cells[:n_empty], cells[n_empty:]
+        free = None
+        if n_empty:
+            free = (self.time[empty] < stamp - self.hold) | (self.sensor[empty] == sensor)
+        if arc.size:
+            self.time[arc] = stamp
+            self.sensor[arc] = sensor
+        if free is None or free.all():
+            return cells, obs
+        keep = np.concatenate((free, np.ones(arc.size, bool)))
+        return cells[keep], obs[keep]
+
+
+#: The sensor models by name (:attr:`Rule.sensor <dyngrid_ros.core.rules.base.Rule.sensor>`):
+#: the cone of SPEC §5, and nav2 RangeSensorLayer's (``core/nav2_sonar.py``).
+SENSOR_MODELS = {'cone': SonarModel, 'nav2': Nav2SonarModel}
+
+
+def sensor_model(grid: Any, params: SonarParams | None = None
+                 ) -> SonarModel | Nav2SonarModel:
+    """
+    Give the sensor model that ``grid``'s rule takes, over the grid's buffer.
+
+    :param grid: The :class:`~dyngrid_ros.core.grid.ScrollingGrid` (its rule,
+        resolution and buffer; the window is the caller's to set).
+    :param params: The cone's :class:`SonarParams` (``sonar.*``); the nav2
+        model takes the rule's own parameters instead.
+    """
+    return SENSOR_MODELS[grid.rule.sensor].for_grid(grid, params)

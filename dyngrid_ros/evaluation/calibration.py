@@ -437,8 +437,8 @@ def default_space(rule: str) -> list[Dimension]:
     """Give the dimensions searched for ``rule``: the sonar model's and the rule's."""
     specs = _specs(rule)
     wanted = {f'sonar.{k}': v for k, v in SONAR_SPACE.items()}
-    if rule_class(rule).models_sensor:
-        wanted = {}             # nav2 has its own sensor model
+    if rule_class(rule).sensor != 'cone':
+        wanted = {}             # nav2 has its own sensor model (its parameters are the rule's)
     wanted.update({f'{rule}.{k}': v for k, v in RULE_SPACES.get(rule, {}).items()})
     return [_dimension(name, specs[name][0], specs[name][2], bounds)
             for name, bounds in wanted.items()]

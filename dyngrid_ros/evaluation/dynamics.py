@@ -11,8 +11,8 @@ to show a hole, TSH).
 
 Pure numpy: no ROS, no plotting (see :mod:`dyngrid_ros.tools.dynamics`).
 Only the rules of :data:`~dyngrid_ros.core.rules.CELL_RULES` have a single-cell
-update: a baseline with its own sensor model (``nav2``) maps whole readings
-and is refused here.
+update driven by the cone's observations: a baseline with a sensor model of
+its own (``nav2``, whose observations are nav2's sensor values) is refused here.
 """
 
 from __future__ import annotations
@@ -125,8 +125,8 @@ def check_theta(theta: float) -> float:
 def cell_rule_class(rule: str) -> type[Rule]:
     """Find a rule with a single-cell update by name, or raise :class:`ParamError`."""
     if rule not in CELL_RULES:
-        why = ('it has its own sensor model and maps whole readings, with no single-cell '
-               'update; ' if rule in RULES else '')
+        why = ("it takes its own sensor model's observations, not the cone's ones of a "
+               'single-cell series; ' if rule in RULES else '')
         raise ParamError(
             f'rule={rule!r} is not allowed: {why}expected one of {", ".join(CELL_RULES)}')
     return rule_class(rule)

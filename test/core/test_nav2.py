@@ -1,4 +1,4 @@
-"""The nav2 baseline: nav2 RangeSensorLayer's model, ported (rules/nav2.py)."""
+"""The nav2 baseline: nav2 RangeSensorLayer's sensor model and update (nav2_sonar, rules/nav2)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import math
 from dyngrid_ros.core.config import MapperConfig
 from dyngrid_ros.core.grid import ScrollingGrid
 from dyngrid_ros.core.mapper import Mapper
+from dyngrid_ros.core.nav2_sonar import Nav2SonarModel, sensor_model
 from dyngrid_ros.core.params import ParamError
 from dyngrid_ros.core.rules import CELL_RULES, make_rule, RULES
-from dyngrid_ros.core.rules.base import SonarReading
-from dyngrid_ros.core.rules.nav2 import bayes_cost, sensor_model, to_cost, to_prob
+from dyngrid_ros.core.rules.nav2 import bayes_cost, to_cost, to_prob
+from dyngrid_ros.core.sonar import sensor_model as sensor_model_of
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -39,10 +40,20 @@ def hand_bayes(cost: int, sensor: float) -> int:
     return int(new * 254.0)
 
 
-def reading(x: float, y: float, yaw: float, r: float, *, kind: str = 'echo',
-            fov: float = FOV, window: tuple[int, int, int, int] = (0, SIDE, 0, SIDE),
-            side: int = SIDE) -> SonarReading:
-    return SonarReading(x, y, yaw, r, fov, 0.1, MAX_RANGE, kind, RES, side, window)
+def touch(rule, x: float, y: float, yaw: float, r: float, *, kind: str = 'echo',
+          fov: float = FOV, window: tuple[int, int, int, int] = (0, SIDE, 0, SIDE),
+          side: int = SIDE) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Apply one reading as the mapper does: nav2's sensor model, then the rule.
+
+    Give the distinct cells touched, in their first order, and their belief now.
+    """
+    model = Nav2SonarModel(rule.params, RES, side)
+    model.set_window(*window)
+    cells, obs = model.observe(kind, 0.0, 0, x, y, yaw, r, fov, 0.1, MAX_RANGE)
+    rule.update(cells, obs)
+    touched = np.array(list(dict.fromkeys(cells.tolist())), dtype=np.intp)
+    return touched, rule.belief()[touched]
 
 
 def centre(col: int) -> float:
@@ -107,10 +118,18 @@ def test_parameters_have_ranges_and_nav2s_defaults():
 
 def test_nav2_is_a_rule_everywhere_but_not_a_cell_rule():
     assert list(RULES)[-1] == 'nav2' and 'nav2' not in CELL_RULES
-    assert RULES['nav2'].models_sensor
-    assert "nav2 RangeSensorLayer's model, ported" in (RULES['nav2'].__doc__ or '')
-    with pytest.raises(TypeError, match='own sensor model'):
-        make_rule('nav2', 4).update(np.array([0]), 1.0)
+    assert "nav2 RangeSensorLayer's update, ported" in (RULES['nav2'].__doc__ or '')
+
+
+def test_the_grid_gives_nav2_its_own_sensor_model_and_the_others_the_cone():
+    nav2 = ScrollingGrid(RES, 3.0, 'nav2', {'phi': 2.5, 'inflate_cone': 0.4})
+    model = sensor_model_of(nav2)
+    assert isinstance(model, Nav2SonarModel)
+    assert (model.phi, model.inflate_cone) == (2.5, 0.4)
+    assert not model.clear_on_max_reading and not model.marks_too_close
+    for name in CELL_RULES:
+        cone = sensor_model_of(ScrollingGrid(RES, 3.0, name))
+        assert not isinstance(cone, Nav2SonarModel) and cone.marks_too_close
 
 
 # -- one reading --------------------------------------------------------------
@@ -132,7 +151,7 @@ def box_cells(x: float, y: float, yaw: float, r: float, fov: float = FOV) -> set
 ])
 def test_a_reading_updates_exactly_the_bounding_box(x, y, yaw, r):
     rule = make_rule('nav2', SIDE * SIDE)
-    cells, belief = rule.update_sonar(reading(x, y, yaw, r))
+    cells, belief = touch(rule, x, y, yaw, r)
     assert len(set(cells.tolist())) == len(cells)
     assert set(cells.tolist()) == box_cells(x, y, yaw, r)
     assert np.array_equal(np.flatnonzero(rule.known), np.sort(cells))
@@ -162,7 +181,7 @@ def hand_sensor(r: float, phi: float, theta: float, max_angle: float) -> float:
 def test_a_reading_equals_the_sources_loop_cell_by_cell(x, y, yaw, r, fov, before):
     rule = make_rule('nav2', SIDE * SIDE)
     for k in range(before):                              # some costs other than 127
-        rule.update_sonar(reading(2.5, 2.5, 1.3 * k, 0.4 + 0.5 * k))
+        touch(rule, 2.5, 2.5, 1.3 * k, 0.4 + 0.5 * k)
     costs = rule.cost.copy()
     target = cell(math.floor((x + r * math.cos(yaw)) / RES),
                   math.floor((y + r * math.sin(yaw)) / RES))
@@ -173,7 +192,7 @@ def test_a_reading_equals_the_sources_loop_cell_by_cell(x, y, yaw, r, fov, befor
         theta = math.remainder(math.atan2(dy, dx) - yaw, 2 * math.pi)
         s = hand_sensor(r, math.sqrt(dx * dx + dy * dy), theta, fov / 2)
         costs[index] = hand_bayes(int(costs[index]), s)
-    rule.update_sonar(reading(x, y, yaw, r, fov=fov))
+    touch(rule, x, y, yaw, r, fov=fov)
     differ = np.flatnonzero(rule.cost != costs)
     # Only where float rounding differs on a truncation boundary, by one.
     assert len(differ) <= 1 and (np.abs(rule.cost[differ] - costs[differ].astype(int)) <= 1).all()
@@ -187,7 +206,7 @@ def test_a_sensor_value_of_one_half_leaves_every_cost_as_it_is():
 def test_the_window_limits_the_box():
     rule = make_rule('nav2', SIDE * SIDE)
     window = (20, 60, 30, 70)
-    cells, _ = rule.update_sonar(reading(2.0, 2.5, 0.2, 3.0, window=window))
+    cells, _ = touch(rule, 2.0, 2.5, 0.2, 3.0, window=window)
     col, row = cells % SIDE, cells // SIDE
     assert col.min() >= 20 and col.max() == 59 and row.min() >= 30 and row.max() < 70
     assert set(cells.tolist()) == {c for c in box_cells(2.0, 2.5, 0.2, 3.0)
@@ -200,7 +219,7 @@ def test_inflate_cone_keeps_only_cells_near_the_triangle():
     sets = {}
     for inflate in (0.0, 0.5, 1.0):
         rule = make_rule('nav2', SIDE * SIDE, {'inflate_cone': inflate})
-        sets[inflate] = set(rule.update_sonar(reading(x, y, yaw, r, fov=1.0))[0].tolist())
+        sets[inflate] = set(touch(rule, x, y, yaw, r, fov=1.0)[0].tolist())
     assert sets[0.0] < sets[0.5] < sets[1.0] == box
     # On the axis, inside the triangle: updated even with 0; the box's corner: not.
     assert cell(40, 50) in sets[0.0] and cell(20, 50) in sets[0.0]
@@ -211,7 +230,7 @@ def test_inflate_cone_keeps_only_cells_near_the_triangle():
 def test_the_target_cell_is_set_to_233_then_updated():
     rule = make_rule('nav2', SIDE * SIDE)
     # The sensor at the centre of cell (20, 50), the echo at the centre of cell (40, 50).
-    rule.update_sonar(reading(centre(20), centre(50), 0.0, 1.0))
+    touch(rule, centre(20), centre(50), 0.0, 1.0)
     s = 0.5 + 0.5 * hand_delta(1.0)                       # phi = r, theta = 0: J = 0
     assert hand_bayes(233, s) == 249                      # 249.87, truncated
     assert rule.cost[cell(40, 50)] == 249
@@ -219,7 +238,7 @@ def test_the_target_cell_is_set_to_233_then_updated():
     s_next = float(sensor_model(1.0, 1.05, 0.0, resolution=RES, max_angle=FOV / 2))
     assert rule.cost[cell(41, 50)] == hand_bayes(127, s_next) == int(254 * s_next)
     # The target is set to 233 first whatever it held: a second echo gives 249 again.
-    rule.update_sonar(reading(centre(20), centre(50), 0.0, 1.0))
+    touch(rule, centre(20), centre(50), 0.0, 1.0)
     assert rule.cost[cell(40, 50)] == 249
 
 
@@ -229,7 +248,7 @@ def test_the_8_bit_bayes_truncates_and_never_clamps():
     s = (1.0 - hand_delta(0.5)) / 2.0                 # 0.028662
     costs = []
     for _ in range(3):
-        rule.update_sonar(reading(centre(20), centre(50), 0.0, 2.0))
+        touch(rule, centre(20), centre(50), 0.0, 2.0)
         costs.append(int(rule.cost[near]))
     assert costs[0] == hand_bayes(127, s) == 7        # 7.28
     assert costs[1] == hand_bayes(7, s) == 0          # no clamp: straight to 0
@@ -240,7 +259,7 @@ def test_repeated_echoes_stop_at_253_and_a_cleared_cell_never_comes_back():
     rule = make_rule('nav2', SIDE * SIDE)
     x, y = centre(20), centre(50)
     for _ in range(60):
-        rule.update_sonar(reading(x, y, 0.0, 1.0))
+        touch(rule, x, y, 0.0, 1.0)
     # The surface band saturates at 253: sensor_model < 1, so p stays below 1.
     assert rule.cost.max() == 253 and (rule.cost == 253).sum() >= 5
     assert rule.cost[cell(40, 51)] == 253 and rule.cost[cell(40, 50)] == 249  # the target
@@ -253,7 +272,7 @@ def test_repeated_echoes_stop_at_253_and_a_cleared_cell_never_comes_back():
     cleared = cell(30, 50)
     assert rule.cost[cleared] == 0
     for _ in range(60):
-        rule.update_sonar(reading(x, y, 0.1, 0.5))
+        touch(rule, x, y, 0.1, 0.5)
     assert rule.cost[cleared] == 0
     assert rule.belief()[cell(30, 51)] == 1.0
 
@@ -262,11 +281,11 @@ def test_a_far_lethal_cell_holds_for_tens_of_readings_that_see_through_it():
     rule = make_rule('nav2', SIDE * SIDE)
     x, y = centre(10), centre(50)
     far = cell(60, 50)                                   # 2.5 m on the axis
-    rule.update_sonar(reading(x, y, 0.0, 2.5))
+    touch(rule, x, y, 0.0, 2.5)
     assert rule.cost[far] == hand_bayes(233, 0.5 + 0.5 * hand_delta(2.5)) == 233
     see_through = 0
     while rule.belief()[far] == 1.0:
-        rule.update_sonar(reading(x, y, 0.0, 4.0))       # the cell 2.5 m into a 4 m cone
+        touch(rule, x, y, 0.0, 4.0)       # the cell 2.5 m into a 4 m cone
         see_through += 1
     # One cost step (truncation) per reading, and a little more: 233 -> 203.
     assert 25 <= see_through <= 30
@@ -278,21 +297,20 @@ def test_a_cost_of_254_never_lets_go():
     # centre exactly on the axis at the range is the sensor value 1: p = 1.
     rule = make_rule('nav2', SIDE * SIDE, {'phi': 20.0})
     x, y = centre(20), centre(50)
-    rule.update_sonar(reading(x, y, 0.0, 1.0))
+    touch(rule, x, y, 0.0, 1.0)
     assert rule.cost[cell(40, 50)] == 254
     for k in range(40):
         # Emptiness readings through it, off the axis (sensor in (0, 1)).
-        rule.update_sonar(reading(x, y, 0.02 + 0.001 * k, 2.0))
+        touch(rule, x, y, 0.02 + 0.001 * k, 2.0)
     assert rule.cost[cell(40, 50)] == 254
 
 
 def test_no_echo_is_dropped_unless_clear_on_max_reading():
-    rule = make_rule('nav2', SIDE * SIDE)
-    assert rule.update_sonar(reading(2.5, 2.5, 0.0, math.inf, kind='no_echo')) is None
-    assert rule.update_sonar(reading(2.5, 2.5, 0.0, -math.inf, kind='too_close')) is None
-    assert not rule.known.any() and (rule.cost == 127).all()
+    # The mapper drops what the model says it does not take (a mapper test counts them).
+    assert not Nav2SonarModel(make_rule('nav2', 4).params, RES, SIDE).clear_on_max_reading
     clearing = make_rule('nav2', SIDE * SIDE, {'clear_on_max_reading': True})
-    cells, belief = clearing.update_sonar(reading(0.5, 2.5, 0.0, math.inf, kind='no_echo'))
+    assert Nav2SonarModel(clearing.params, RES, SIDE).clear_on_max_reading
+    cells, belief = touch(clearing, 0.5, 2.5, 0.0, math.inf, kind='no_echo')
     # Sensor 0 in the whole box of a cone at max_range (outside the cone too), target included.
     assert set(cells.tolist()) == box_cells(0.5, 2.5, 0.0, MAX_RANGE)
     assert (clearing.cost[cells] == 0).all() and (belief == -1.0).all()
@@ -382,8 +400,7 @@ def test_scrolling_a_buffered_window_equals_copying_it_at_every_shift(moves):
             grid.shift(dc, dr)
             bx, by = grid.buffer_origin
             x, y = 0.7123 - bx, 1.9137 - by             # the sensor in buffer coordinates
-            grid.rule.update_sonar(SonarReading(
-                x, y, yaw, r, FOV, 0.1, MAX_RANGE, 'echo', RES, grid.side, grid.window))
+            touch(grid.rule, x, y, yaw, r, side=grid.side, window=grid.window)
         assert np.array_equal(buffered.occupancy_data(), plain.occupancy_data())
         assert buffered.origin == plain.origin
 

@@ -624,3 +624,22 @@ def _beside_the_arc(model):
     cells, _, _ = _echo(model)
     assert cell not in cells
     return cell
+
+
+def test_observe_gives_each_kind_of_reading_as_the_mapper_hands_it_to_the_rule():
+    model = SonarModel(SonarParams(no_echo_range=1.5), 0.05, 120)
+    args = (3.0, 3.0, 0.4)
+
+    def cells(*a, **k):
+        return set(model.observations(*args, *a, max_range=5.0, **k)[0].tolist())
+
+    echo = set(model.observe('echo', 0.0, 0, *args, 2.0, 0.5, 0.1, 5.0, None)[0].tolist())
+    assert echo == cells(2.0, 0.5)
+    # No echo: cleared up to no_echo_range, not to max_range.
+    none = set(model.observe('no_echo', 0.0, 0, *args, math.inf, 0.5, 0.1, 5.0, None)[0].tolist())
+    assert none == cells(1.5, 0.5, echo=False) and none < cells(5.0, 0.5, echo=False)
+    # Too close: the arc at min_range, no emptiness.
+    close = model.observe('too_close', 0.0, 0, *args, -math.inf, 0.5, 0.1, 5.0, None)
+    assert set(close[0].tolist()) == cells(0.1, 0.5, clear=False) and (close[1] > 0).all()
+    assert model.clear_on_max_reading and model.marks_too_close
+    assert not SonarModel(SonarParams(clear_on_max_reading=False), 0.05, 120).clear_on_max_reading

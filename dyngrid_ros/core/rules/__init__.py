@@ -47,7 +47,7 @@ RULES: dict[str, type[Rule]] = _discover()
 #: but those with their own sensor model): what a single cell's series can
 #: drive (``dyngrid dynamics``).
 CELL_RULES: dict[str, type[Rule]] = {
-    name: cls for name, cls in RULES.items() if not cls.models_sensor}
+    name: cls for name, cls in RULES.items() if cls.sensor == 'cone'}
 
 
 def rule_class(name: str) -> type[Rule]:
@@ -73,15 +73,12 @@ def warm_up(name: str, params: ParamSet | Mapping[str, Any] | None = None) -> fl
     imported (``dyngrid_ros.core.kernels``); this calls each on a tiny rule
     (readings with one observation for every cell and with one per cell, a
     forgetting step, the belief), so that whatever a first call still sets
-    up is done before the first real reading. A rule with its own sensor
-    model has none.
+    up is done before the first real reading.
 
     :returns: The seconds it took.
     """
     start = time.perf_counter()
     rule = make_rule(name, 4, params)
-    if rule.models_sensor:
-        return time.perf_counter() - start        # its own model, in numpy: nothing to compile
     cells = np.arange(4)
     rule.update_reading(cells[:2], -1.0, cells[2:], 1.0)
     rule.update_reading(cells[:2], np.array([-1.0, -0.5]), cells[2:], np.array([0.5, 1.0]))

@@ -59,13 +59,13 @@ kernels once before the first reading.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar, Mapping, NamedTuple
+from typing import Any, ClassVar, Mapping
 
 from dyngrid_ros.core.kernels import kernel, njit
 from dyngrid_ros.core.params import ParamSet
 import numpy as np
 
-__all__ = ['Observations', 'Rule', 'SonarReading', 'UNKNOWN', 'UNKNOWN_TOLERANCE',
+__all__ = ['Observations', 'Rule', 'UNKNOWN', 'UNKNOWN_TOLERANCE',
            'checked_cell', 'decay_pair', 'observation', 'published_value']
 
 #: A cell whose state is this close to the initial state after forgetting is
@@ -124,39 +124,6 @@ def observation(obs: np.ndarray, i: int) -> float:
     return obs[0] if obs.shape[0] == 1 else obs[i]
 
 
-class SonarReading(NamedTuple):
-    """
-    One accepted reading as the mapper hands it to a rule with its own sensor model.
-
-    :ivar x: Sensor position (m) from the corner of the state buffer's cell (0, 0),
-        along the columns.
-    :ivar y: The same along the rows.
-    :ivar yaw: Sensor heading (rad) in the map frame.
-    :ivar range_: The range (m); +inf or at least ``max_range`` for no echo,
-        -inf for an object too close.
-    :ivar field_of_view: Full cone angle (rad), in (0, 2 pi).
-    :ivar min_range: The sensor's minimum range (m).
-    :ivar max_range: The sensor's maximum range (m).
-    :ivar kind: ``'echo'``, ``'no_echo'`` or ``'too_close'``, as the mapper counts it.
-    :ivar resolution: Cell side (m).
-    :ivar side: Cells per side of the buffer: cell (col, row) is ``row * side + col``.
-    :ivar window: The window in buffer cells, (first column, end column, first
-        row, end row): cells outside it must stay in the initial state.
-    """
-
-    x: float
-    y: float
-    yaw: float
-    range_: float
-    field_of_view: float
-    min_range: float
-    max_range: float
-    kind: str
-    resolution: float
-    side: int
-    window: tuple[int, int, int, int]
-
-
 class Rule(ABC):
     """
     An occupancy update rule over ``n_cells`` cells (see the module docstring).
@@ -170,10 +137,10 @@ class Rule(ABC):
 
     name: ClassVar[str]
     Params: ClassVar[type[ParamSet]]
-    #: Whether the rule has its own sensor model (a baseline such as nav2's
-    #: RangeSensorLayer): the mapper then hands it every reading whole through
-    #: :meth:`update_sonar` instead of our cone model's cells and observations.
-    models_sensor: ClassVar[bool] = False
+    #: The sensor model whose cells and observations the rule takes
+    #: (:func:`dyngrid_ros.core.sonar.sensor_model`): ``'cone'``, ours (SPEC §5),
+    #: for the paper's rules; a baseline may come with its own (``'nav2'``).
+    sensor: ClassVar[str] = 'cone'
 
     def __init__(self, n_cells: int,
                  params: ParamSet | Mapping[str, Any] | None = None) -> None:
@@ -228,7 +195,8 @@ class Rule(ABC):
         :param cells: Distinct cell indices (integer array).
         :param obs: Observation in [-1, 1] without 0, either one value for all
             ``cells`` or one per cell; > 0 is surface evidence, < 0 emptiness
-            evidence.
+            evidence. (That is the cone model's; a rule with a sensor model of
+            its own, :attr:`sensor`, says what its observations are.)
 
         """
         if not len(cells):
@@ -264,21 +232,6 @@ class Rule(ABC):
     @abstractmethod
     def _update(self, cells: np.ndarray, obs: np.ndarray) -> None:
         """Apply ``obs`` (float64, one value or one per cell) to ``cells`` by the rule's loop."""
-
-    def update_sonar(self, reading: SonarReading) -> tuple[np.ndarray, np.ndarray] | None:
-        """
-        Apply one reading with the rule's own sensor model (rules with :attr:`models_sensor`).
-
-        The rule writes the published values of the cells it changes
-        (:attr:`published`), as the kernels of the other rules do.
-
-        :returns: The distinct cells changed (flat buffer indices, all inside
-            ``reading.window``, known afterwards) and their belief now (float64,
-            equal to ``belief()`` there); None when the model drops the reading
-            (the mapper counts a no-echo reading ``clear_off``, any other ``below_min``).
-        """
-        raise NotImplementedError(f'{self.name} takes the cells of our sonar model '
-                                  '(update_reading), not whole readings')
 
     # -- forgetting -------------------------------------------------------
 
