@@ -29,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dyngrid_ros.core.config import FLOAT_LIST, ParamInfo, shipped_path
 from dyngrid_ros.core.params import param, ParamError, ParamSet, ParamSpec, unknown_names
 from dyngrid_ros.core.vfh import Command, VFHParams, VFHPlanner
+from dyngrid_ros.nodes.managed import Managed
 from dyngrid_ros.nodes.ros_params import (declare_parameters, integers_as_doubles,
                                           parameter_lines, plain, run_node, stamp_seconds,
                                           StartupError, WarningThrottle)
@@ -38,7 +39,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -570,7 +571,7 @@ class AvoiderNode(Node):
         self._diag_pub.publish(self.diagnostics())
 
 
-class ManagedAvoiderNode(AvoiderNode, LifecycleNode):
+class ManagedAvoiderNode(Managed, AvoiderNode, LifecycleNode):
     """
     The ``dyngrid_avoider`` node as a managed (lifecycle) node, for nav2's lifecycle manager.
 
@@ -581,41 +582,15 @@ class ManagedAvoiderNode(AvoiderNode, LifecycleNode):
     stops (the goal kept); ``cleanup`` frees the planner and the outputs.
     """
 
-    starts_active = False
+    inactive_words = 'inactive: zero velocity published once, no more commands'
+    cleaned_words = 'cleaned up: the planner freed'
 
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        try:
-            self._configure()
-        except ParamError as error:
-            self.get_logger().error(f'cannot configure: {error}')
-            self._cleanup()
-            return TransitionCallbackReturn.FAILURE
-        self.get_logger().info(
-            f'configured: VFH+ on local_map in {self.params.map_frame!r}, goal '
-            f'{self._goal_words()}; activate to drive')
-        return TransitionCallbackReturn.SUCCESS
+    def _configured_words(self, _: object) -> str:
+        return (f'VFH+ on local_map in {self.params.map_frame!r}, goal '
+                f'{self._goal_words()}; activate to drive')
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._activate()
-        self.get_logger().info(f'active: cmd_vel at {self.params.control_rate:g} Hz')
-        return super().on_activate(state)
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._deactivate()
-        self.get_logger().info('inactive: zero velocity published once, no more commands')
-        return super().on_deactivate(state)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        return super().on_cleanup(state)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        return super().on_shutdown(state)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        return TransitionCallbackReturn.SUCCESS
+    def _active_words(self) -> str:
+        return f'cmd_vel at {self.params.control_rate:g} Hz'
 
 
 def usage(executable: str = 'avoider') -> str:

@@ -43,6 +43,7 @@ from dyngrid_ros.core.reading import Reading
 from dyngrid_ros.core.rules import rule_class, RULES, warm_up
 from dyngrid_ros.data_io.rosaria import (cloud_converter_from_parameters, CLOUD_NODE_PARAMETERS,
                                          CloudError)
+from dyngrid_ros.nodes.managed import Managed
 from dyngrid_ros.nodes.ros_params import (declare_parameters, describe, integers_as_doubles,
                                           parameter_lines, plain as _plain, ros_value, run_node,
                                           stamp_seconds as _stamp_seconds, StartupError,
@@ -52,7 +53,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
@@ -756,7 +757,7 @@ class MapperNode(Node):
         self._period_start = time.monotonic()
 
 
-class ManagedMapperNode(MapperNode, LifecycleNode):
+class ManagedMapperNode(Managed, MapperNode, LifecycleNode):
     """
     The ``dyngrid_mapper`` node as a managed (lifecycle) node, for nav2's lifecycle manager.
 
@@ -768,46 +769,18 @@ class ManagedMapperNode(MapperNode, LifecycleNode):
     ``cleanup`` frees the grid and the outputs.
     """
 
-    starts_active = False
+    inactive_words = 'inactive: not reading nor publishing, the grid kept'
+    cleaned_words = 'cleaned up: the grid freed'
 
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        try:
-            kernels_s = self._configure()
-        except ParamError as error:
-            self.get_logger().error(f'cannot configure: {error}')
-            self._cleanup()
-            return TransitionCallbackReturn.FAILURE
-        self.get_logger().info(
-            f'configured: rule {self.config.rule}, {self._grid_words()}, '
-            f'{len(self.config.sensors)} sonars (rule kernels {kernels.describe()}, ready in '
-            f'{kernels_s * 1000:.0f} ms); activate to map')
-        return TransitionCallbackReturn.SUCCESS
+    def _configured_words(self, kernels_s: float) -> str:
+        return (f'rule {self.config.rule}, {self._grid_words()}, '
+                f'{len(self.config.sensors)} sonars (rule kernels {kernels.describe()}, ready in '
+                f'{kernels_s * 1000:.0f} ms); activate to map')
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._activate()
-        self.get_logger().info(
-            f'active: mapping, publishing {self._map_pub.topic_name} at '
-            f'{self.config.publish_rate:g} Hz')
+    def _active_words(self) -> str:
         self._watch.started()
-        return super().on_activate(state)
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._deactivate()
-        self.get_logger().info('inactive: not reading nor publishing, the grid kept')
-        return super().on_deactivate(state)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        self.get_logger().info('cleaned up: the grid freed')
-        return super().on_cleanup(state)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        return super().on_shutdown(state)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._cleanup()
-        return TransitionCallbackReturn.SUCCESS
+        return (f'mapping, publishing {self._map_pub.topic_name} at '
+                f'{self.config.publish_rate:g} Hz')
 
 
 def node_parameters(rule: str) -> dict[str, tuple[Any, Any, ParamSpec]]:
