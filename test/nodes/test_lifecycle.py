@@ -126,15 +126,20 @@ class Manager(RosGraph):
 
     # -- the graph ----------------------------------------------------------
 
+    def _graph_name(self) -> str:
+        """Give the node's name once this process's graph has it (its services may come first)."""
+        name = self.target.rpartition('/')[2]
+        self.expect(lambda: name in self.node.get_node_names(), WAIT, f'{name} on the graph')
+        return name
+
     def subscriptions(self) -> list[str]:
         """Give the topics the node subscribes to (a graph query)."""
-        name = self.target.rpartition('/')[2]
         return sorted(topic for topic, _ in
-                      self.node.get_subscriber_names_and_types_by_node(name, '/'))
+                      self.node.get_subscriber_names_and_types_by_node(self._graph_name(), '/'))
 
     def publishes(self, topic: str) -> bool:
-        name = self.target.rpartition('/')[2]
-        return topic in {t for t, _ in self.node.get_publisher_names_and_types_by_node(name, '/')}
+        return topic in {t for t, _ in self.node.get_publisher_names_and_types_by_node(
+            self._graph_name(), '/')}
 
 
 def free_map() -> OccupancyGrid:
