@@ -153,8 +153,11 @@ def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     assert grids_during >= 1, 'no grid during the flood'
     applied = int(status['readings applied'])
     dropped = {k: int(v) for k, v in status.items() if k.startswith('dropped.')}
-    assert 0 < applied <= valid_sent, status
-    assert 0 < sum(dropped.values()) <= bad_sent, status
+    # Some of the malformed ones are readings the mapper takes (-inf too close; +inf,
+    # 1e30 and a range past max_range no echo; a field of view of 1e-7; wide limits), and
+    # best-effort delivery may lose any: each reading sent is counted at most once.
+    assert applied > 0 and sum(dropped.values()) > 0, status
+    assert applied + sum(dropped.values()) <= valid_sent + bad_sent, status
     for reason in ('nan', 'bad_fov', 'bad_limits'):
         assert dropped.get(f'dropped.{reason}', 0) > 0, status
 
