@@ -190,10 +190,20 @@ def _worker(url: str, name: str, base: MapperConfig, space: Sequence[Dimension],
             done = count.value
         if done >= trials or stop.value:
             study.stop()
-    if count.value >= trials or stop.value:
-        return
-    study.optimize(_objective(base, space), timeout=timeout, callbacks=[tick],
-                   catch=(BagError,))
+    end = None if timeout is None else time.monotonic() + timeout
+    while not (count.value >= trials or stop.value):
+        left = None if end is None else end - time.monotonic()
+        if left is not None and left <= 0:
+            return
+        try:
+            study.optimize(_objective(base, space), timeout=left, callbacks=[tick],
+                           catch=(BagError,))
+            return
+        except ValueError as error:
+            # Two processes took the same waiting trial (the defaults; SQLite has no
+            # row locks) and the other told it first: go on with the next one.
+            if 'Cannot tell a COMPLETE trial' not in str(error):
+                raise
 
 
 def _sampler(seed: int | None) -> Any:

@@ -58,26 +58,31 @@ def _peak(peak: dict[str, float], now: dict[str, float]) -> dict[str, float]:
 
 
 def reading(rng: np.random.Generator, now_ns: int) -> tuple[Range, bool]:
-    """Give a random reading, valid (2 in 3) or malformed, and whether it is valid."""
+    """
+    Give a random reading, valid (2 in 3) or malformed, and whether it is valid.
+
+    A malformed one is one the mapper must drop (NaN, below min_range, a field
+    of view or limits it refuses, a stamp 1,000 s off); +-inf ranges are valid.
+    """
     msg = Range()
     msg.radiation_type = Range.ULTRASOUND
     msg.field_of_view = float(rng.uniform(0.2, 0.8))
     msg.min_range, msg.max_range = 0.1, 5.0
-    msg.range = float(rng.uniform(0.1, 5.5))       # over 5 m: no echo
+    msg.range = float(rng.choice([rng.uniform(0.1, 5.5), -math.inf, math.inf, 1e30],
+                                 p=[0.94, 0.02, 0.02, 0.02]))  # over 5 m: no echo
     stamp = now_ns
     valid = rng.random() < 2 / 3
     if not valid:
         what = int(rng.integers(4))
         if what == 0:
-            msg.range = float(rng.choice([math.nan, -1.0, -math.inf, math.inf, 1e30,
-                                          rng.uniform(-1e6, 1e6)]))
+            msg.range = float(rng.choice([math.nan, -1.0, rng.uniform(-1e6, 0.05)]))
         elif what == 1:
-            msg.field_of_view = float(rng.choice([0.0, -0.5, math.nan, math.inf, 7.0, 1e-7,
-                                                  rng.uniform(-10.0, 10.0)]))
+            msg.field_of_view = float(rng.choice([0.0, -0.5, math.nan, math.inf, 7.0,
+                                                  rng.uniform(-10.0, 0.0)]))
         elif what == 2:
             msg.min_range, msg.max_range = (float(v) for v in rng.choice(
-                [(math.nan, 5.0), (5.0, 0.1), (0.1, math.inf), (0.1, 1e4), (-3.0, 1e30),
-                 (rng.uniform(0, 100), rng.uniform(0, 1e4))]))
+                [(math.nan, 5.0), (5.0, 0.1), (0.1, math.inf), (-3.0, 1e30),
+                 (rng.uniform(1.0, 100.0), rng.uniform(0.0, 1.0))]))
             msg.range = float(rng.uniform(0.0, 1e4))
         else:
             stamp = int(rng.choice([0, now_ns - 10**12, now_ns + 10**12]))
@@ -154,7 +159,10 @@ def test_a_flood_of_readings_leaves_the_node_within_150_mb(ros_env, tmp_path):
     applied = int(status['readings applied'])
     dropped = {k: int(v) for k, v in status.items() if k.startswith('dropped.')}
     assert 0 < applied <= valid_sent, status
-    assert 0 < sum(dropped.values()) <= bad_sent, status
+    # Valid readings may be dropped too (too_new while odometry lags on a loaded
+    # machine); these reasons only malformed ones have.
+    malformed = sum(dropped.get(f'dropped.{r}', 0) for r in ('nan', 'bad_fov', 'bad_limits'))
+    assert 0 < malformed <= bad_sent, status
     for reason in ('nan', 'bad_fov', 'bad_limits'):
         assert dropped.get(f'dropped.{reason}', 0) > 0, status
 

@@ -51,6 +51,34 @@ def test_the_search_finds_the_optimum_of_a_synthetic_problem(monkeypatch, tmp_pa
     assert study.trials[0].params == {'sonar.arc_width': 0.15, 'differential.speed': 0.4}
 
 
+def test_a_worker_goes_on_when_another_told_its_trial_first(monkeypatch, tmp_path):
+    # SQLite has no row locks: two workers may both take the waiting trial of the
+    # defaults, and the second to finish it is refused. The worker goes on with the next.
+    import multiprocessing
+    import optuna
+
+    url = f'sqlite:///{tmp_path / "race.db"}'
+    study = optuna.create_study(study_name='race', storage=url, direction='maximize')
+    study.enqueue_trial({'sonar.arc_width': 0.15, 'differential.speed': 0.4})
+    told = []
+
+    def objective(base, space):
+        def run(trial):
+            params = {d.name: trial.suggest_float(d.name, d.low, d.high) for d in space}
+            if not told:                # "the other process" completes this trial first
+                told.append(trial.number)
+                trial.study._storage.set_trial_state_values(
+                    trial._trial_id, optuna.trial.TrialState.COMPLETE, [0.0])
+            return -abs(params['sonar.arc_width'] - 0.2)
+        return run
+
+    monkeypatch.setattr(calibrate, '_objective', objective)
+    count, stop = multiprocessing.Value('i', 0), multiprocessing.Value('i', 0)
+    calibrate._worker(url, 'race', MapperConfig(), SPACE, count, stop, 4, None)
+    assert told == [0] and count.value == 4
+    assert calibrate._finished(optuna.load_study(study_name='race', storage=url)) == 5
+
+
 _SHARED = textwrap.dedent("""
     import sys, time
     from dyngrid_ros.core.config import MapperConfig
@@ -62,8 +90,9 @@ _SHARED = textwrap.dedent("""
     space = [Dimension('sonar.arc_width', float, low=0.0, high=0.4)]
     study, _ = calibrate.search(MapperConfig(), space, url=url, name='shared', trials=5,
                                 timeout=None, jobs=1, quiet=True)
-    # Wait for the other process's trials to show in this process's study.
-    deadline = time.monotonic() + 120
+    # Wait for the other process's trials to show in this process's study (a loaded
+    # machine may start the other one minutes later).
+    deadline = time.monotonic() + 600
     while calibrate._finished(study) < total and time.monotonic() < deadline:
         time.sleep(0.2)
     print(calibrate._finished(study))
@@ -78,7 +107,7 @@ def test_two_processes_on_one_sqlite_study_see_each_others_trials(tmp_path):
     procs = [subprocess.Popen([sys.executable, str(script), url, '10'], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
-    outputs = [p.communicate(timeout=300) for p in procs]
+    outputs = [p.communicate(timeout=900) for p in procs]
     for p, (out, err) in zip(procs, outputs):
         assert p.returncode == 0, err
         # Each ran 5 and sees the 10 of both.
