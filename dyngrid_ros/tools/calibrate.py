@@ -233,8 +233,8 @@ def _worker(url: str, name: str, base: MapperConfig, space: Sequence[Dimension],
                            catch=(BagError,))
             return
         except ValueError as error:
-            # Two processes took the same waiting trial (the defaults; SQLite has no
-            # row locks) and the other told it first: go on with the next one.
+            # Two processes took the same waiting trial (one enqueued in a shared
+            # study; SQLite has no row locks) and the other told it first: go on.
             if 'Cannot tell a COMPLETE trial' not in str(error):
                 raise
 
