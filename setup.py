@@ -69,6 +69,27 @@ class BuildKernels(build_ext):
                 'run them with numba JIT')
 
 
+def _chosen_targets(cpu):
+    """
+    Give the instruction sets to compile: the architecture's, or those an environment names.
+
+    ``DYNGRID_KERNEL_TARGETS=x86_64_v3,baseline`` (names of ``dyngrid_ros/core/cpu.py``;
+    ``baseline`` is the architecture's own) builds only those: a build for one known
+    robot, or a quicker one. A process takes the best of them its processor runs.
+    """
+    targets = {target.suffix or 'baseline': target for target in cpu.targets()}
+    wanted = os.environ.get('DYNGRID_KERNEL_TARGETS', '').strip()
+    if not wanted:
+        return list(targets.values())
+    names = [name.strip() for name in wanted.split(',') if name.strip()]
+    unknown = [name for name in names if name not in targets]
+    if unknown or not names:
+        sys.exit(f'dyngrid_ros: error: DYNGRID_KERNEL_TARGETS={wanted!r} is not allowed: '
+                 f'expected some of {", ".join(targets)} (comma-separated) on this '
+                 'architecture')
+    return [target for name, target in targets.items() if name in names]
+
+
 def kernel_extensions():
     """Give the extensions of the compiled kernels: one per instruction set of the architecture."""
     try:
@@ -79,7 +100,7 @@ def kernel_extensions():
         return []
     cpu = _cpu()
     extensions = []
-    for target in cpu.targets():
+    for target in _chosen_targets(cpu):
         extension = Extension(f'{package_name}.core.{cpu.module_name(numpy_major, target.suffix)}',
                               sources=[])
         extension.suffix = target.suffix

@@ -46,9 +46,11 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copytree(REPO, ws / 'src' / 'dyngrid_ros', ignore=_NOT_PACKAGE)
     env = dict(os.environ)
     env.pop('AMENT_PREFIX_PATH', None)
+    # The baseline only: every instruction set is built by make setup (and checked there).
+    env['DYNGRID_KERNEL_TARGETS'] = 'baseline'
     result = subprocess.run(
         [str(COLCON), 'build', '--base-paths', 'src', '--event-handlers', 'console_direct-'],
-        cwd=ws, env=env, capture_output=True, text=True, timeout=900)   # 3 instruction sets
+        cwd=ws, env=env, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout + result.stderr
     return ws
 
@@ -98,7 +100,19 @@ def test_installed_mapper_runs_through_the_ament_index(workspace, ros_env, tmp_p
     finally:
         stop(proc)
         listener.close()
-    # The build compiled the kernels ahead of time, and the installed node runs them.
-    assert list((Path(module).parent).glob('core/_kernels_np*.so'))
+    # The build compiled the kernels ahead of time for the baseline it was asked for, and
+    # the installed node runs them.
+    built = [p.name for p in Path(module).parent.glob('core/_kernels_np*.so')]
+    assert len(built) == 1 and '_x86_64_' not in built[0], built
     assert 'rule majority' in log.read_text()
     assert 'rule kernels compiled ahead of time' in log.read_text()
+
+
+def test_a_build_refuses_an_unknown_instruction_set_by_name():
+    env = dict(os.environ, DYNGRID_KERNEL_TARGETS='x86_64_v3,avx9')
+    result = subprocess.run([sys.executable, 'setup.py', '--name'], cwd=REPO, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0
+    assert "DYNGRID_KERNEL_TARGETS='x86_64_v3,avx9' is not allowed: expected some of " in (
+        result.stderr)
+    assert 'baseline' in result.stderr
