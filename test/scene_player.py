@@ -38,6 +38,7 @@ import time
 from typing import Any, Callable
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.qos import qos_profile_sensor_data
@@ -61,6 +62,8 @@ class Player:
         self.odom = self.node.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         self.clock = (self.node.create_publisher(Clock, '/clock', 10)
                       if args.clock_start is not None and not args.no_clock else None)
+        self.counted: dict[str, int] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 10)
         self.pose = (0.0, 0.0, 0.0)
         self.odom_on = True
         self.t0 = time.monotonic()
@@ -74,6 +77,29 @@ class Player:
             return time.time_ns()
         elapsed = (time.monotonic() - self.t0) * self.args.clock_speed
         return int((self.args.clock_start + elapsed) * 1e9)
+
+    def _diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(': mapper'):
+                for kv in status.values:
+                    if kv.key.startswith('dropped.'):
+                        self.counted[kv.key] = int(kv.value)
+
+    def until_counted(self, key: str, n: int, send: Callable[[], Any],
+                      timeout: float = 120.0) -> None:
+        """
+        Send (``send``) until the node's ``/diagnostics`` count ``key`` at ``n`` at least.
+
+        Best-effort readings sent just after the publisher sees the subscription
+        may be lost while the node's side of the match is not done yet.
+        """
+        end = time.monotonic() + timeout
+        while self.counted.get(key, 0) < n:
+            if time.monotonic() > end:
+                sys.exit(f'scene_player: the node did not count {n} {key} within '
+                         f'{timeout:.0f} s')
+            send()
+            rclpy.spin_once(self.node, timeout_sec=0.25)
 
     def wait_for_node(self, sensors: list[int], timeout: float = 60.0) -> None:
         """Block until the node subscribes to the publishers this scene uses."""
@@ -190,10 +216,9 @@ def malformed(p: Player) -> None:
     a = p.args
     p.wait_for_node([3])
     p.odom_on = False
-    # Readings before any odometry.
-    for _ in range(a.repeat):
-        p.send_range(3, 1.0, phase='no_odometry')
-        time.sleep(0.02)
+    # Readings before any odometry, until the node has counted them (its diagnostics).
+    p.until_counted('dropped.no_odometry', a.repeat,
+                    lambda: p.send_range(3, 1.0, phase='no_odometry'))
     p.odom_on = True
     p.sleep(a.lead_in)
     p.send_range(3, 1.0, phase='valid')

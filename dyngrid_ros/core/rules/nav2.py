@@ -119,7 +119,7 @@ class Nav2(Rule):
     nav2 RangeSensorLayer's update, ported (a baseline): an 8-bit cost per cell.
 
     It takes the observations of nav2's sensor model (``sensor = 'nav2'``):
-    sensor values in [0, 1], and :data:`~dyngrid_ros.core.nav2_sonar.TARGET`
+    sensor values in [0, 1], and first :data:`~dyngrid_ros.core.nav2_sonar.TARGET`
     for an echo's target cell, which may come again with a sensor value. Belief
     +1 for a lethal cell, -1 for a free one, 0 in between (see the module).
     """
@@ -135,12 +135,14 @@ class Nav2(Rule):
         cost = self.cost
         if obs.shape[0] == 1:
             obs = np.full(len(cells), obs[0])
-        target = obs == TARGET
-        if target.any():
-            cost[cells[target]] = TARGET_COST       # first: the target's sensor value follows
+        first = 0
+        if obs[0] == TARGET:
+            cost[cells[0]] = TARGET_COST            # first: the target's sensor value follows
+            first = 1
         # Sensor 1/2 leaves any cost as it is (a test holds it).
-        moved = np.flatnonzero(~target & (obs != 0.5))
+        moved = np.flatnonzero(obs[first:] != 0.5)
         if moved.size:
+            moved += first
             at = cells[moved]
             cost[at] = bayes_cost(cost[at], obs[moved])
         self.published[cells] = 50.0 * (_belief(cost[cells], self.params) + 1.0)  # 0, 50, 100
