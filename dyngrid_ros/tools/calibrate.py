@@ -187,12 +187,16 @@ def _storage(url: str) -> Any:
     import sqlalchemy.exc
     sqlite = url.startswith('sqlite')
     kwargs = {'connect_args': {'timeout': 120}} if sqlite else {}
-    try:
-        storage = optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
-    except sqlalchemy.exc.OperationalError:
-        # Another process created the tables of a new storage at the same time.
-        time.sleep(1.0)
-        storage = optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+    for attempt in range(5):
+        try:
+            storage = optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+            break
+        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError):
+            # Another process created the tables of a new storage at the same time
+            # (a locked file, or its schema version row first): they are there now.
+            if attempt == 4:
+                raise
+            time.sleep(1.0)
     if sqlite:
         # Every suggested value is a commit: with SQLite's default (a sync of the
         # file at each) the storage took longer than the trials on a busy disk.
@@ -209,8 +213,15 @@ def _finished(study: Any) -> int:
 
 
 def _worker(url: str, name: str, base: MapperConfig, space: Sequence[Dimension],
-            count: Any, stop: Any, trials: int, timeout: float | None) -> None:
-    """Run trials on the shared study until this run's have finished ``trials`` or ``stop``."""
+            count: Any, stop: Any, trials: int, timeout: float | None,
+            best: Any = None) -> None:
+    """
+    Run trials on the shared study until this run's have finished ``trials`` or ``stop``.
+
+    ``best`` (a shared double) gets the best objective this run found, for the
+    parent's progress bar: the parent then never queries the storage while a
+    Ctrl-C may come.
+    """
     import optuna
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     # Ctrl-C is the parent's: it sets ``stop``, and each worker ends after its trial.
@@ -218,6 +229,9 @@ def _worker(url: str, name: str, base: MapperConfig, space: Sequence[Dimension],
     study = optuna.load_study(study_name=name, storage=_storage(url), sampler=_sampler(None))
 
     def tick(study: Any, trial: Any) -> None:
+        if best is not None and trial.value is not None:
+            with best.get_lock():
+                best.value = max(best.value, trial.value)
         with count.get_lock():
             count.value += 1
             done = count.value
@@ -257,7 +271,7 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     study = optuna.create_study(study_name=name, storage=_storage(url), direction='maximize',
                                 sampler=_sampler(None), load_if_exists=True)
-    first = 0
+    first, best = 0, -math.inf
     if not study.trials:
         # The defaults first, run here and told to the study: a trial left
         # waiting in the storage can be taken by two workers at once.
@@ -267,19 +281,22 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
             study.add_trial(optuna.trial.create_trial(
                 params=values, distributions={d.name: _distribution(d) for d in space},
                 value=value, user_attrs={'fit': figures}))
-            first = 1
+            first, best = 1, value
     bar = tqdm(total=trials, desc=f'{base.rule} trials', unit='trial', disable=quiet,
                file=sys.stderr, dynamic_ncols=True)
     bar.update(first)
     interrupted = False
     if jobs == 1:
         finished = [first]      # this run's (the bar counts nothing when it is off)
+        found = [best]          # no storage query where a Ctrl-C may come
 
         def tick(study: Any, trial: Any) -> None:
             finished[0] += 1
             bar.update(1)
-            if study.best_trials:
-                bar.set_postfix(best=f'{study.best_value:.3f}')
+            if trial.value is not None:
+                found[0] = max(found[0], trial.value)
+            if math.isfinite(found[0]):
+                bar.set_postfix(best=f'{found[0]:.3f}')
             if finished[0] >= trials:
                 study.stop()
         try:
@@ -294,20 +311,21 @@ def search(base: MapperConfig, space: Sequence[Dimension], *, url: str, name: st
     # storage), until this run's have finished ``trials`` between them.
     context = multiprocessing.get_context('fork')
     count, stop = context.Value('i', first), context.Value('i', 0)
+    found = context.Value('d', best)
     workers = [context.Process(target=_worker, args=(url, name, base, space, count, stop,
-                                                     trials, timeout), daemon=True)
+                                                     trials, timeout, found), daemon=True)
                for _ in range(jobs)]
     for w in workers:
         w.start()
     try:
-        shown = 0
+        shown = first
         while any(w.is_alive() for w in workers):
             time.sleep(0.25)
             now = min(count.value, trials)
             bar.update(now - shown)
             shown = now
-            if now and study.best_trials:
-                bar.set_postfix(best=f'{study.best_value:.3f}')
+            if math.isfinite(found.value):
+                bar.set_postfix(best=f'{found.value:.3f}')
     except KeyboardInterrupt:
         interrupted = True
         stop.value = 1

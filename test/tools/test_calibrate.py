@@ -112,8 +112,9 @@ def test_two_processes_on_one_sqlite_study_see_each_others_trials(tmp_path):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outputs = [p.communicate(timeout=900) for p in procs]
+    # Both made the new storage at once, and neither failed for it.
+    assert [p.returncode for p in procs] == [0, 0], [err for _, err in outputs]
     for p, (out, err) in zip(procs, outputs):
-        assert p.returncode == 0, err
         # Each ran 5 and sees the 10 of both.
         assert out.split() == ['10'], (out, err)
     import optuna
